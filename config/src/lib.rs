@@ -1,0 +1,136 @@
+//! Loads and validates a boxpush task config: a ROS 2 parameter file
+//! (`node_name: ros__parameters: ...`) holding every number of one task.
+//!
+//! The parameter structs themselves belong to the crates that use them (the
+//! world's in `boxpush_box_world`, the agent's in `boxpush_agent`, the
+//! analyst's in `boxpush_analyst`); this crate only reads the file, checks
+//! every value and reports the first problem with the file, the key and the
+//! reason. It never writes anything.
+
+#![deny(missing_docs)]
+
+mod validate;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use boxpush_agent::{DqnConfig, TrainerParams};
+use boxpush_analyst::EntropyParams;
+use boxpush_box_world::WorldParams;
+use serde::{Deserialize, Serialize};
+
+/// One task, as read from `config/<task>.yaml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    /// The box-world node's section.
+    pub box_world: NodeSection<WorldParams>,
+    /// The agent nodes' section.
+    pub agent: NodeSection<AgentParams>,
+    /// The in-process trainer's section.
+    pub trainer: NodeSection<TrainerParams>,
+    /// The analyst node's section.
+    pub analyst: NodeSection<AnalystParams>,
+}
+
+/// A node's entry in a ROS 2 parameter file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeSection<T> {
+    /// The node's declared parameters.
+    pub ros__parameters: T,
+}
+
+/// The agent node's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgentParams {
+    /// Deep Q-learning hyperparameters.
+    pub dqn: DqnConfig,
+}
+
+/// The analyst node's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnalystParams {
+    /// Effective-entropy settings.
+    pub entropy: EntropyParams,
+}
+
+impl TaskConfig {
+    /// The world's parameters.
+    pub fn world(&self) -> &WorldParams {
+        &self.box_world.ros__parameters
+    }
+    /// The agents' learning hyperparameters.
+    pub fn dqn(&self) -> &DqnConfig {
+        &self.agent.ros__parameters.dqn
+    }
+    /// The trainer's parameters.
+    pub fn trainer(&self) -> &TrainerParams {
+        &self.trainer.ros__parameters
+    }
+    /// The analyst's entropy settings.
+    pub fn entropy(&self) -> &EntropyParams {
+        &self.analyst.ros__parameters.entropy
+    }
+
+    /// Reads and validates a task config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError {
+            file: path.to_path_buf(),
+            key: None,
+            reason: format!("cannot read the file: {error}"),
+        })?;
+        Self::from_yaml(&text, path)
+    }
+
+    /// Parses and validates config text; `file` is only used in errors.
+    pub fn from_yaml(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let deserializer = serde_yaml_ng::Deserializer::from_str(text);
+        let config: TaskConfig =
+            serde_path_to_error::deserialize(deserializer).map_err(|error| {
+                let key = error.path().to_string();
+                ConfigError {
+                    file: file.to_path_buf(),
+                    // serde_path_to_error writes "." for the document root.
+                    key: (key != ".").then_some(key),
+                    reason: error.into_inner().to_string(),
+                }
+            })?;
+        validate::check(&config).map_err(|invalid| ConfigError {
+            file: file.to_path_buf(),
+            key: Some(invalid.key),
+            reason: invalid.reason,
+        })?;
+        Ok(config)
+    }
+
+    /// The config as YAML, for saving next to a run's outputs.
+    pub fn to_yaml(&self) -> String {
+        // Serialising plain structs of numbers, strings and vectors cannot fail.
+        serde_yaml_ng::to_string(self).unwrap_or_default()
+    }
+}
+
+/// What is wrong with a config, and where.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The config file.
+    pub file: PathBuf,
+    /// The dotted key, e.g. `box_world.ros__parameters.obstacle.radius_m`.
+    pub key: Option<String>,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.key {
+            Some(key) => write!(f, "{}: key `{key}`: {}", self.file.display(), self.reason),
+            None => write!(f, "{}: {}", self.file.display(), self.reason),
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}

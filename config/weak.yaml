@@ -1,0 +1,77 @@
+# boxpush task: WEAK agents (the paper's verification case, Sec. 4.3).
+#
+# A ROS 2 parameter file: each top-level key is a node name, and its
+# `ros__parameters` are that node's declared parameters. `boxpush` reads the
+# whole file; each node reads its own section.
+#
+# Every number says where it comes from:
+#   [paper]  stated in Ji & Jin (2024)
+#   [recon]  not in the paper; a reconstruction, justified in docs/task-model.md
+#
+# Lengths are metres, angles degrees.
+
+box_world:
+  ros__parameters:
+    field:
+      width_m: 24.0          # [recon] corridor length along x
+      height_m: 10.0         # [recon] distance between the side walls
+    obstacle:
+      centre_x_m: 12.0       # [recon] disc in the middle of the corridor
+      centre_y_m: 5.0        # [recon]
+      radius_m: 2.0          # [recon] leaves two 3 m gaps, narrower than the box's 4 m long side
+    box:
+      width_m: 1.0           # [recon] short side (box x axis; regions R1-R4 push on the long faces)
+      length_m: 4.0          # [recon] long side (box y axis), starts across the corridor
+      start_x_m: 4.0         # [recon]
+      start_y_m: 5.0         # [recon]
+      start_heading_deg: 0.0 # [recon] long side across the corridor: it must rotate to pass a gap
+    goal:
+      x_m: 21.0              # [recon] the '+' the distance reward pulls towards
+      y_m: 5.0               # [recon]
+      finish_x_m: 21.0       # [recon] success when the box centre crosses this line
+    push:
+      unit_rotation_deg: 2.5 # [paper] 2.5 deg per push for weak agents (only rotation is halved)
+      translation_m: 0.25    # [recon] box travel per unit push
+      ring_moves_per_step: 3 # [recon] 3 = any region reachable in one step
+    sensing:
+      range_m: 1.0           # [recon] reach of the 8 sensing segments beyond the box faces
+    episode:
+      max_steps: 150         # [recon] step limit of an episode
+    reward:
+      w_distance: 1.0        # [recon] w1, per metre of progress towards the goal
+      w_rotation: 1.0        # [recon] w2, per unit of alignment of the long side with the corridor
+      w_collision: 1.0       # [recon] w3, per rejected (colliding) move
+      w_goal: 10.0           # [recon] w4, on reaching the finish line
+
+agent:
+  ros__parameters:
+    dqn:                          # all [recon]: the paper gives no DQN details
+      hidden_sizes: [64, 64]      # MLP 9 -> 64 -> 64 -> 6
+      dueling: true               # value + advantage heads (the earlier papers' architecture, per a secondary source)
+      learning_rate: 0.001        # Adam
+      gamma: 0.95                 # discount per step
+      huber_delta: 1.0            # Huber loss transition, Q units
+      epsilon_start: 1.0          # exploration at episode 0
+      epsilon_end: 0.05           # exploration after the decay
+      epsilon_decay_episodes: 300 # linear decay length, episodes
+      replay_capacity: 50000      # transitions per agent
+      batch_size: 32              # transitions per gradient step
+      learning_starts: 500        # transitions before the first gradient step
+      train_every_steps: 1        # env steps per gradient step
+      target_update_steps: 250    # gradient steps per target-network copy
+
+trainer:
+  ros__parameters:
+    team_size: 20                  # [paper] the large team for weak agents (Sec. 4.3)
+    episodes: 500                  # [recon] training episodes per seed (paper: 40,000)
+    seeds: 10                      # [recon] seeds trained by default (paper: 100)
+    checkpoint_every_episodes: 50  # [recon] atomic checkpoint interval
+
+analyst:
+  ros__parameters:
+    entropy:
+      max_team_size: 20         # [recon] team sizes 1..max_team_size in the entropy table
+      monte_carlo_samples: 200000  # [recon] team draws per team size for the Monte Carlo estimate
+      seed: 0                   # [recon] root seed of the Monte Carlo estimate
+      paper_threshold_deg: 10.0 # [paper] Fig. 9 threshold; `boxpush entropy` uses it unless
+                                #         --threshold-deg is given. `predict` measures its own.

@@ -1,0 +1,58 @@
+//! Every topic and service name the boxpush nodes use, in one place.
+//!
+//! Names are ROS 2 names (DDS adds the `rt/` prefix for topics). The QoS each doc comment
+//! states is the intent every publisher and subscriber of that topic must agree on; the node
+//! crates build the actual QoS objects from it.
+
+/// [`crate::BoxState`], published by box_world after every step (and on reset); read by every
+/// agent and the analyst. QoS: reliable, volatile, keep-last with a depth of at least the
+/// steps a slow subscriber may lag behind (the lockstep waits for replies, so 10 is ample);
+/// every state must arrive, none is worth keeping for late joiners.
+pub const STATE_TOPIC: &str = "/box_world/state";
+
+/// [`crate::PushChoice`], published by each agent in reply to a state; read by box_world,
+/// which steps the world once it holds one choice per agent for that step. QoS: reliable,
+/// volatile, keep-last with a depth of at least the team size (all agents answer the same
+/// step at once).
+pub const PUSH_CHOICE_TOPIC: &str = "/team/push_choice";
+
+/// [`crate::RotationEvent`], published by box_world once per step; read by the analyst, whose
+/// entropy estimate needs every event. QoS: reliable, volatile, keep-last with a deep queue
+/// (e.g. 1000) so a busy analyst loses nothing.
+pub const ROTATION_TOPIC: &str = "/box_world/rotation";
+
+/// [`crate::EntropyReport`], published by the analyst whenever its analysis is updated; read by
+/// tools and the recorder. QoS: reliable, transient-local, keep-last 1, so a subscriber that
+/// joins late still gets the latest report.
+pub const ENTROPY_REPORT_TOPIC: &str = "/analyst/entropy_report";
+
+/// The [`crate::ResetWorld`] service, served by box_world: start a new episode from a seed.
+/// QoS: the ROS 2 services default (reliable, volatile, keep-last 10).
+pub const RESET_SERVICE: &str = "/box_world/reset";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_absolute_ros_names() {
+        for name in [
+            STATE_TOPIC,
+            PUSH_CHOICE_TOPIC,
+            ROTATION_TOPIC,
+            ENTROPY_REPORT_TOPIC,
+            RESET_SERVICE,
+        ] {
+            assert!(name.starts_with('/'), "{name}");
+            assert!(!name.ends_with('/'), "{name}");
+            assert!(
+                name[1..].split('/').all(|token| !token.is_empty()
+                    && !token.starts_with(|c: char| c.is_ascii_digit())
+                    && token
+                        .chars()
+                        .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')),
+                "{name}"
+            );
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! Every hyperparameter of the agent's learning, in one documented struct.
+//! Values come from the `agent: ros__parameters: dqn:` section of a task
+//! config; none are in the paper, so each is a reconstruction (see
+//! docs/task-model.md).
+
+use serde::{Deserialize, Serialize};
+
+/// Hyperparameters of one agent's deep Q-learning.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DqnConfig {
+    /// Widths of the hidden layers of the Q-network MLP (9 inputs, 6 outputs).
+    pub hidden_sizes: Vec<i64>,
+    /// Split the last hidden layer into a value and an advantage head
+    /// (dueling architecture): Q = V + A - mean(A).
+    pub dueling: bool,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Discount factor per step.
+    pub gamma: f64,
+    /// Huber loss transition point between quadratic and linear, in Q units.
+    pub huber_delta: f64,
+    /// Exploration rate at the first episode.
+    pub epsilon_start: f64,
+    /// Exploration rate after the decay.
+    pub epsilon_end: f64,
+    /// Episodes over which epsilon decays linearly from start to end.
+    pub epsilon_decay_episodes: u32,
+    /// Transitions the replay memory holds (oldest are overwritten).
+    pub replay_capacity: usize,
+    /// Transitions sampled for one gradient step.
+    pub batch_size: usize,
+    /// Transitions collected before the first gradient step.
+    pub learning_starts: usize,
+    /// Environment steps between gradient steps.
+    pub train_every_steps: u32,
+    /// Gradient steps between copies of the online network into the target network.
+    pub target_update_steps: u32,
+}
+
+/// How long and how wide one training run is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainerParams {
+    /// Team size trained by default (the paper's "large team").
+    pub team_size: u32,
+    /// Training episodes per seed.
+    pub episodes: u32,
+    /// Number of seeds trained by default (seeds 0..seeds).
+    pub seeds: u32,
+    /// Episodes between atomic checkpoints.
+    pub checkpoint_every_episodes: u32,
+}

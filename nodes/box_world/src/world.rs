@@ -1,0 +1,603 @@
+//! The box world: episodes, the team's push, collision-checked moves, the
+//! shared observation and reward.
+//!
+//! One step:
+//! 1. Every agent walks from its current region towards the region it
+//!    chose, at most `push.ring_moves_per_step` ring steps (see
+//!    [`Region::step_towards`]), then pushes from where it stands.
+//! 2. The box's move is the SUM of the pushing regions' vectors
+//!    `<x, y, phi>`: a translation of `translation_m * (sum_x, sum_y)` in the
+//!    box frame at the heading before the step, and a rotation of `sum_phi`
+//!    units of `unit_rotation_deg`.
+//! 3. The move is checked for collisions along the way (see [`BoxWorld`]'s
+//!    "Collisions" section). A colliding move is rejected: the box stays
+//!    where it was (the agents keep their new regions) and R_col = -1.
+//! 4. The episode ends when the box centre reaches `goal.finish_x_m`
+//!    (success) or after `episode.max_steps` steps.
+
+use nalgebra::{Isometry2, Point2, Translation2, UnitComplex, Vector2};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{StepError, WorldError};
+use crate::geometry::{
+    aabb_hits_disc, box_corners_world, extents_hit_walls, world_half_extents, HeadingTable,
+    OrientedRect,
+};
+use crate::params::WorldParams;
+use crate::region::{MoveTable, Region};
+use crate::reward::Reward;
+use crate::sensing::{
+    heading_feature, sensing_cells_world, Observation, SensingCells, OBSERVATION_LEN,
+    SENSING_SEGMENTS,
+};
+
+/// Largest team a world accepts. Keeps the pushed sums and the substep
+/// count of one move bounded; far beyond any team the study uses.
+pub const MAX_TEAM_SIZE: usize = 10_000;
+
+/// Largest rotation, degrees, between two consecutive poses checked for
+/// collisions within one move.
+pub const MAX_SUBSTEP_ROTATION_DEG: f64 = 5.0;
+
+/// Largest translation between two consecutive checked poses, as a fraction
+/// of the box's shorter side.
+pub const MAX_SUBSTEP_TRANSLATION_FRACTION: f64 = 0.5;
+
+/// Finest unit rotation accepted, degrees; bounds the heading table's size.
+const MIN_UNIT_ROTATION_DEG: f64 = 0.001;
+
+/// The box's pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxPose {
+    /// Centre x, metres.
+    pub x_m: f64,
+    /// Centre y, metres.
+    pub y_m: f64,
+    /// Heading as a whole number of unit rotations, in `0..units_per_turn`.
+    /// This is the world's exact state; `heading_deg` is derived from it.
+    pub heading_units: u32,
+    /// Heading in degrees, in [0, 360): `heading_units * unit_rotation_deg`.
+    pub heading_deg: f64,
+}
+
+/// What one [`BoxWorld::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    /// The state after the step, `[s1, ..., s9]`.
+    pub observation: Observation,
+    /// The team reward for the step, total and raw terms.
+    pub reward: Reward,
+    /// The episode is over (success or step limit); further steps are refused.
+    pub done: bool,
+    /// The box centre reached the finish line this step.
+    pub success: bool,
+    /// The move would have collided with the obstacle or a wall and was rejected.
+    pub collided: bool,
+    /// The team rotation the agents' pushes produced this step, in units
+    /// (the sum of the pushing regions' phi), whether or not it was applied.
+    /// This is what the action maps and the team-action statistics count.
+    pub rotation_units: i32,
+    /// Whether the move, `rotation_units` included, was applied to the box;
+    /// always `!collided`.
+    pub rotation_applied: bool,
+    /// The team translation the pushes produced, `[sum_x, sum_y]` in units
+    /// of `translation_m` in the box frame, whether or not it was applied.
+    pub translation_units: [i32; 2],
+    /// The box pose after the step (unchanged when the move was rejected).
+    pub pose: BoxPose,
+    /// Steps taken in this episode, this one included (1 after the first step).
+    pub step_index: u32,
+}
+
+/// A box-pushing world for one team: the field, the box, the agents' regions
+/// and a seeded random stream for the initial regions of each episode.
+///
+/// # Collisions
+/// A move's poses are interpolated linearly from the pose before to the
+/// pose after: the centre along the straight segment, the heading in whole
+/// steps of a heading grid (the rotation unit, or a fraction of it when the
+/// unit exceeds [`MAX_SUBSTEP_ROTATION_DEG`]). The move is cut into `N`
+/// substeps, the fewest such that each moves the centre by at most
+/// [`MAX_SUBSTEP_TRANSLATION_FRACTION`] of the box's shorter side and turns
+/// it by at most [`MAX_SUBSTEP_ROTATION_DEG`]; every substep's end pose is
+/// tested exactly against the disc and the walls (touching is a hit). So no
+/// point of the box moves more than `delta = s/2 + rho * 5 deg` between
+/// checked poses (s: shorter side, rho: half diagonal), any contact that
+/// goes deeper than `delta / 2` is caught, and the box cannot pass through
+/// the disc or a wall. Default geometry: delta = 0.68 m. When the whole
+/// sweep (the centre segment widened by rho) stays clear of the disc and the
+/// walls, the substeps are skipped, which is the common case.
+///
+/// # Determinism
+/// Headings are integers, every cosine and sine comes from a table built
+/// once, and the only randomness is a [`ChaCha8Rng`] seeded with `seed`, so
+/// the same parameters, team size, seed and actions give bit-identical
+/// episodes. Every `reset` draws the next episode's regions from the same
+/// stream; `reset_with_regions` draws nothing.
+#[derive(Debug, Clone)]
+pub struct BoxWorld {
+    params: WorldParams,
+    team_size: usize,
+    seed: u64,
+    rng: ChaCha8Rng,
+
+    units_per_turn: u32,
+    /// Heading-grid steps per rotation unit (1 unless the unit exceeds 5 deg).
+    grid_per_unit: u32,
+    /// Most heading-grid steps one substep may turn.
+    grid_per_substep: u32,
+    /// Rotation for every grid heading; the heading in units `u` is at `u * grid_per_unit`.
+    rotations: HeadingTable,
+    moves: MoveTable,
+    cells: SensingCells,
+    half: Vector2<f64>,
+    disc: Point2<f64>,
+    disc_r2: f64,
+    /// Half diagonal of the box: no box point is farther from the centre.
+    rho: f64,
+    max_substep_translation: f64,
+    start_units: u32,
+    goal: Point2<f64>,
+
+    regions: Vec<Region>,
+    centre: Point2<f64>,
+    heading_units: u32,
+    step_index: u32,
+    episode_index: Option<u64>,
+    done: bool,
+    goal_distance: f64,
+    observation: Observation,
+}
+
+/// Refuse non-finite numbers and, via `check`, out-of-range ones.
+fn number(
+    name: &'static str,
+    value: f64,
+    requirement: &'static str,
+    check: impl Fn(f64) -> bool,
+) -> Result<(), WorldError> {
+    if value.is_finite() && check(value) {
+        Ok(())
+    } else {
+        Err(WorldError::InvalidNumber {
+            name,
+            value,
+            requirement,
+        })
+    }
+}
+
+fn finite(name: &'static str, value: f64) -> Result<(), WorldError> {
+    number(name, value, "finite", |_| true)
+}
+
+fn positive(name: &'static str, value: f64) -> Result<(), WorldError> {
+    number(name, value, "finite and > 0", |v| v > 0.0)
+}
+
+fn non_negative(name: &'static str, value: f64) -> Result<(), WorldError> {
+    number(name, value, "finite and >= 0", |v| v >= 0.0)
+}
+
+/// `value / unit` as a whole number, if it is one up to rounding.
+fn whole_multiple(value: f64, unit: f64) -> Option<i64> {
+    let q = value / unit;
+    let k = q.round();
+    // Relative tolerance: 360 / 2.5 etc. are exact, but configs may write
+    // units like 7.2 or 0.3 that are not exact in binary.
+    ((q - k).abs() <= 1e-9 * k.abs().max(1.0)).then_some(k as i64)
+}
+
+fn check_params(p: &WorldParams) -> Result<(), WorldError> {
+    positive("field.width_m", p.field.width_m)?;
+    positive("field.height_m", p.field.height_m)?;
+    finite("obstacle.centre_x_m", p.obstacle.centre_x_m)?;
+    finite("obstacle.centre_y_m", p.obstacle.centre_y_m)?;
+    non_negative("obstacle.radius_m", p.obstacle.radius_m)?;
+    positive("box.width_m", p.box_.width_m)?;
+    positive("box.length_m", p.box_.length_m)?;
+    finite("box.start_x_m", p.box_.start_x_m)?;
+    finite("box.start_y_m", p.box_.start_y_m)?;
+    finite("box.start_heading_deg", p.box_.start_heading_deg)?;
+    finite("goal.x_m", p.goal.x_m)?;
+    finite("goal.y_m", p.goal.y_m)?;
+    finite("goal.finish_x_m", p.goal.finish_x_m)?;
+    number(
+        "push.unit_rotation_deg",
+        p.push.unit_rotation_deg,
+        "finite, >= 0.001 and <= 360",
+        |v| (MIN_UNIT_ROTATION_DEG..=360.0).contains(&v),
+    )?;
+    non_negative("push.translation_m", p.push.translation_m)?;
+    non_negative("sensing.range_m", p.sensing.range_m)?;
+    finite("reward.w_distance", p.reward.w_distance)?;
+    finite("reward.w_rotation", p.reward.w_rotation)?;
+    finite("reward.w_collision", p.reward.w_collision)?;
+    finite("reward.w_goal", p.reward.w_goal)?;
+    if p.push.ring_moves_per_step == 0 {
+        return Err(WorldError::NoRingMoves);
+    }
+    if p.episode.max_steps == 0 {
+        return Err(WorldError::NoSteps);
+    }
+    Ok(())
+}
+
+impl BoxWorld {
+    /// A world for a team of `team_size` agents whose initial regions are
+    /// drawn from a [`ChaCha8Rng`] seeded with `seed`.
+    ///
+    /// No episode is running yet: call [`BoxWorld::reset`] (or
+    /// [`BoxWorld::reset_with_regions`]) before stepping.
+    ///
+    /// Errors when the parameters are unusable: non-finite or out-of-range
+    /// numbers, a unit rotation that does not divide 360, a start heading
+    /// that is not a whole number of units, no ring moves, no steps, a team
+    /// of 0 or more than [`MAX_TEAM_SIZE`], a start pose that touches the
+    /// obstacle or a wall, or a start already on the finish line.
+    pub fn new(params: WorldParams, team_size: usize, seed: u64) -> Result<BoxWorld, WorldError> {
+        check_params(&params)?;
+        if team_size == 0 {
+            return Err(WorldError::EmptyTeam);
+        }
+        if team_size > MAX_TEAM_SIZE {
+            return Err(WorldError::TeamTooLarge(team_size));
+        }
+        let unit = params.push.unit_rotation_deg;
+        let units_per_turn = whole_multiple(360.0, unit)
+            .and_then(|n| u32::try_from(n).ok())
+            .filter(|&n| n >= 1)
+            .ok_or(WorldError::UnitRotationNotDivisor(unit))?;
+        let start_units = whole_multiple(params.box_.start_heading_deg, unit)
+            .ok_or(WorldError::StartHeadingNotMultiple {
+                heading_deg: params.box_.start_heading_deg,
+                unit_deg: unit,
+            })?
+            .rem_euclid(i64::from(units_per_turn)) as u32;
+
+        // Units coarser than the substep limit are cut into a finer grid so
+        // a substep never turns more than MAX_SUBSTEP_ROTATION_DEG.
+        let grid_per_unit = (unit / MAX_SUBSTEP_ROTATION_DEG - 1e-9).ceil().max(1.0) as u32;
+        let grid_deg = unit / f64::from(grid_per_unit);
+        let grid_per_substep = (MAX_SUBSTEP_ROTATION_DEG / grid_deg + 1e-9).floor().max(1.0) as u32;
+
+        let half = Vector2::new(params.box_.width_m / 2.0, params.box_.length_m / 2.0);
+        let r = params.obstacle.radius_m;
+        let mut world = BoxWorld {
+            team_size,
+            seed,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            units_per_turn,
+            grid_per_unit,
+            grid_per_substep,
+            rotations: HeadingTable::new(units_per_turn * grid_per_unit),
+            moves: MoveTable::new(params.push.ring_moves_per_step),
+            cells: SensingCells::new(half.x, half.y, params.sensing.range_m),
+            half,
+            disc: Point2::new(params.obstacle.centre_x_m, params.obstacle.centre_y_m),
+            disc_r2: r * r,
+            rho: half.norm(),
+            max_substep_translation: MAX_SUBSTEP_TRANSLATION_FRACTION * half.x.min(half.y) * 2.0,
+            start_units,
+            goal: Point2::new(params.goal.x_m, params.goal.y_m),
+            regions: vec![Region::R1; team_size],
+            centre: Point2::new(params.box_.start_x_m, params.box_.start_y_m),
+            heading_units: start_units,
+            step_index: 0,
+            episode_index: None,
+            done: true,
+            goal_distance: 0.0,
+            observation: [0.0; OBSERVATION_LEN],
+            params,
+        };
+        if world.pose_collides(world.centre, world.heading_units * world.grid_per_unit) {
+            return Err(WorldError::StartPoseCollides {
+                x_m: world.params.box_.start_x_m,
+                y_m: world.params.box_.start_y_m,
+                heading_deg: world.params.box_.start_heading_deg,
+            });
+        }
+        if world.params.box_.start_x_m >= world.params.goal.finish_x_m {
+            return Err(WorldError::StartsAtFinish {
+                start_x_m: world.params.box_.start_x_m,
+                finish_x_m: world.params.goal.finish_x_m,
+            });
+        }
+        world.start_episode();
+        // Not started until the caller resets: `start_episode` only filled the
+        // observation so accessors return something sensible.
+        world.done = true;
+        Ok(world)
+    }
+
+    /// Start the next episode: box at the start pose, each agent in a region
+    /// drawn uniformly from the world's random stream. Returns the first
+    /// observation.
+    pub fn reset(&mut self) -> Observation {
+        for r in &mut self.regions {
+            *r = Region::ALL[self.rng.random_range(0..Region::ALL.len())];
+        }
+        self.start_episode();
+        self.episode_index = Some(self.episode_index.map_or(0, |e| e + 1));
+        self.observation
+    }
+
+    /// Start the next episode with the given initial regions (one per agent),
+    /// for evaluation from chosen starts. Draws nothing from the random stream.
+    pub fn reset_with_regions(&mut self, regions: &[Region]) -> Result<Observation, StepError> {
+        if regions.len() != self.team_size {
+            return Err(StepError::WrongTeamSize {
+                expected: self.team_size,
+                got: regions.len(),
+            });
+        }
+        self.regions.copy_from_slice(regions);
+        self.start_episode();
+        self.episode_index = Some(self.episode_index.map_or(0, |e| e + 1));
+        Ok(self.observation)
+    }
+
+    fn start_episode(&mut self) {
+        self.centre = Point2::new(self.params.box_.start_x_m, self.params.box_.start_y_m);
+        self.heading_units = self.start_units;
+        self.step_index = 0;
+        self.done = false;
+        self.goal_distance = (self.centre - self.goal).norm();
+        self.observation = self.observe();
+    }
+
+    /// One time step: each agent moves towards its chosen region (`chosen[i]`
+    /// for agent `i`) and pushes; the summed move is applied unless it
+    /// collides. Does not allocate.
+    ///
+    /// Errors, leaving the world unchanged, before the first reset, after the
+    /// episode is over, or when `chosen` does not hold one region per agent.
+    pub fn step(&mut self, chosen: &[Region]) -> Result<StepOutcome, StepError> {
+        if self.episode_index.is_none() {
+            return Err(StepError::NotStarted);
+        }
+        if self.done {
+            return Err(StepError::EpisodeDone);
+        }
+        if chosen.len() != self.team_size {
+            return Err(StepError::WrongTeamSize {
+                expected: self.team_size,
+                got: chosen.len(),
+            });
+        }
+
+        let (mut sx, mut sy, mut sphi) = (0i32, 0i32, 0i32);
+        for (current, &want) in self.regions.iter_mut().zip(chosen) {
+            *current = self.moves.next(*current, want);
+            let [x, y, phi] = current.push_vector();
+            sx += x;
+            sy += y;
+            sphi += phi;
+        }
+
+        let heading_before = self.heading_units;
+        let moved = if sx == 0 && sy == 0 && sphi == 0 {
+            // Nothing moves; the current pose is collision-free by construction.
+            true
+        } else {
+            self.try_move(sx, sy, sphi)
+        };
+        let collided = !moved;
+
+        self.step_index += 1;
+        let mut distance = 0.0;
+        let mut rotation = 0.0;
+        let mut goal = 0.0;
+        if moved {
+            let after = (self.centre - self.goal).norm();
+            distance = self.goal_distance - after;
+            self.goal_distance = after;
+            rotation = self.abs_sin(self.heading_units) - self.abs_sin(heading_before);
+            // A rejected or empty move leaves the pose, hence the observation, as it was.
+            if sx != 0 || sy != 0 || sphi != 0 {
+                self.observation = self.observe();
+            }
+        }
+        let success = moved && self.centre.x >= self.params.goal.finish_x_m;
+        if success {
+            goal = 1.0;
+        }
+        self.done = success || self.step_index >= self.params.episode.max_steps;
+        let collision = if collided { -1.0 } else { 0.0 };
+
+        Ok(StepOutcome {
+            observation: self.observation,
+            reward: Reward::weighted(&self.params.reward, distance, rotation, collision, goal),
+            done: self.done,
+            success,
+            collided,
+            rotation_units: sphi,
+            rotation_applied: moved,
+            translation_units: [sx, sy],
+            pose: self.pose(),
+            step_index: self.step_index,
+        })
+    }
+
+    /// Apply the pushed move `<sx, sy, sphi>` if no checked pose along it
+    /// collides; returns whether it was applied.
+    fn try_move(&mut self, sx: i32, sy: i32, sphi: i32) -> bool {
+        let grid_len = i64::from(self.units_per_turn * self.grid_per_unit);
+        let grid0 = i64::from(self.heading_units * self.grid_per_unit);
+        let rot0 = self.rotations.get(grid0 as u32);
+        let t = self.params.push.translation_m;
+        let c0 = self.centre;
+        let shift = rot0 * Vector2::new(t * f64::from(sx), t * f64::from(sy));
+        let c1 = c0 + shift;
+        let turn = i64::from(sphi) * i64::from(self.grid_per_unit);
+
+        let travel = shift.norm();
+        let rho = self.rho;
+        let field = &self.params.field;
+        // Sweep bound: every box point of every intermediate pose is within
+        // rho of the centre segment, which is within travel/2 of its midpoint.
+        let mid = c0 + shift * 0.5;
+        let reach = self.params.obstacle.radius_m + rho + travel * 0.5;
+        let disc_possible = (self.disc - mid).norm_squared() <= reach * reach;
+        let walls_possible = c0.x.min(c1.x) - rho <= 0.0
+            || c0.x.max(c1.x) + rho >= field.width_m
+            || c0.y.min(c1.y) - rho <= 0.0
+            || c0.y.max(c1.y) + rho >= field.height_m;
+
+        if disc_possible || walls_possible {
+            let by_translation = (travel / self.max_substep_translation).ceil() as i64;
+            let by_rotation = (turn.abs() + i64::from(self.grid_per_substep) - 1)
+                / i64::from(self.grid_per_substep);
+            let n = by_translation.max(by_rotation).max(1);
+            for j in 1..=n {
+                // j == n gives fraction 1.0 exactly, so the last pose is c1 itself.
+                let c = c0 + shift * (j as f64 / n as f64);
+                let grid = (grid0 + (turn * j).div_euclid(n)).rem_euclid(grid_len);
+                let rot = self.rotations.get(grid as u32);
+                if (disc_possible && self.hits_disc(c, &rot))
+                    || (walls_possible && self.hits_walls(c, &rot))
+                {
+                    return false;
+                }
+            }
+        }
+        self.centre = c1;
+        self.heading_units = (i64::from(self.heading_units) + i64::from(sphi))
+            .rem_euclid(i64::from(self.units_per_turn)) as u32;
+        true
+    }
+
+    #[inline]
+    fn hits_disc(&self, c: Point2<f64>, rot: &UnitComplex<f64>) -> bool {
+        let p = rot.inverse_transform_vector(&(self.disc - c));
+        aabb_hits_disc(-self.half, self.half, p, self.disc_r2)
+    }
+
+    #[inline]
+    fn hits_walls(&self, c: Point2<f64>, rot: &UnitComplex<f64>) -> bool {
+        let (ex, ey) = world_half_extents(rot, self.half.x, self.half.y);
+        extents_hit_walls(c.x, c.y, ex, ey, &self.params.field)
+    }
+
+    fn pose_collides(&self, c: Point2<f64>, grid: u32) -> bool {
+        let rot = self.rotations.get(grid);
+        self.hits_disc(c, &rot) || self.hits_walls(c, &rot)
+    }
+
+    fn abs_sin(&self, units: u32) -> f64 {
+        self.rotations.get(units * self.grid_per_unit).im.abs()
+    }
+
+    fn world_from_box(&self) -> Isometry2<f64> {
+        Isometry2::from_parts(
+            Translation2::from(self.centre.coords),
+            self.rotations.get(self.heading_units * self.grid_per_unit),
+        )
+    }
+
+    fn observe(&self) -> Observation {
+        let world_from_box = self.world_from_box();
+        let disc_in_box = world_from_box.inverse_transform_point(&self.disc).coords;
+        let mut obs = [0.0; OBSERVATION_LEN];
+        self.cells.sense(
+            &world_from_box,
+            disc_in_box,
+            self.disc_r2,
+            &self.params.field,
+            &mut obs[..SENSING_SEGMENTS],
+        );
+        obs[SENSING_SEGMENTS] = heading_feature(self.heading_deg());
+        obs
+    }
+
+    fn heading_deg(&self) -> f64 {
+        f64::from(self.heading_units) * self.params.push.unit_rotation_deg
+    }
+
+    /// The box's current pose.
+    pub fn pose(&self) -> BoxPose {
+        BoxPose {
+            x_m: self.centre.x,
+            y_m: self.centre.y,
+            heading_units: self.heading_units,
+            heading_deg: self.heading_deg(),
+        }
+    }
+
+    /// The current observation `[s1, ..., s9]` (the last one `reset` or `step` returned).
+    pub fn observation(&self) -> Observation {
+        self.observation
+    }
+
+    /// Each agent's current region (index `i` is agent `i`).
+    pub fn regions(&self) -> &[Region] {
+        &self.regions
+    }
+
+    /// Steps taken in the current episode (0 right after a reset).
+    pub fn step_index(&self) -> u32 {
+        self.step_index
+    }
+
+    /// 0-based index of the current episode, counting every `reset` and
+    /// `reset_with_regions`; `None` before the first.
+    pub fn episode_index(&self) -> Option<u64> {
+        self.episode_index
+    }
+
+    /// Whether no episode is running (before the first reset, or after the
+    /// current one ended): `step` would refuse.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Number of agents.
+    pub fn team_size(&self) -> usize {
+        self.team_size
+    }
+
+    /// The seed the world's random stream started from.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The parameters the world was built with.
+    pub fn params(&self) -> &WorldParams {
+        &self.params
+    }
+
+    /// Unit rotations in a full turn (72 for 5 deg).
+    pub fn units_per_turn(&self) -> u32 {
+        self.units_per_turn
+    }
+
+    /// Whether the box at `(x_m, y_m)` and `heading_deg` would touch the
+    /// obstacle or a wall (exact test; touching is a hit). Any heading is
+    /// accepted, not only whole units.
+    pub fn collides_at(&self, x_m: f64, y_m: f64, heading_deg: f64) -> bool {
+        let rect = OrientedRect::new(x_m, y_m, heading_deg, self.half.x, self.half.y);
+        rect.hits_disc(&self.disc, self.params.obstacle.radius_m)
+            || rect.hits_walls(&self.params.field)
+    }
+
+    /// The box's corners in world coordinates at its current pose (see
+    /// [`box_corners_world`]).
+    pub fn box_corners(&self) -> [Point2<f64>; 4] {
+        let p = self.pose();
+        box_corners_world(&self.params.box_, p.x_m, p.y_m, p.heading_deg)
+    }
+
+    /// The sensing cells' corners in world coordinates at the box's current
+    /// pose (see [`sensing_cells_world`]).
+    pub fn sensing_cells(&self) -> [[Point2<f64>; 4]; SENSING_SEGMENTS] {
+        let p = self.pose();
+        sensing_cells_world(
+            &self.params.box_,
+            self.params.sensing.range_m,
+            p.x_m,
+            p.y_m,
+            p.heading_deg,
+        )
+    }
+}

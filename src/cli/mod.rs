@@ -1,0 +1,92 @@
+//! The command line: one module per subcommand. Each module's doc comments
+//! are its `--help`; raw arguments are checked by clap, then each command
+//! resolves its config file and paths before doing any work.
+
+mod bench;
+mod entropy;
+mod field;
+
+use std::path::{Path, PathBuf};
+
+use boxpush_config::TaskConfig;
+use clap::{Parser, Subcommand};
+
+/// Train self-organizing box-pushing teams and predict their best size from
+/// effective entropy (Ji & Jin, ASME JCISE 2024).
+#[derive(Debug, Parser)]
+#[command(name = "boxpush", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    Entropy(entropy::EntropyArgs),
+    Field(field::FieldArgs),
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// An error and how the process should exit because of it.
+pub struct Failure {
+    /// What went wrong, with context.
+    pub error: anyhow::Error,
+    /// True when the user's input (arguments, config) was at fault.
+    pub bad_input: bool,
+}
+
+impl Failure {
+    /// The documented exit status: 2 for bad input, 1 otherwise.
+    pub fn exit_code(&self) -> u8 {
+        if self.bad_input {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// A failure caused by the user's input.
+    pub fn bad_input(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            error: error.into(),
+            bad_input: true,
+        }
+    }
+}
+
+impl From<anyhow::Error> for Failure {
+    fn from(error: anyhow::Error) -> Self {
+        Self {
+            error,
+            bad_input: false,
+        }
+    }
+}
+
+/// Parses the command line and runs the subcommand.
+pub fn run() -> Result<(), Failure> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Entropy(args) => entropy::run(args),
+        Command::Field(args) => field::run(args),
+        Command::Bench(command) => bench::run(command),
+    }
+}
+
+/// The config every command uses when `--config` is not given.
+pub const DEFAULT_CONFIG: &str = "config/strong.yaml";
+
+/// Loads a task config; a bad file is the user's input at fault.
+pub fn load_config(path: &Path) -> Result<TaskConfig, Failure> {
+    TaskConfig::load(path).map_err(Failure::bad_input)
+}
+
+/// `runs/<command>/<config stem>`, the default output folder of a command.
+pub fn default_out_dir(command: &str, config: &Path) -> PathBuf {
+    let stem = config
+        .file_stem()
+        .map(|stem| stem.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "config".to_owned());
+    PathBuf::from("runs").join(command).join(stem)
+}
