@@ -30,5 +30,10 @@ if [ ! -e "$VENV/torch/lib/libtorch_cpu.so" ]; then
   ln -sfn "$purelib/torch" "$VENV/torch"
 fi
 
+# Also exported here, because cargo only reads .cargo/config.toml when it is
+# run from inside the checkout.
+export LIBTORCH="${LIBTORCH:-$VENV/torch}"
+export LIBTORCH_CXX11_ABI="${LIBTORCH_CXX11_ABI:-1}"
+
 # The interop tests run this python (cyclonedds, rosbags, mcap-ros2-support).
 export BOXPUSH_PYTHON="$VENV/bin/python"

@@ -6,7 +6,6 @@
 //! the config are invalid (nothing is written in that case).
 
 mod cli;
-mod output;
 
 use std::process::ExitCode;
 

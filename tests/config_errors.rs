@@ -67,7 +67,7 @@ fn negative_team_size() {
         "max_team_size: 20",
         "max_team_size: -3",
         "analyst.ros__parameters.entropy.max_team_size",
-        "invalid value",
+        "must not be negative, got -3 at line",
     );
 }
 

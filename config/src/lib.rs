@@ -38,7 +38,8 @@ pub struct TaskConfig {
 #[serde(deny_unknown_fields)]
 pub struct NodeSection<T> {
     /// The node's declared parameters.
-    pub ros__parameters: T,
+    #[serde(rename = "ros__parameters")]
+    pub ros_parameters: T,
 }
 
 /// The agent node's parameters.
@@ -60,19 +61,19 @@ pub struct AnalystParams {
 impl TaskConfig {
     /// The world's parameters.
     pub fn world(&self) -> &WorldParams {
-        &self.box_world.ros__parameters
+        &self.box_world.ros_parameters
     }
     /// The agents' learning hyperparameters.
     pub fn dqn(&self) -> &DqnConfig {
-        &self.agent.ros__parameters.dqn
+        &self.agent.ros_parameters.dqn
     }
     /// The trainer's parameters.
     pub fn trainer(&self) -> &TrainerParams {
-        &self.trainer.ros__parameters
+        &self.trainer.ros_parameters
     }
     /// The analyst's entropy settings.
     pub fn entropy(&self) -> &EntropyParams {
-        &self.analyst.ros__parameters.entropy
+        &self.analyst.ros_parameters.entropy
     }
 
     /// Reads and validates a task config file.
@@ -91,11 +92,12 @@ impl TaskConfig {
         let config: TaskConfig =
             serde_path_to_error::deserialize(deserializer).map_err(|error| {
                 let key = error.path().to_string();
+                let reason = plain_reason(&key, &error.into_inner().to_string());
                 ConfigError {
                     file: file.to_path_buf(),
                     // serde_path_to_error writes "." for the document root.
                     key: (key != ".").then_some(key),
-                    reason: error.into_inner().to_string(),
+                    reason,
                 }
             })?;
         validate::check(&config).map_err(|invalid| ConfigError {
@@ -113,12 +115,34 @@ impl TaskConfig {
     }
 }
 
+/// The YAML parser's message without the key it repeats, and with negative
+/// counts said plainly instead of as a type mismatch.
+fn plain_reason(key: &str, message: &str) -> String {
+    let message = message
+        .strip_prefix(key)
+        .and_then(|rest| rest.strip_prefix(": "))
+        .unwrap_or(message);
+    if let Some(rest) = message.strip_prefix("invalid type: integer `-") {
+        if let Some((digits, tail)) = rest.split_once('`') {
+            if tail.starts_with(", expected u") {
+                return format!("must not be negative, got -{digits}{}", location(tail));
+            }
+        }
+    }
+    message.to_owned()
+}
+
+/// The " at line L column C" part of a parser message, if any.
+fn location(message: &str) -> &str {
+    message.find(" at line ").map_or("", |at| &message[at..])
+}
+
 /// What is wrong with a config, and where.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConfigError {
     /// The config file.
     pub file: PathBuf,
-    /// The dotted key, e.g. `box_world.ros__parameters.obstacle.radius_m`.
+    /// The dotted key, e.g. `box_world.ros_parameters.obstacle.radius_m`.
     pub key: Option<String>,
     /// What is wrong with it.
     pub reason: String,

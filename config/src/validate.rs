@@ -1,6 +1,10 @@
 //! Value checks that the YAML types alone cannot express. Each failure names
 //! the dotted key a user has to edit.
 
+use boxpush_box_world::geometry::box_rect;
+use boxpush_box_world::WorldParams;
+use nalgebra::Point2;
+
 use crate::TaskConfig;
 
 /// The first invalid value found.
@@ -224,6 +228,28 @@ fn check_analyst(config: &TaskConfig) -> Check {
                 "must be a multiple of box_world push.unit_rotation_deg ({unit}), got {}",
                 entropy.paper_threshold_deg
             ),
+        ));
+    }
+    Ok(())
+}
+
+/// The box must start clear of the obstacle and the walls, or no episode
+/// could ever make a legal move.
+fn start_pose_is_free(world: &WorldParams) -> Result<(), String> {
+    let body = &world.box_;
+    let rect = box_rect(body, body.start_x_m, body.start_y_m, body.start_heading_deg);
+    let disc = &world.obstacle;
+    if rect.hits_disc(&Point2::new(disc.centre_x_m, disc.centre_y_m), disc.radius_m) {
+        return Err(format!(
+            "the box starts inside the obstacle: a {} x {} box at ({}, {}) overlaps the disc at ({}, {}) of radius {}",
+            body.width_m, body.length_m, body.start_x_m, body.start_y_m,
+            disc.centre_x_m, disc.centre_y_m, disc.radius_m
+        ));
+    }
+    if rect.hits_walls(&world.field) {
+        return Err(format!(
+            "the box starts touching a wall: a {} x {} box at ({}, {}), heading {} deg, reaches outside the field",
+            body.width_m, body.length_m, body.start_x_m, body.start_y_m, body.start_heading_deg
         ));
     }
     Ok(())

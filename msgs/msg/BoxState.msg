@@ -9,8 +9,9 @@ uint32 episode
 uint32 step
 
 # The agents' observation vector (dimensionless):
-#   state[0..7] = s1..s8: 1.0 if an obstacle is sensed in that one of the 8
-#                 equal (45 deg) segments around the box, else 0.0;
+#   state[0..7] = s1..s8: 1.0 if the obstacle or a wall reaches into that one
+#                 of the 8 cells of the 3x3 grid around the box (box frame,
+#                 counter-clockwise from +x), else 0.0;
 #   state[8]    = s9: the box heading scaled linearly from 0..360 deg to -1..1.
 float64[9] state
 
@@ -23,7 +24,8 @@ float64 heading_deg
 
 # Team reward earned by the step that led to this state (dimensionless).
 float64 reward
-# True when the episode has ended (goal reached, collision or step limit).
+# True when the episode has ended (goal reached or step limit; a colliding
+# move is rejected, it does not end the episode).
 bool done
 # True when the episode ended with the box at the goal.
 bool success

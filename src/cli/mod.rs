@@ -74,8 +74,23 @@ pub fn run() -> Result<(), Failure> {
     }
 }
 
-/// The config every command uses when `--config` is not given.
+/// The config every command uses when `--config` is not given, relative to
+/// the current folder or, failing that, to this checkout.
 pub const DEFAULT_CONFIG: &str = "config/strong.yaml";
+
+/// The `--config` a command runs with: the one given, else the default from
+/// the current folder if it has one, else the default of this checkout (so
+/// `boxpush` works from any folder).
+pub fn resolve_config(given: Option<PathBuf>) -> PathBuf {
+    given.unwrap_or_else(|| {
+        let local = PathBuf::from(DEFAULT_CONFIG);
+        if local.exists() {
+            local
+        } else {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_CONFIG)
+        }
+    })
+}
 
 /// Loads a task config; a bad file is the user's input at fault.
 pub fn load_config(path: &Path) -> Result<TaskConfig, Failure> {

@@ -13,6 +13,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::params::EntropyParams;
+
 /// Rotation units per push region in the paper's box-pushing task, in region
 /// order R1..R6: R1 and R3 turn the box by +1 unit, R2 and R4 by -1 unit, R5
 /// and R6 push along the box's long axis and do not turn it. Under uniform
@@ -453,9 +455,14 @@ fn team_rng(root_seed: u64, team_size: usize) -> ChaCha8Rng {
 
 /// Everything an entropy table depends on. Defaults are the paper's strong
 /// agents (unit 5 deg, threshold 15 deg, team sizes 1..=10).
+///
+/// This is not the config section (that is [`EntropyParams`], which holds
+/// no unit rotation or threshold): the unit comes from the world's push
+/// parameters and the threshold from the paper or from measured action
+/// maps, so `from_config` brings the three together.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct EntropyParams {
+pub struct EntropyTableParams {
     /// One agent's unit rotation, degrees (paper: 5 strong, 2.5 weak).
     pub unit_deg: f64,
     /// Team action threshold, degrees; a whole number of units (paper: 15
@@ -472,7 +479,7 @@ pub struct EntropyParams {
     pub region_units: Vec<i32>,
 }
 
-impl Default for EntropyParams {
+impl Default for EntropyTableParams {
     fn default() -> Self {
         Self {
             unit_deg: 5.0,
@@ -485,7 +492,25 @@ impl Default for EntropyParams {
     }
 }
 
-impl EntropyParams {
+impl EntropyTableParams {
+    /// Combines the analyst's config section with the world's unit
+    /// rotation and a threshold (the config's `paper_threshold_deg`, or one
+    /// measured from rotation maps). The per-region units are the paper's.
+    /// Nothing is checked here; `EntropyTable::compute` checks everything.
+    pub fn from_config(config: &EntropyParams, unit_deg: f64, threshold_deg: f64) -> Self {
+        Self {
+            unit_deg,
+            threshold_deg,
+            // u32 always fits in usize on the 32- and 64-bit targets Rust
+            // supports for this workspace; a huge value is then refused by
+            // the MAX_TEAM_SIZE check rather than truncated.
+            max_team: usize::try_from(config.max_team_size).unwrap_or(usize::MAX),
+            samples: config.monte_carlo_samples,
+            root_seed: config.seed,
+            region_units: PAPER_REGION_ROTATION_UNITS.to_vec(),
+        }
+    }
+
     /// The paper's weak-agent verification case (Sec. 4.3): unit 2.5 deg,
     /// threshold 10 deg, team sizes 1..=20.
     pub fn paper_weak() -> Self {
@@ -552,7 +577,7 @@ pub struct RunnerUp {
 /// Entropies for team sizes 1..=max_team under one threshold.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EntropyTable {
-    params: EntropyParams,
+    params: EntropyTableParams,
     threshold: RotationThreshold,
     rows: Vec<EntropyRow>,
 }
@@ -560,7 +585,7 @@ pub struct EntropyTable {
 impl EntropyTable {
     /// Validates `params` and computes every row: exact distributions by
     /// convolution, plus a Monte Carlo estimate per size.
-    pub fn compute(params: &EntropyParams) -> Result<Self, EntropyError> {
+    pub fn compute(params: &EntropyTableParams) -> Result<Self, EntropyError> {
         let threshold = params.validate()?;
         let agent = TeamRotationDistribution::agent(&params.region_units)?;
         let mut rows = Vec::with_capacity(params.max_team);
@@ -593,7 +618,7 @@ impl EntropyTable {
     }
 
     /// The parameters the table was computed from.
-    pub fn params(&self) -> &EntropyParams {
+    pub fn params(&self) -> &EntropyTableParams {
         &self.params
     }
 
@@ -651,13 +676,18 @@ mod tests {
 
     const UNITS: &[i32] = &PAPER_REGION_ROTATION_UNITS;
 
-    fn params(unit_deg: f64, threshold_deg: f64, max_team: usize, samples: u64) -> EntropyParams {
-        EntropyParams {
+    fn params(
+        unit_deg: f64,
+        threshold_deg: f64,
+        max_team: usize,
+        samples: u64,
+    ) -> EntropyTableParams {
+        EntropyTableParams {
             unit_deg,
             threshold_deg,
             max_team,
             samples,
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         }
     }
 
@@ -783,12 +813,12 @@ mod tests {
     fn ties_go_to_the_smaller_team() {
         // Threshold 0 with regions that never turn: every team always makes
         // rotation 0, so EE is 0 for every size.
-        let p = EntropyParams {
+        let p = EntropyTableParams {
             region_units: vec![0, 0],
             threshold_deg: 0.0,
             max_team: 4,
             samples: 1,
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         };
         let best = EntropyTable::compute(&p).unwrap().optimal_team_size();
         assert_eq!(best.team_size, 1);
@@ -846,10 +876,10 @@ mod tests {
 
         // A size sampled on its own matches the same size inside a table,
         // bit for bit.
-        let p = EntropyParams {
+        let p = EntropyTableParams {
             samples: 5000,
             root_seed: 42,
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         };
         let table = EntropyTable::compute(&p).unwrap();
         let t = RotationThreshold::new(p.unit_deg, p.threshold_deg).unwrap();
@@ -869,7 +899,7 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_refused_with_clear_messages() {
-        let err = |p: EntropyParams| EntropyTable::compute(&p).unwrap_err();
+        let err = |p: EntropyTableParams| EntropyTable::compute(&p).unwrap_err();
 
         let e = err(params(5.0, 12.0, 10, 1));
         assert_eq!(
@@ -918,16 +948,16 @@ mod tests {
         );
         assert_eq!(e.to_string(), "team size must be at most 1000, got 1001");
 
-        let e = err(EntropyParams {
+        let e = err(EntropyTableParams {
             region_units: vec![],
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         });
         assert_eq!(e, EntropyError::NoRegions);
 
-        let e = err(EntropyParams {
+        let e = err(EntropyTableParams {
             region_units: vec![100, -100],
             max_team: 101,
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         });
         assert!(matches!(
             e,
@@ -945,6 +975,25 @@ mod tests {
             MonteCarloRotationCounts::sample(UNITS, 3, 0, 1),
             Err(EntropyError::NoSamples { samples: 0 })
         ));
+    }
+
+    #[test]
+    fn config_section_maps_onto_table_params() {
+        let config = EntropyParams {
+            max_team_size: 20,
+            monte_carlo_samples: 1234,
+            seed: 9,
+            paper_threshold_deg: 10.0,
+        };
+        let p = EntropyTableParams::from_config(&config, 2.5, config.paper_threshold_deg);
+        assert_eq!(
+            p,
+            EntropyTableParams {
+                samples: 1234,
+                root_seed: 9,
+                ..EntropyTableParams::paper_weak()
+            }
+        );
     }
 
     #[test]

@@ -7,20 +7,23 @@
 //! trains, so nothing it does can change what the agents learn.
 //!
 //! - [`entropy`]: distributions, entropies, [`EntropyTable`] and the optimum.
+//! - [`params`]: [`EntropyParams`], the analyst's section of a task config.
 //! - [`report`]: the entropy CSV and the atomic file writes every output uses.
 //! - [`plot`]: Figs. 3(a), 3(b) and 7, and a drawing of the task field.
 
 pub mod entropy;
+pub mod params;
 pub mod plot;
 pub mod report;
 
 pub use entropy::{
-    EntropyError, EntropyEstimate, EntropyParams, EntropyRow, EntropyTable,
+    EntropyError, EntropyEstimate, EntropyRow, EntropyTable, EntropyTableParams,
     MonteCarloRotationCounts, OptimalTeamSize, RotationThreshold, RunnerUp,
     TeamRotationDistribution, MAX_ROTATION_RANGE_UNITS, MAX_TEAM_SIZE, PAPER_REGION_ROTATION_UNITS,
 };
+pub use params::EntropyParams;
 pub use plot::{
     plot_effective_entropy, plot_field, plot_rotation_distributions, plot_total_entropy,
     FieldDrawing, LabelledPolygon,
 };
-pub use report::{write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};
+pub use report::{write_bytes_atomically, write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};

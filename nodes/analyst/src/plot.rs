@@ -11,6 +11,7 @@ use std::path::Path;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::entropy::EntropyTable;
 use crate::report::{write_atomically, OutputError, WriteFailure};
@@ -52,6 +53,21 @@ fn y_top(max: f64) -> f64 {
     } else {
         1.0
     }
+}
+
+/// A y range around `lo..=hi` with 10 % padding on each side. The entropy
+/// curves differ by hundredths of a bit near the optimum, so an axis from 0
+/// would flatten the very peak the figure is there to show.
+fn y_around(lo: f64, hi: f64) -> std::ops::Range<f64> {
+    let span = hi - lo;
+    let pad = if span > 0.0 { 0.1 * span } else { 0.5 };
+    (lo - pad)..(hi + pad)
+}
+
+/// Axis labels for degrees and metres: f64's own Display, which prints
+/// whole numbers without a trailing ".0" and keeps 2.5 as 2.5.
+fn plain_number(x: &f64) -> String {
+    format!("{x}")
 }
 
 /// Team-size axis: one integer slot per size with a free slot at each end,
@@ -113,6 +129,7 @@ pub fn plot_rotation_distributions(
             .map_err(plot_failure)?;
         chart
             .configure_mesh()
+            .x_label_formatter(&plain_number)
             .x_desc("team rotation (deg)")
             .y_desc("probability")
             .draw()
@@ -171,7 +188,8 @@ pub fn plot_total_entropy(table: &EntropyTable, path: &Path) -> Result<(), Outpu
         .iter()
         .map(|r| (r.team_size as i32, r.total_entropy_bits))
         .collect();
-    let h_max = points.iter().map(|p| p.1).fold(0.0, f64::max);
+    let h_min = points.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let h_max = points.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
     let max_team = table.rows().len();
 
     write_atomically(path, ".png", |temp| {
@@ -182,7 +200,7 @@ pub fn plot_total_entropy(table: &EntropyTable, path: &Path) -> Result<(), Outpu
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(65)
-            .build_cartesian_2d(team_axis(table), 0.0..y_top(h_max))
+            .build_cartesian_2d(team_axis(table), y_around(h_min, h_max))
             .map_err(plot_failure)?;
         chart
             .configure_mesh()
@@ -212,14 +230,20 @@ pub fn plot_effective_entropy(table: &EntropyTable, path: &Path) -> Result<(), O
         .iter()
         .map(|r| (r.team_size as i32, r.effective_entropy_bits))
         .collect();
-    let y_max = table
-        .rows()
-        .iter()
-        .map(|r| {
-            r.effective_entropy_bits
-                .max(r.mc_effective_entropy_bits + Z_95 * r.mc_standard_error_bits)
-        })
-        .fold(0.0, f64::max);
+    let (y_min, y_max) =
+        table
+            .rows()
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+                let half_width = Z_95 * r.mc_standard_error_bits;
+                (
+                    lo.min(r.effective_entropy_bits)
+                        .min(r.mc_effective_entropy_bits - half_width),
+                    hi.max(r.effective_entropy_bits)
+                        .max(r.mc_effective_entropy_bits + half_width),
+                )
+            });
+    let y_range = y_around(y_min, y_max);
     let best = table.optimal_team_size();
     let best_point = (best.team_size as i32, best.effective_entropy_bits);
     let threshold = table.threshold();
@@ -241,7 +265,7 @@ pub fn plot_effective_entropy(table: &EntropyTable, path: &Path) -> Result<(), O
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(65)
-            .build_cartesian_2d(team_axis(table), 0.0..y_top(y_max))
+            .build_cartesian_2d(team_axis(table), y_range.clone())
             .map_err(plot_failure)?;
         chart
             .configure_mesh()
@@ -293,7 +317,7 @@ pub fn plot_effective_entropy(table: &EntropyTable, path: &Path) -> Result<(), O
             .legend(move |(x, y)| Circle::new((x + 10, y), 6, best_style));
         chart
             .draw_series(DashedLineSeries::new(
-                [(best_point.0, 0.0), best_point],
+                [(best_point.0, y_range.start), best_point],
                 6,
                 4,
                 ShapeStyle::from(&GREEN.mix(0.6)).stroke_width(1),
@@ -453,11 +477,15 @@ fn draw_field_body(
         .configure_mesh()
         .light_line_style(RGBColor(238, 238, 238))
         .bold_line_style(RGBColor(220, 220, 220))
+        .x_label_formatter(&plain_number)
+        .y_label_formatter(&plain_number)
         .x_desc("x (m)")
         .y_desc("y (m)")
         .draw()
         .map_err(plot_failure)?;
-    let label_font = (FONT, 15).into_font();
+    let label_font = TextStyle::from((FONT, 15).into_font());
+    let centred = Pos::new(HPos::Center, VPos::Center);
+    let left_centred = Pos::new(HPos::Left, VPos::Center);
 
     // Walls: the side walls are what the gaps are measured against, so they
     // are drawn heavier than the end walls.
@@ -500,7 +528,7 @@ fn draw_field_body(
             .draw_series([Text::new(
                 format!("gap {gap:.2} m"),
                 (cx + band_half_m + 4.0 / px_per_m, (y0 + y1) / 2.0),
-                label_font.clone(),
+                label_font.pos(left_centred),
             )])
             .map_err(plot_failure)?;
     }
@@ -592,7 +620,7 @@ fn draw_field_body(
             .draw_series([Text::new(
                 polygon.label.clone(),
                 centroid,
-                label_font.clone().color(&colour),
+                label_font.color(&colour).pos(centred),
             )])
             .map_err(plot_failure)?;
     }
@@ -613,7 +641,7 @@ fn closed(corners: &[(f64, f64)]) -> Vec<(f64, f64)> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::entropy::EntropyParams;
+    use crate::entropy::EntropyTableParams;
 
     type Draw<'a> = dyn Fn(&Path) -> Result<(), OutputError> + 'a;
 
@@ -639,9 +667,9 @@ mod tests {
     }
 
     fn table() -> EntropyTable {
-        EntropyTable::compute(&EntropyParams {
+        EntropyTable::compute(&EntropyTableParams {
             samples: 2000,
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         })
         .unwrap()
     }

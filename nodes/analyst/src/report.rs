@@ -123,6 +123,15 @@ where
     })
 }
 
+/// Writes `bytes` to `path` atomically, like every other output of a run
+/// (the resolved config saved beside the results, for example).
+pub fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    write_atomically(path, "", |temp| {
+        std::fs::write(temp, bytes)?;
+        Ok(())
+    })
+}
+
 /// Writes `table` as CSV with the columns of `ENTROPY_CSV_HEADER`, one row
 /// per team size in ascending order, atomically (see the module docs).
 ///
@@ -153,7 +162,7 @@ pub fn write_entropy_csv(table: &EntropyTable, path: &Path) -> Result<(), Output
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::entropy::EntropyParams;
+    use crate::entropy::EntropyTableParams;
 
     fn dir_entries(dir: &Path) -> Vec<String> {
         let mut names: Vec<String> = std::fs::read_dir(dir)
@@ -166,10 +175,10 @@ mod tests {
 
     #[test]
     fn csv_round_trips_and_leaves_no_temp_file() {
-        let params = EntropyParams {
+        let params = EntropyTableParams {
             samples: 2000,
             max_team: 12,
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         };
         let table = EntropyTable::compute(&params).unwrap();
         let dir = tempfile::tempdir().unwrap();
@@ -180,8 +189,11 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), params.max_team + 1);
-        assert_eq!(lines[0], ENTROPY_CSV_HEADER);
-        assert_eq!(lines[0].split(',').count(), 5);
+        assert_eq!(
+            lines[0],
+            "team_size,total_entropy_bits,effective_entropy_bits,\
+             mc_effective_entropy_bits,mc_standard_error_bits"
+        );
         for (line, row) in lines[1..].iter().zip(table.rows()) {
             let fields: Vec<&str> = line.split(',').collect();
             assert_eq!(fields.len(), 5);
@@ -205,9 +217,9 @@ mod tests {
 
     #[test]
     fn csv_errors_name_the_path() {
-        let table = EntropyTable::compute(&EntropyParams {
+        let table = EntropyTable::compute(&EntropyTableParams {
             samples: 1,
-            ..EntropyParams::default()
+            ..EntropyTableParams::default()
         })
         .unwrap();
         let dir = tempfile::tempdir().unwrap();

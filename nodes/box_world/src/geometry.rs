@@ -77,12 +77,25 @@ impl HeadingTable {
     }
 }
 
+/// `v` clamped to `[lo, hi]` (`lo <= hi`). Unlike `f64::clamp` it carries no
+/// panic branch for `lo > hi`, which matters in the per-step hot path.
+#[inline]
+pub(crate) fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
+    if v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+
 /// Is the disc (centre `p`, squared radius `r2`) touching or overlapping the
 /// axis-aligned rectangle `[min, max]`? All in the same frame.
 #[inline]
 pub(crate) fn aabb_hits_disc(min: Vector2<f64>, max: Vector2<f64>, p: Vector2<f64>, r2: f64) -> bool {
-    let dx = p.x - p.x.clamp(min.x, max.x);
-    let dy = p.y - p.y.clamp(min.y, max.y);
+    let dx = p.x - clamp(p.x, min.x, max.x);
+    let dy = p.y - clamp(p.y, min.y, max.y);
     dx * dx + dy * dy <= r2
 }
 
@@ -250,10 +263,8 @@ mod tests {
         // Rounding in the 45 deg rotation is ~1e-15, so probe just inside/outside.
         assert!(r.hits_disc(&on, 2.0 + 1e-9));
         assert!(!r.hits_disc(&on, 2.0 - 1e-9));
-        // A test that ignored rotation (axis-aligned box at the same centre)
-        // would call this clear: the corner is what reaches the disc.
-        let aligned = rect(5.0, 5.0, 0.0);
-        assert!(!aligned.hits_disc(&on, 2.0 + 1e-9));
+        // Turned the other way (-45 deg) the same box is far from that disc.
+        assert!(!rect(5.0, 5.0, -45.0).hits_disc(&on, 2.0 + 1e-9));
         // And the corner really is first: the disc is in the corner's Voronoi
         // region (outside both slabs of the rectangle).
         let p = r.world_from_rect.inverse_transform_point(&on);

@@ -1,1 +1,40 @@
-//! placeholder
+//! The box-pushing world of Ji & Jin (2024): a rectangular box pushed along
+//! a walled corridor past a disc obstacle by a team of agents, each pushing
+//! from one of six regions around the box.
+//!
+//! This crate is the task model and nothing else: regions and the ring
+//! agents walk to change region ([`region`]), the summed push and the
+//! collision-checked move ([`world`]), exact rectangle/disc/wall tests
+//! ([`geometry`]), the shared state s1..s9 ([`sensing`]) and the team reward
+//! ([`reward`]). [`params`] holds its parameters as they appear in a task
+//! config.
+//!
+//! What it must not do: it never talks to ROS, reads or writes files, reads
+//! the clock or the environment, or draws randomness from anywhere but the
+//! seed it is given. Loading and validating configs belongs to the config
+//! crate, learning to the agent node, and analysis and plotting to the
+//! analyst; they all drive this crate through [`BoxWorld`]. Given the same
+//! parameters, team size, seed and actions it produces bit-identical
+//! episodes, and [`BoxWorld::step`] does not allocate.
+//!
+//! Which numbers come from the paper and which are reconstructions is
+//! documented on each item (and in the project's `docs/`).
+
+pub mod error;
+pub mod geometry;
+pub mod params;
+pub mod region;
+pub mod reward;
+pub mod sensing;
+pub mod world;
+
+#[cfg(test)]
+pub(crate) mod test_support;
+
+pub use error::{StepError, WorldError};
+pub use geometry::{box_corners_world, OrientedRect};
+pub use params::WorldParams;
+pub use region::{random_regions, Region};
+pub use reward::Reward;
+pub use sensing::{sensing_cells_world, Observation, OBSERVATION_LEN};
+pub use world::{BoxPose, BoxWorld, StepOutcome, MAX_TEAM_SIZE};

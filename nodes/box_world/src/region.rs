@@ -151,13 +151,59 @@ impl Region {
     pub(crate) fn slot(self) -> usize {
         usize::from(self as u8 - 1)
     }
+
+    /// The push vector with every component offset by +1 and packed into
+    /// [`PACK_BITS`]-bit fields (x lowest, then y, then phi), so summing a
+    /// team's pushes costs one integer add per agent; see [`unpack_push_sum`].
+    pub(crate) fn packed_push(self) -> u64 {
+        let [x, y, phi] = self.push_vector();
+        let field = |v: i32| (v + 1) as u64;
+        field(x) | field(y) << PACK_BITS | field(phi) << (2 * PACK_BITS)
+    }
 }
 
-/// Precomputed [`Region::step_towards`] for one `ring_moves_per_step`, so the
-/// hot loop does one table lookup per agent instead of ring arithmetic.
+/// Regions per 64-bit draw in [`random_regions`]: 6^12 is far below 2^64,
+/// so the base-6 digits of a uniform u64 are uniform to within 1.2e-10.
+const REGIONS_PER_DRAW: usize = 12;
+
+/// Fill `out` with independent, uniformly drawn regions, cheaply: one
+/// `next_u64` per 12 regions (its base-6 digits) instead of one ranged draw
+/// per region. Each 12-region pattern has probability within a relative
+/// 1.2e-10 of uniform (6^12 / 2^64). For random-action baselines and
+/// benchmarks; the world's own `reset` uses exact ranged draws.
+pub fn random_regions<R: rand::RngCore + ?Sized>(rng: &mut R, out: &mut [Region]) {
+    for chunk in out.chunks_mut(REGIONS_PER_DRAW) {
+        let mut bits = rng.next_u64();
+        for r in chunk {
+            *r = Region::ALL[(bits % 6) as usize];
+            bits /= 6;
+        }
+    }
+}
+
+/// Width of one field of a packed push sum. Each agent adds 0..=2 to each
+/// field, so sums stay exact for teams below 2^15 agents.
+pub(crate) const PACK_BITS: u32 = 16;
+
+/// The `<x, y, phi>` sum of `team` packed pushes.
+#[inline]
+pub(crate) fn unpack_push_sum(sum: u64, team: usize) -> [i32; 3] {
+    let mask = (1u64 << PACK_BITS) - 1;
+    let n = team as i32;
+    [
+        (sum & mask) as i32 - n,
+        ((sum >> PACK_BITS) & mask) as i32 - n,
+        ((sum >> (2 * PACK_BITS)) & mask) as i32 - n,
+    ]
+}
+
+/// Precomputed [`Region::step_towards`] for one `ring_moves_per_step`, and
+/// packed push vectors, so the hot loop does table lookups per agent
+/// instead of ring arithmetic.
 #[derive(Debug, Clone)]
 pub(crate) struct MoveTable {
     next: [[Region; 6]; 6],
+    packed: [u64; 6],
 }
 
 impl MoveTable {
@@ -168,12 +214,20 @@ impl MoveTable {
                 next[from.slot()][to.slot()] = from.step_towards(to, max_moves);
             }
         }
-        MoveTable { next }
+        MoveTable {
+            next,
+            packed: Region::ALL.map(Region::packed_push),
+        }
     }
 
     #[inline]
     pub(crate) fn next(&self, from: Region, to: Region) -> Region {
         self.next[from.slot()][to.slot()]
+    }
+
+    #[inline]
+    pub(crate) fn packed_push(&self, region: Region) -> u64 {
+        self.packed[region.slot()]
     }
 }
 
@@ -283,6 +337,42 @@ mod tests {
                 assert_eq!(steps, a.ring_distance(b));
             }
         }
+    }
+
+    #[test]
+    fn random_regions_are_roughly_uniform_and_seeded() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut team = [Region::R1; 25];
+        let mut counts = [0u32; 6];
+        for _ in 0..4_000 {
+            random_regions(&mut rng, &mut team);
+            for r in team {
+                counts[r.slot()] += 1;
+            }
+        }
+        // 100,000 draws: each count is 16,667 +/- 118 (1 sd).
+        for c in counts {
+            assert!((16_000..17_300).contains(&c), "{counts:?}");
+        }
+        let mut a = [Region::R1; 10];
+        let mut b = [Region::R1; 10];
+        random_regions(&mut rand_chacha::ChaCha8Rng::seed_from_u64(9), &mut a);
+        random_regions(&mut rand_chacha::ChaCha8Rng::seed_from_u64(9), &mut b);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn packed_push_sums_unpack_to_the_vector_sums() {
+        let team = [Region::R1, Region::R1, Region::R3, Region::R5, Region::R2, Region::R6];
+        let sum: u64 = team.iter().map(|r| r.packed_push()).sum();
+        assert_eq!(unpack_push_sum(sum, team.len()), [-2, 0, 2]);
+        let big = [Region::R2; 10_000];
+        let sum: u64 = big.iter().map(|r| r.packed_push()).sum();
+        assert_eq!(unpack_push_sum(sum, big.len()), [-10_000, 0, -10_000]);
+        let big = [Region::R3; 10_000];
+        let sum: u64 = big.iter().map(|r| r.packed_push()).sum();
+        assert_eq!(unpack_push_sum(sum, big.len()), [10_000, 0, 10_000]);
     }
 
     #[test]

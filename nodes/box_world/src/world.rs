@@ -25,7 +25,7 @@ use crate::geometry::{
     OrientedRect,
 };
 use crate::params::WorldParams;
-use crate::region::{MoveTable, Region};
+use crate::region::{unpack_push_sum, MoveTable, Region};
 use crate::reward::Reward;
 use crate::sensing::{
     heading_feature, sensing_cells_world, Observation, SensingCells, OBSERVATION_LEN,
@@ -46,6 +46,21 @@ pub const MAX_SUBSTEP_TRANSLATION_FRACTION: f64 = 0.5;
 
 /// Finest unit rotation accepted, degrees; bounds the heading table's size.
 const MIN_UNIT_ROTATION_DEG: f64 = 0.001;
+
+// Packed push sums need 2 * team < 2^PACK_BITS; see `Region::packed_push`.
+const _: () = assert!(2 * MAX_TEAM_SIZE < 1 << crate::region::PACK_BITS);
+
+/// `ceil(v)` for a finite non-negative `v`, without the libm call `f64::ceil`
+/// compiles to on baseline x86-64.
+#[inline]
+fn ceil_to_u32(v: f64) -> u32 {
+    let k = v as u32;
+    if f64::from(k) < v {
+        k + 1
+    } else {
+        k
+    }
+}
 
 /// The box's pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,9 +151,19 @@ pub struct BoxWorld {
     disc_r2: f64,
     /// Half diagonal of the box: no box point is farther from the centre.
     rho: f64,
-    max_substep_translation: f64,
+    /// 1 / (largest translation between checked poses).
+    inv_substep_translation: f64,
+    /// s9 for every heading in units, so no division per step.
+    heading_features: Vec<f64>,
     start_units: u32,
     goal: Point2<f64>,
+
+    /// Test knobs: check every move by substeps even when the sweep bound
+    /// says it is clear, and cut each move into this many times more substeps.
+    #[cfg(test)]
+    force_substeps: bool,
+    #[cfg(test)]
+    substep_multiplier: u32,
 
     regions: Vec<Region>,
     centre: Point2<f64>,
@@ -278,9 +303,17 @@ impl BoxWorld {
             disc: Point2::new(params.obstacle.centre_x_m, params.obstacle.centre_y_m),
             disc_r2: r * r,
             rho: half.norm(),
-            max_substep_translation: MAX_SUBSTEP_TRANSLATION_FRACTION * half.x.min(half.y) * 2.0,
+            inv_substep_translation: 1.0
+                / (MAX_SUBSTEP_TRANSLATION_FRACTION * half.x.min(half.y) * 2.0),
+            heading_features: (0..units_per_turn)
+                .map(|u| heading_feature(f64::from(u) * unit))
+                .collect(),
             start_units,
             goal: Point2::new(params.goal.x_m, params.goal.y_m),
+            #[cfg(test)]
+            force_substeps: false,
+            #[cfg(test)]
+            substep_multiplier: 1,
             regions: vec![Region::R1; team_size],
             centre: Point2::new(params.box_.start_x_m, params.box_.start_y_m),
             heading_units: start_units,
@@ -344,7 +377,7 @@ impl BoxWorld {
         self.step_index = 0;
         self.done = false;
         self.goal_distance = (self.centre - self.goal).norm();
-        self.observation = self.observe();
+        self.refresh_observation();
     }
 
     /// One time step: each agent moves towards its chosen region (`chosen[i]`
@@ -367,14 +400,12 @@ impl BoxWorld {
             });
         }
 
-        let (mut sx, mut sy, mut sphi) = (0i32, 0i32, 0i32);
+        let mut packed = 0u64;
         for (current, &want) in self.regions.iter_mut().zip(chosen) {
             *current = self.moves.next(*current, want);
-            let [x, y, phi] = current.push_vector();
-            sx += x;
-            sy += y;
-            sphi += phi;
+            packed += self.moves.packed_push(*current);
         }
+        let [sx, sy, sphi] = unpack_push_sum(packed, self.team_size);
 
         let heading_before = self.heading_units;
         let moved = if sx == 0 && sy == 0 && sphi == 0 {
@@ -396,7 +427,7 @@ impl BoxWorld {
             rotation = self.abs_sin(self.heading_units) - self.abs_sin(heading_before);
             // A rejected or empty move leaves the pose, hence the observation, as it was.
             if sx != 0 || sy != 0 || sphi != 0 {
-                self.observation = self.observe();
+                self.refresh_observation();
             }
         }
         let success = moved && self.centre.x >= self.params.goal.finish_x_m;
@@ -423,14 +454,14 @@ impl BoxWorld {
     /// Apply the pushed move `<sx, sy, sphi>` if no checked pose along it
     /// collides; returns whether it was applied.
     fn try_move(&mut self, sx: i32, sy: i32, sphi: i32) -> bool {
-        let grid_len = i64::from(self.units_per_turn * self.grid_per_unit);
-        let grid0 = i64::from(self.heading_units * self.grid_per_unit);
+        let grid_len = (self.units_per_turn * self.grid_per_unit) as i32;
+        let grid0 = (self.heading_units * self.grid_per_unit) as i32;
         let rot0 = self.rotations.get(grid0 as u32);
         let t = self.params.push.translation_m;
         let c0 = self.centre;
         let shift = rot0 * Vector2::new(t * f64::from(sx), t * f64::from(sy));
         let c1 = c0 + shift;
-        let turn = i64::from(sphi) * i64::from(self.grid_per_unit);
+        let turn = sphi * self.grid_per_unit as i32;
 
         let travel = shift.norm();
         let rho = self.rho;
@@ -445,15 +476,53 @@ impl BoxWorld {
             || c0.y.min(c1.y) - rho <= 0.0
             || c0.y.max(c1.y) + rho >= field.height_m;
 
+        #[cfg(test)]
+        let (disc_possible, walls_possible) = if self.force_substeps {
+            (true, true)
+        } else {
+            (disc_possible, walls_possible)
+        };
+
         if disc_possible || walls_possible {
-            let by_translation = (travel / self.max_substep_translation).ceil() as i64;
-            let by_rotation = (turn.abs() + i64::from(self.grid_per_substep) - 1)
-                / i64::from(self.grid_per_substep);
+            let by_translation = ceil_to_u32(travel * self.inv_substep_translation);
+            let by_rotation = turn.unsigned_abs().div_ceil(self.grid_per_substep);
             let n = by_translation.max(by_rotation).max(1);
+            #[cfg(test)]
+            let n = n * self.substep_multiplier;
+            let inv_n = 1.0 / f64::from(n);
+            // Heading of substep j is grid0 + floor(turn * j / n), stepped
+            // Bresenham-style: the quotient every substep plus one more
+            // whenever the remainder overflows. No divisions in the loop.
+            let n_i = n as i32;
+            let (q, r) = if (0..n_i).contains(&turn) {
+                // The usual case (and always when turning counter-clockwise
+                // by whole grid steps): no integer division needed.
+                (0, turn)
+            } else {
+                (turn.div_euclid(n_i), turn.rem_euclid(n_i))
+            };
+            let (mut grid, mut err) = (grid0, 0);
             for j in 1..=n {
-                // j == n gives fraction 1.0 exactly, so the last pose is c1 itself.
-                let c = c0 + shift * (j as f64 / n as f64);
-                let grid = (grid0 + (turn * j).div_euclid(n)).rem_euclid(grid_len);
+                grid += q;
+                err += r;
+                if err >= n_i {
+                    err -= n_i;
+                    grid += 1;
+                }
+                // Per substep the heading moves by at most grid_per_substep,
+                // less than a full turn, so one wrap in each direction suffices.
+                if grid >= grid_len {
+                    grid -= grid_len;
+                } else if grid < 0 {
+                    grid += grid_len;
+                }
+                // At j == n the fraction is computed as n * (1/n), which need
+                // not be exactly 1: use c1 itself for the final pose.
+                let c = if j == n {
+                    c1
+                } else {
+                    c0 + shift * (f64::from(j) * inv_n)
+                };
                 let rot = self.rotations.get(grid as u32);
                 if (disc_possible && self.hits_disc(c, &rot))
                     || (walls_possible && self.hits_walls(c, &rot))
@@ -463,8 +532,18 @@ impl BoxWorld {
             }
         }
         self.centre = c1;
-        self.heading_units = (i64::from(self.heading_units) + i64::from(sphi))
-            .rem_euclid(i64::from(self.units_per_turn)) as u32;
+        let turn_len = self.units_per_turn as i32;
+        let mut h = self.heading_units as i32 + sphi;
+        // Integer division is slow; teams rarely turn past a full wrap.
+        if h >= turn_len {
+            h -= turn_len;
+        } else if h < 0 {
+            h += turn_len;
+        }
+        if !(0..turn_len).contains(&h) {
+            h = h.rem_euclid(turn_len);
+        }
+        self.heading_units = h as u32;
         true
     }
 
@@ -496,19 +575,18 @@ impl BoxWorld {
         )
     }
 
-    fn observe(&self) -> Observation {
+    /// Recompute the stored observation for the current pose, in place.
+    fn refresh_observation(&mut self) {
         let world_from_box = self.world_from_box();
         let disc_in_box = world_from_box.inverse_transform_point(&self.disc).coords;
-        let mut obs = [0.0; OBSERVATION_LEN];
         self.cells.sense(
             &world_from_box,
             disc_in_box,
             self.disc_r2,
             &self.params.field,
-            &mut obs[..SENSING_SEGMENTS],
+            &mut self.observation[..SENSING_SEGMENTS],
         );
-        obs[SENSING_SEGMENTS] = heading_feature(self.heading_deg());
-        obs
+        self.observation[SENSING_SEGMENTS] = self.heading_features[self.heading_units as usize];
     }
 
     fn heading_deg(&self) -> f64 {
@@ -601,3 +679,6 @@ impl BoxWorld {
         )
     }
 }
+
+#[cfg(test)]
+mod tests;
