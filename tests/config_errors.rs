@@ -97,6 +97,9 @@ fn missing_file() {
     let output = boxpush(dir.path(), &["entropy", "--config", "nope.yaml"]);
     let stderr = text(&output.stderr);
     assert_eq!(output.status.code(), Some(2), "stderr: {stderr}");
-    assert!(stderr.contains("nope.yaml: cannot read the file"), "{stderr}");
+    assert!(
+        stderr.contains("nope.yaml: cannot read the file"),
+        "{stderr}"
+    );
     assert!(!dir.path().join("runs").exists());
 }

@@ -20,7 +20,13 @@ fn strong_default_config_reproduces_the_paper_optimum_of_five() {
     let strong = config("strong.yaml");
     let output = boxpush(
         dir.path(),
-        &["entropy", "--config", strong.to_str().expect("utf-8"), "--samples", "20000"],
+        &[
+            "entropy",
+            "--config",
+            strong.to_str().expect("utf-8"),
+            "--samples",
+            "20000",
+        ],
     );
     let stdout = text(&output.stdout);
     assert!(output.status.success(), "stderr: {}", text(&output.stderr));
@@ -37,7 +43,10 @@ fn strong_default_config_reproduces_the_paper_optimum_of_five() {
         "fig7_effective_entropy.png",
     ] {
         let bytes = std::fs::read(out.join(figure)).expect(figure);
-        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{figure} is not a PNG");
+        assert!(
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "{figure} is not a PNG"
+        );
     }
     let saved = std::fs::read_to_string(out.join("config.yaml")).expect("config.yaml");
     assert!(saved.contains("unit_rotation_deg: 5.0"), "{saved}");
@@ -78,11 +87,20 @@ fn weak_config_uses_its_own_unit_and_threshold() {
     let weak = config("weak.yaml");
     let output = boxpush(
         dir.path(),
-        &["entropy", "--config", weak.to_str().expect("utf-8"), "--samples", "1000"],
+        &[
+            "entropy",
+            "--config",
+            weak.to_str().expect("utf-8"),
+            "--samples",
+            "1000",
+        ],
     );
     let stdout = text(&output.stdout);
     assert!(output.status.success(), "stderr: {}", text(&output.stderr));
-    assert!(stdout.contains("unit rotation 2.5 deg, threshold 10 deg"), "{stdout}");
+    assert!(
+        stdout.contains("unit rotation 2.5 deg, threshold 10 deg"),
+        "{stdout}"
+    );
     assert_eq!(optimal_size(&stdout), 8, "{stdout}");
     assert!(dir.path().join("runs/entropy/weak/entropy.csv").exists());
 }
@@ -93,14 +111,28 @@ fn monte_carlo_is_reproducible_from_its_seed() {
     let run = |seed: &str, out: &str| {
         let output = boxpush(
             dir.path(),
-            &["entropy", "--samples", "5000", "--seed", seed, "--max-team", "8", "--out-dir", out],
+            &[
+                "entropy",
+                "--samples",
+                "5000",
+                "--seed",
+                seed,
+                "--max-team",
+                "8",
+                "--out-dir",
+                out,
+            ],
         );
         assert!(output.status.success(), "stderr: {}", text(&output.stderr));
         std::fs::read_to_string(dir.path().join(out).join("entropy.csv")).expect("csv")
     };
     let first = run("3", "a");
     assert_eq!(first, run("3", "b"), "same seed, different numbers");
-    assert_ne!(first, run("4", "c"), "different seeds, same Monte Carlo numbers");
+    assert_ne!(
+        first,
+        run("4", "c"),
+        "different seeds, same Monte Carlo numbers"
+    );
 }
 
 fn assert_bad_arguments(args: &[&str], reason: &str) {
@@ -111,7 +143,10 @@ fn assert_bad_arguments(args: &[&str], reason: &str) {
     let stderr = text(&output.stderr);
     assert_eq!(output.status.code(), Some(2), "stderr: {stderr}");
     assert!(stderr.contains(reason), "no `{reason}` in: {stderr}");
-    assert!(!dir.path().join("out").exists(), "output written for bad arguments");
+    assert!(
+        !dir.path().join("out").exists(),
+        "output written for bad arguments"
+    );
 }
 
 #[test]

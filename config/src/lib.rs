@@ -158,3 +158,68 @@ impl fmt::Display for ConfigError {
 }
 
 impl std::error::Error for ConfigError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(name: &str) -> TaskConfig {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(name);
+        TaskConfig::load(&path).unwrap_or_else(|error| panic!("{error}"))
+    }
+
+    #[test]
+    fn shipped_configs_load_with_the_paper_unit_rotations() {
+        let strong = shipped("strong.yaml");
+        let weak = shipped("weak.yaml");
+        assert_eq!(strong.world().push.unit_rotation_deg, 5.0);
+        assert_eq!(weak.world().push.unit_rotation_deg, 2.5);
+        assert_eq!(strong.trainer().team_size, 10);
+        assert_eq!(weak.trainer().team_size, 20);
+        assert_eq!(strong.entropy().paper_threshold_deg, 15.0);
+        assert_eq!(weak.entropy().paper_threshold_deg, 10.0);
+    }
+
+    #[test]
+    fn saved_config_reads_back_identical() {
+        let strong = shipped("strong.yaml");
+        let again = TaskConfig::from_yaml(&strong.to_yaml(), Path::new("saved.yaml"))
+            .unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!(strong, again);
+    }
+
+    #[test]
+    fn a_missing_section_is_named() {
+        let error = TaskConfig::from_yaml("box_world: {}\n", Path::new("x.yaml"))
+            .expect_err("an empty section must be refused");
+        assert_eq!(error.key.as_deref(), Some("box_world"));
+        assert!(error.reason.contains("ros__parameters"), "{error}");
+    }
+
+    #[test]
+    fn heading_off_the_unit_grid_is_refused() {
+        let text =
+            std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("strong.yaml"))
+                .expect("strong.yaml");
+        let bad = text.replacen("start_heading_deg: 0.0", "start_heading_deg: 7.0", 1);
+        let error =
+            TaskConfig::from_yaml(&bad, Path::new("x.yaml")).expect_err("7 deg is off grid");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.box.start_heading_deg")
+        );
+        assert!(
+            error
+                .reason
+                .contains("multiple of push.unit_rotation_deg (5)"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn is_multiple_tolerates_decimal_rounding_only() {
+        assert!(validate::is_multiple(7.5, 2.5));
+        assert!(validate::is_multiple(0.3, 0.1));
+        assert!(!validate::is_multiple(12.0, 5.0));
+    }
+}

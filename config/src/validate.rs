@@ -26,7 +26,10 @@ fn positive(key: &str, value: f64) -> Check {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(invalid(key, format!("must be a positive number, got {value}")))
+        Err(invalid(
+            key,
+            format!("must be a positive number, got {value}"),
+        ))
     }
 }
 
@@ -83,7 +86,9 @@ fn check_world(config: &TaskConfig) -> Check {
         ("obstacle.centre_x_m", disc.centre_x_m, width),
         ("obstacle.centre_y_m", disc.centre_y_m, height),
     ] {
-        if !(centre.is_finite() && centre - disc.radius_m >= 0.0 && centre + disc.radius_m <= extent)
+        if !(centre.is_finite()
+            && centre - disc.radius_m >= 0.0
+            && centre + disc.radius_m <= extent)
         {
             return Err(invalid(
                 &key(name),
@@ -117,7 +122,8 @@ fn check_world(config: &TaskConfig) -> Check {
     let body = &world.box_;
     positive(&key("box.width_m"), body.width_m)?;
     positive(&key("box.length_m"), body.length_m)?;
-    if !body.start_heading_deg.is_finite() || !is_multiple(body.start_heading_deg, push.unit_rotation_deg)
+    if !body.start_heading_deg.is_finite()
+        || !is_multiple(body.start_heading_deg, push.unit_rotation_deg)
     {
         return Err(invalid(
             &key("box.start_heading_deg"),
@@ -141,7 +147,9 @@ fn check_world(config: &TaskConfig) -> Check {
     start_pose_is_free(world).map_err(|reason| invalid(&key("box.start_x_m"), reason))?;
 
     let goal = &world.goal;
-    if !(goal.finish_x_m.is_finite() && goal.finish_x_m > body.start_x_m && goal.finish_x_m <= width)
+    if !(goal.finish_x_m.is_finite()
+        && goal.finish_x_m > body.start_x_m
+        && goal.finish_x_m <= width)
     {
         return Err(invalid(
             &key("goal.finish_x_m"),
@@ -151,7 +159,10 @@ fn check_world(config: &TaskConfig) -> Check {
             ),
         ));
     }
-    for (name, value, extent) in [("goal.x_m", goal.x_m, width), ("goal.y_m", goal.y_m, height)] {
+    for (name, value, extent) in [
+        ("goal.x_m", goal.x_m, width),
+        ("goal.y_m", goal.y_m, height),
+    ] {
         if !(value.is_finite() && (0.0..=extent).contains(&value)) {
             return Err(invalid(
                 &key(name),
@@ -175,14 +186,20 @@ fn check_agent(config: &TaskConfig) -> Check {
     let dqn = config.dqn();
     let key = |name: &str| format!("{A}.{name}");
     if dqn.hidden_sizes.is_empty() {
-        return Err(invalid(&key("hidden_sizes"), "needs at least one hidden layer"));
+        return Err(invalid(
+            &key("hidden_sizes"),
+            "needs at least one hidden layer",
+        ));
     }
     for (layer, &width) in dqn.hidden_sizes.iter().enumerate() {
         at_least(&format!("{}[{layer}]", key("hidden_sizes")), width, 1)?;
     }
     positive(&key("learning_rate"), dqn.learning_rate)?;
     if !(0.0..1.0).contains(&dqn.gamma) {
-        return Err(invalid(&key("gamma"), format!("must be within [0, 1), got {}", dqn.gamma)));
+        return Err(invalid(
+            &key("gamma"),
+            format!("must be within [0, 1), got {}", dqn.gamma),
+        ));
     }
     positive(&key("huber_delta"), dqn.huber_delta)?;
     probability(&key("epsilon_start"), dqn.epsilon_start)?;
@@ -210,7 +227,11 @@ fn check_trainer(config: &TaskConfig) -> Check {
     at_least(&key("team_size"), trainer.team_size, 1)?;
     at_least(&key("episodes"), trainer.episodes, 1)?;
     at_least(&key("seeds"), trainer.seeds, 1)?;
-    at_least(&key("checkpoint_every_episodes"), trainer.checkpoint_every_episodes, 1)
+    at_least(
+        &key("checkpoint_every_episodes"),
+        trainer.checkpoint_every_episodes,
+        1,
+    )
 }
 
 fn check_analyst(config: &TaskConfig) -> Check {
@@ -239,7 +260,10 @@ fn start_pose_is_free(world: &WorldParams) -> Result<(), String> {
     let body = &world.box_;
     let rect = box_rect(body, body.start_x_m, body.start_y_m, body.start_heading_deg);
     let disc = &world.obstacle;
-    if rect.hits_disc(&Point2::new(disc.centre_x_m, disc.centre_y_m), disc.radius_m) {
+    if rect.hits_disc(
+        &Point2::new(disc.centre_x_m, disc.centre_y_m),
+        disc.radius_m,
+    ) {
         return Err(format!(
             "the box starts inside the obstacle: a {} x {} box at ({}, {}) overlaps the disc at ({}, {}) of radius {}",
             body.width_m, body.length_m, body.start_x_m, body.start_y_m,

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use boxpush_box_world::{BoxWorld, Region};
+use boxpush_box_world::{random_regions, BoxWorld, Region};
 use clap::{Args, Subcommand};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{load_config, resolve_config, Failure};
@@ -56,9 +56,10 @@ fn world(args: WorldBenchArgs) -> Result<(), Failure> {
             "--steps and --repeats must be at least 1"
         )));
     }
-    let mut world = BoxWorld::new(config.world().clone(), args.team, args.seed)
-        .map_err(Failure::bad_input)?;
-    let mut actions_rng = ChaCha8Rng::seed_from_u64(args.seed ^ 0x5eed_ac71_0a5);
+    let mut world =
+        BoxWorld::new(config.world().clone(), args.team, args.seed).map_err(Failure::bad_input)?;
+    // Its own stream, so the actions are not correlated with the world's draws.
+    let mut actions_rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
     let mut actions = vec![Region::R1; args.team];
     let mut rates = Vec::with_capacity(args.repeats);
     println!(
@@ -71,11 +72,7 @@ fn world(args: WorldBenchArgs) -> Result<(), Failure> {
         let mut successes = 0u64;
         let started = Instant::now();
         for _ in 0..args.steps {
-            for action in actions.iter_mut() {
-                // 6 regions: a u32 draw folded onto 0..6 is cheap and its
-                // bias (2^32 mod 6 = 4 in 2^32) does not matter for timing.
-                *action = Region::ALL[(actions_rng.random::<u32>() % 6) as usize];
-            }
+            random_regions(&mut actions_rng, &mut actions);
             let outcome = world.step(&actions).context("stepping the world")?;
             if outcome.done {
                 episodes += 1;
@@ -94,6 +91,10 @@ fn world(args: WorldBenchArgs) -> Result<(), Failure> {
     }
     rates.sort_by(f64::total_cmp);
     let median = rates[rates.len() / 2];
-    println!("median: {:.2} M steps/s over {} repeats", median / 1e6, args.repeats);
+    println!(
+        "median: {:.2} M steps/s over {} repeats",
+        median / 1e6,
+        args.repeats
+    );
     Ok(())
 }

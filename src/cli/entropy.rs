@@ -82,14 +82,17 @@ pub fn run(args: EntropyArgs) -> Result<(), Failure> {
     let table = EntropyTable::compute(&params).map_err(Failure::bad_input)?;
     print_table(&table);
 
-    std::fs::create_dir_all(&out_dir)
-        .with_context(|| format!("creating {}", out_dir.display()))?;
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     write_entropy_csv(&table, &out_dir.join("entropy.csv")).context("writing the table")?;
     let sizes: Vec<usize> = DISTRIBUTION_FIGURE_SIZES
         .filter(|&size| size <= params.max_team)
         .collect();
-    plot_rotation_distributions(&table, &sizes, &out_dir.join("fig3a_rotation_distribution.png"))
-        .context("plotting the distributions")?;
+    plot_rotation_distributions(
+        &table,
+        &sizes,
+        &out_dir.join("fig3a_rotation_distribution.png"),
+    )
+    .context("plotting the distributions")?;
     plot_total_entropy(&table, &out_dir.join("fig3b_total_entropy.png"))
         .context("plotting total entropy")?;
     plot_effective_entropy(&table, &out_dir.join("fig7_effective_entropy.png"))

@@ -11,4 +11,4 @@ mod config;
 mod network;
 
 pub use config::{DqnConfig, TrainerParams};
-pub use network::{QNetwork, STATE_DIM, NUM_ACTIONS};
+pub use network::{QNetwork, NUM_ACTIONS, STATE_DIM};

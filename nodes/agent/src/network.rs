@@ -102,8 +102,16 @@ mod tests {
         let vs_b = nn::VarStore::new(Device::Cpu);
         let net_a = QNetwork::new(&vs_a.root(), &config(true));
         let net_b = QNetwork::new(&vs_b.root(), &config(true));
-        let before_b: Vec<Tensor> = vs_b.trainable_variables().iter().map(|t| t.copy()).collect();
-        let before_a: Vec<Tensor> = vs_a.trainable_variables().iter().map(|t| t.copy()).collect();
+        let before_b: Vec<Tensor> = vs_b
+            .trainable_variables()
+            .iter()
+            .map(|t| t.copy())
+            .collect();
+        let before_a: Vec<Tensor> = vs_a
+            .trainable_variables()
+            .iter()
+            .map(|t| t.copy())
+            .collect();
         let mut opt = nn::Adam::default().build(&vs_a, 1e-2).expect("adam");
         let states = Tensor::ones([4, STATE_DIM], (Kind::Float, Device::Cpu));
         let loss = net_a.q_values(&states).square().mean(Kind::Float);

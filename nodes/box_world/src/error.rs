@@ -45,7 +45,9 @@ pub enum WorldError {
     #[error("episode.max_steps must be at least 1")]
     NoSteps,
     /// The box's start pose already touches the obstacle or a wall.
-    #[error("the box's start pose ({x_m}, {y_m}, {heading_deg} deg) touches the obstacle or a wall")]
+    #[error(
+        "the box's start pose ({x_m}, {y_m}, {heading_deg} deg) touches the obstacle or a wall"
+    )]
     StartPoseCollides {
         /// Start centre x, metres.
         x_m: f64,

@@ -93,7 +93,12 @@ pub(crate) fn clamp(v: f64, lo: f64, hi: f64) -> f64 {
 /// Is the disc (centre `p`, squared radius `r2`) touching or overlapping the
 /// axis-aligned rectangle `[min, max]`? All in the same frame.
 #[inline]
-pub(crate) fn aabb_hits_disc(min: Vector2<f64>, max: Vector2<f64>, p: Vector2<f64>, r2: f64) -> bool {
+pub(crate) fn aabb_hits_disc(
+    min: Vector2<f64>,
+    max: Vector2<f64>,
+    p: Vector2<f64>,
+    r2: f64,
+) -> bool {
     let dx = p.x - clamp(p.x, min.x, max.x);
     let dy = p.y - clamp(p.y, min.y, max.y);
     dx * dx + dy * dy <= r2
@@ -169,7 +174,13 @@ impl OrientedRect {
 /// The box's rectangle at a pose: centre `(x_m, y_m)`, heading `heading_deg`
 /// (angle from world x to box x, counter-clockwise).
 pub fn box_rect(box_: &BoxParams, x_m: f64, y_m: f64, heading_deg: f64) -> OrientedRect {
-    OrientedRect::new(x_m, y_m, heading_deg, box_.width_m / 2.0, box_.length_m / 2.0)
+    OrientedRect::new(
+        x_m,
+        y_m,
+        heading_deg,
+        box_.width_m / 2.0,
+        box_.length_m / 2.0,
+    )
 }
 
 /// The box's corners in world coordinates at a pose, counter-clockwise

@@ -37,4 +37,4 @@ pub use params::WorldParams;
 pub use region::{random_regions, Region};
 pub use reward::Reward;
 pub use sensing::{sensing_cells_world, Observation, OBSERVATION_LEN};
-pub use world::{BoxPose, BoxWorld, StepOutcome, MAX_TEAM_SIZE};
+pub use world::{BoxPose, BoxWorld, StepOutcome, MAX_SUBSTEP_TRAVEL_FRACTION, MAX_TEAM_SIZE};

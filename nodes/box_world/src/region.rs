@@ -364,7 +364,14 @@ mod tests {
 
     #[test]
     fn packed_push_sums_unpack_to_the_vector_sums() {
-        let team = [Region::R1, Region::R1, Region::R3, Region::R5, Region::R2, Region::R6];
+        let team = [
+            Region::R1,
+            Region::R1,
+            Region::R3,
+            Region::R5,
+            Region::R2,
+            Region::R6,
+        ];
         let sum: u64 = team.iter().map(|r| r.packed_push()).sum();
         assert_eq!(unpack_push_sum(sum, team.len()), [-2, 0, 2]);
         let big = [Region::R2; 10_000];

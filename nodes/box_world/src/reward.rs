@@ -32,7 +32,13 @@ pub struct Reward {
 
 impl Reward {
     /// Weigh the four raw terms.
-    pub fn weighted(weights: &RewardParams, distance: f64, rotation: f64, collision: f64, goal: f64) -> Reward {
+    pub fn weighted(
+        weights: &RewardParams,
+        distance: f64,
+        rotation: f64,
+        collision: f64,
+        goal: f64,
+    ) -> Reward {
         Reward {
             total: weights.w_distance * distance
                 + weights.w_rotation * rotation
@@ -60,6 +66,9 @@ mod tests {
         };
         let r = Reward::weighted(&w, 0.5, 0.25, -1.0, 1.0);
         assert_eq!(r.total, 0.5 + 0.5 - 3.0 + 10.0);
-        assert_eq!((r.distance, r.rotation, r.collision, r.goal), (0.5, 0.25, -1.0, 1.0));
+        assert_eq!(
+            (r.distance, r.rotation, r.collision, r.goal),
+            (0.5, 0.25, -1.0, 1.0)
+        );
     }
 }

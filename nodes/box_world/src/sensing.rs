@@ -242,7 +242,10 @@ mod tests {
     fn disc_ahead_of_the_plus_x_face() {
         // s1 spans x in [9.5, 10.5], y in [3, 7]; the disc reaches x = 10.
         // s2 spans y in [7, 8]: nearest point (10.5, 7) is 2.5 from the centre.
-        assert_eq!(sense_at(9.0, 5.0, 0.0), [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            sense_at(9.0, 5.0, 0.0),
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        );
         // Touching: s1's far edge at x = 10 exactly.
         assert_eq!(sense_at(8.5, 5.0, 0.0)[0], 1.0);
         assert_eq!(sense_at(8.5 - 1e-9, 5.0, 0.0)[0], 0.0);
@@ -257,7 +260,10 @@ mod tests {
         // (1.5, 2) is sqrt(1.44 + 4.84) = 2.51 away, s3's (0.5, 3) likewise.
         // The box spans world y in [1.8, 2.8], its -x cells y in [0.8, 1.8]:
         // no wall in reach.
-        assert_eq!(sense_at(16.2, 2.3, 90.0), [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            sense_at(16.2, 2.3, 90.0),
+            [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        );
     }
 
     #[test]
@@ -266,17 +272,29 @@ mod tests {
         // y in [1.5, 2.5]: clear of the wall. Disc: s1 spans x in [9.5, 10.5],
         // y in [2.5, 6.5] and reaches x = 10 -> 1; s8 (y in [1.5, 2.5]):
         // nearest (10.5, 2.5) is sqrt(2.25 + 6.25) > 2 -> 0.
-        assert_eq!(sense_at(9.0, 4.5, 0.0), [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            sense_at(9.0, 4.5, 0.0),
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        );
         // Box at (4, 7.5): +y cells span y in [9.5, 10.5], crossing the top wall.
-        assert_eq!(sense_at(4.0, 7.5, 0.0), [0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            sense_at(4.0, 7.5, 0.0),
+            [0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+        );
     }
 
     #[test]
     fn walls_below_the_box() {
         // Bottom face at y = 0.5: the -y cells span y in [-0.5, 0.5].
-        assert_eq!(sense_at(4.0, 2.5, 0.0), [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        assert_eq!(
+            sense_at(4.0, 2.5, 0.0),
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]
+        );
         // Touching: -y cells span y in [0, 1] exactly.
-        assert_eq!(sense_at(4.0, 3.0, 0.0), [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+        assert_eq!(
+            sense_at(4.0, 3.0, 0.0),
+            [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]
+        );
         assert_eq!(sense_at(4.0, 3.0 + 1e-9, 0.0), [0.0; 8]);
     }
 
@@ -284,10 +302,16 @@ mod tests {
     fn cells_rotate_with_the_box() {
         // At 90 deg box +x points to world +y, so s1, s2, s8 face the top wall:
         // they span world y in [y + 0.5, y + 1.5] = [9, 10] for y = 8.5.
-        assert_eq!(sense_at(4.0, 8.5, 90.0), [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(
+            sense_at(4.0, 8.5, 90.0),
+            [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        );
         assert_eq!(sense_at(4.0, 8.5 - 1e-9, 90.0), [0.0; 8]);
         // At 180 deg box +y points to world -y, so s2, s3, s4 face the bottom wall.
-        assert_eq!(sense_at(4.0, 3.0, 180.0), [0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            sense_at(4.0, 3.0, 180.0),
+            [0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+        );
     }
 
     #[test]

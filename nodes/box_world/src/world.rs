@@ -36,19 +36,40 @@ use crate::sensing::{
 /// count of one move bounded; far beyond any team the study uses.
 pub const MAX_TEAM_SIZE: usize = 10_000;
 
-/// Largest rotation, degrees, between two consecutive poses checked for
-/// collisions within one move.
-pub const MAX_SUBSTEP_ROTATION_DEG: f64 = 5.0;
-
-/// Largest translation between two consecutive checked poses, as a fraction
-/// of the box's shorter side.
-pub const MAX_SUBSTEP_TRANSLATION_FRACTION: f64 = 0.5;
+/// Largest distance any point of the box may travel between two
+/// consecutive poses checked for collisions within one move, as a fraction
+/// of the box's shorter side (see [`BoxWorld`], "Collisions").
+pub const MAX_SUBSTEP_TRAVEL_FRACTION: f64 = 0.25;
 
 /// Finest unit rotation accepted, degrees; bounds the heading table's size.
 const MIN_UNIT_ROTATION_DEG: f64 = 0.001;
 
 // Packed push sums need 2 * team < 2^PACK_BITS; see `Region::packed_push`.
 const _: () = assert!(2 * MAX_TEAM_SIZE < 1 << crate::region::PACK_BITS);
+
+/// The rotation by a small angle `a` (|a| <= 0.5 rad), from Taylor series:
+/// truncation error below 3e-17 there, and plain arithmetic, so it is the
+/// same on every platform (libm's sin/cos need not be).
+#[inline]
+fn small_rotation(a: f64) -> UnitComplex<f64> {
+    debug_assert!(a.abs() <= 0.5 + 1e-12, "substep turn {a} rad");
+    let a2 = a * a;
+    // Horner form of the series: sin a = a (1 - a^2/(2*3) (1 - a^2/(4*5) (...)))
+    // up to a^13, cos a = 1 - a^2/(1*2) (1 - a^2/(3*4) (...)) up to a^14.
+    let term = |k: f64, inner: f64| 1.0 - a2 * (1.0 / k) * inner;
+    let sin = a * term(
+        6.0,
+        term(20.0, term(42.0, term(72.0, term(110.0, term(156.0, 1.0))))),
+    );
+    let cos = term(
+        2.0,
+        term(
+            12.0,
+            term(30.0, term(56.0, term(90.0, term(132.0, term(182.0, 1.0))))),
+        ),
+    );
+    UnitComplex::from_cos_sin_unchecked(cos, sin)
+}
 
 /// `ceil(v)` for a finite non-negative `v`, without the libm call `f64::ceil`
 /// compiles to on baseline x86-64.
@@ -105,23 +126,32 @@ pub struct StepOutcome {
     pub step_index: u32,
 }
 
+/// What [`BoxWorld::advance`] reports beyond the world's stored state.
+struct Advance {
+    reward: Reward,
+    push: [i32; 3],
+    success: bool,
+    collided: bool,
+}
+
 /// A box-pushing world for one team: the field, the box, the agents' regions
 /// and a seeded random stream for the initial regions of each episode.
 ///
 /// # Collisions
-/// A move's poses are interpolated linearly from the pose before to the
-/// pose after: the centre along the straight segment, the heading in whole
-/// steps of a heading grid (the rotation unit, or a fraction of it when the
-/// unit exceeds [`MAX_SUBSTEP_ROTATION_DEG`]). The move is cut into `N`
-/// substeps, the fewest such that each moves the centre by at most
-/// [`MAX_SUBSTEP_TRANSLATION_FRACTION`] of the box's shorter side and turns
-/// it by at most [`MAX_SUBSTEP_ROTATION_DEG`]; every substep's end pose is
-/// tested exactly against the disc and the walls (touching is a hit). So no
-/// point of the box moves more than `delta = s/2 + rho * 5 deg` between
-/// checked poses (s: shorter side, rho: half diagonal), any contact that
-/// goes deeper than `delta / 2` is caught, and the box cannot pass through
-/// the disc or a wall. Default geometry: delta = 0.68 m. When the whole
-/// sweep (the centre segment widened by rho) stays clear of the disc and the
+/// A move goes from the pose before to the pose after along a straight line
+/// in (centre, heading): the centre along the segment, the heading turning
+/// uniformly by the team's rotation (the short way is not taken: a turn of
+/// +40 units sweeps +40 units). The move is cut into `N` equal substeps and
+/// every substep's end pose is tested exactly against the disc and the walls
+/// (touching is a hit). `N` is the fewest such that no point of the box
+/// travels more than `delta` between checked poses:
+/// `N = ceil((travel + rho * |turn|) / delta)`, with travel the centre's
+/// displacement, turn the rotation in radians, rho the box's half diagonal
+/// and `delta` = [`MAX_SUBSTEP_TRAVEL_FRACTION`] of its shorter side
+/// (0.25 m, one unit push, for the default 1 x 4 box). Consequences: the box
+/// never passes through the disc or a wall, and a contact the samples miss
+/// penetrates less than `delta / 2` at its deepest. When the whole sweep
+/// (the centre segment widened by rho) stays clear of the disc and the
 /// walls, the substeps are skipped, which is the common case.
 ///
 /// # Determinism
@@ -138,12 +168,10 @@ pub struct BoxWorld {
     rng: ChaCha8Rng,
 
     units_per_turn: u32,
-    /// Heading-grid steps per rotation unit (1 unless the unit exceeds 5 deg).
-    grid_per_unit: u32,
-    /// Most heading-grid steps one substep may turn.
-    grid_per_substep: u32,
-    /// Rotation for every grid heading; the heading in units `u` is at `u * grid_per_unit`.
+    /// Rotation for every heading in units.
     rotations: HeadingTable,
+    /// One unit rotation in radians.
+    unit_rad: f64,
     moves: MoveTable,
     cells: SensingCells,
     half: Vector2<f64>,
@@ -151,8 +179,8 @@ pub struct BoxWorld {
     disc_r2: f64,
     /// Half diagonal of the box: no box point is farther from the centre.
     rho: f64,
-    /// 1 / (largest translation between checked poses).
-    inv_substep_translation: f64,
+    /// 1 / delta, delta the largest travel of a box point between checked poses.
+    inv_substep_travel: f64,
     /// s9 for every heading in units, so no division per step.
     heading_features: Vec<f64>,
     start_units: u32,
@@ -281,12 +309,6 @@ impl BoxWorld {
             })?
             .rem_euclid(i64::from(units_per_turn)) as u32;
 
-        // Units coarser than the substep limit are cut into a finer grid so
-        // a substep never turns more than MAX_SUBSTEP_ROTATION_DEG.
-        let grid_per_unit = (unit / MAX_SUBSTEP_ROTATION_DEG - 1e-9).ceil().max(1.0) as u32;
-        let grid_deg = unit / f64::from(grid_per_unit);
-        let grid_per_substep = (MAX_SUBSTEP_ROTATION_DEG / grid_deg + 1e-9).floor().max(1.0) as u32;
-
         let half = Vector2::new(params.box_.width_m / 2.0, params.box_.length_m / 2.0);
         let r = params.obstacle.radius_m;
         let mut world = BoxWorld {
@@ -294,17 +316,15 @@ impl BoxWorld {
             seed,
             rng: ChaCha8Rng::seed_from_u64(seed),
             units_per_turn,
-            grid_per_unit,
-            grid_per_substep,
-            rotations: HeadingTable::new(units_per_turn * grid_per_unit),
+            rotations: HeadingTable::new(units_per_turn),
+            unit_rad: unit.to_radians(),
             moves: MoveTable::new(params.push.ring_moves_per_step),
             cells: SensingCells::new(half.x, half.y, params.sensing.range_m),
             half,
             disc: Point2::new(params.obstacle.centre_x_m, params.obstacle.centre_y_m),
             disc_r2: r * r,
             rho: half.norm(),
-            inv_substep_translation: 1.0
-                / (MAX_SUBSTEP_TRANSLATION_FRACTION * half.x.min(half.y) * 2.0),
+            inv_substep_travel: 1.0 / (MAX_SUBSTEP_TRAVEL_FRACTION * 2.0 * half.x.min(half.y)),
             heading_features: (0..units_per_turn)
                 .map(|u| heading_feature(f64::from(u) * unit))
                 .collect(),
@@ -324,7 +344,7 @@ impl BoxWorld {
             observation: [0.0; OBSERVATION_LEN],
             params,
         };
-        if world.pose_collides(world.centre, world.heading_units * world.grid_per_unit) {
+        if world.pose_collides(world.centre, world.heading_units) {
             return Err(WorldError::StartPoseCollides {
                 x_m: world.params.box_.start_x_m,
                 y_m: world.params.box_.start_y_m,
@@ -386,7 +406,29 @@ impl BoxWorld {
     ///
     /// Errors, leaving the world unchanged, before the first reset, after the
     /// episode is over, or when `chosen` does not hold one region per agent.
+    // Inlined into the caller so the large outcome is built in the caller's
+    // own slot; returning it from a non-inlined function costs a memcpy call
+    // per step, a sizeable share of the step itself.
+    #[inline]
     pub fn step(&mut self, chosen: &[Region]) -> Result<StepOutcome, StepError> {
+        let a = self.advance(chosen)?;
+        Ok(StepOutcome {
+            observation: self.observation,
+            reward: a.reward,
+            done: self.done,
+            success: a.success,
+            collided: a.collided,
+            rotation_units: a.push[2],
+            rotation_applied: !a.collided,
+            translation_units: [a.push[0], a.push[1]],
+            pose: self.pose(),
+            step_index: self.step_index,
+        })
+    }
+
+    /// The work of [`BoxWorld::step`], returning only what is not already
+    /// stored in the world.
+    fn advance(&mut self, chosen: &[Region]) -> Result<Advance, StepError> {
         if self.episode_index.is_none() {
             return Err(StepError::NotStarted);
         }
@@ -405,63 +447,48 @@ impl BoxWorld {
             *current = self.moves.next(*current, want);
             packed += self.moves.packed_push(*current);
         }
-        let [sx, sy, sphi] = unpack_push_sum(packed, self.team_size);
+        let push = unpack_push_sum(packed, self.team_size);
+        let [sx, sy, sphi] = push;
+        let still = sx == 0 && sy == 0 && sphi == 0;
 
         let heading_before = self.heading_units;
-        let moved = if sx == 0 && sy == 0 && sphi == 0 {
-            // Nothing moves; the current pose is collision-free by construction.
-            true
-        } else {
-            self.try_move(sx, sy, sphi)
-        };
+        // An empty push moves nothing; the current pose is collision-free by construction.
+        let moved = still || self.try_move(sx, sy, sphi);
         let collided = !moved;
 
         self.step_index += 1;
         let mut distance = 0.0;
         let mut rotation = 0.0;
-        let mut goal = 0.0;
-        if moved {
+        if moved && !still {
             let after = (self.centre - self.goal).norm();
             distance = self.goal_distance - after;
             self.goal_distance = after;
             rotation = self.abs_sin(self.heading_units) - self.abs_sin(heading_before);
-            // A rejected or empty move leaves the pose, hence the observation, as it was.
-            if sx != 0 || sy != 0 || sphi != 0 {
-                self.refresh_observation();
-            }
+            // Rejected and empty moves leave the pose, hence the observation, as it was.
+            self.refresh_observation();
         }
         let success = moved && self.centre.x >= self.params.goal.finish_x_m;
-        if success {
-            goal = 1.0;
-        }
+        let goal = if success { 1.0 } else { 0.0 };
         self.done = success || self.step_index >= self.params.episode.max_steps;
         let collision = if collided { -1.0 } else { 0.0 };
-
-        Ok(StepOutcome {
-            observation: self.observation,
+        Ok(Advance {
             reward: Reward::weighted(&self.params.reward, distance, rotation, collision, goal),
-            done: self.done,
+            push,
             success,
             collided,
-            rotation_units: sphi,
-            rotation_applied: moved,
-            translation_units: [sx, sy],
-            pose: self.pose(),
-            step_index: self.step_index,
         })
     }
 
     /// Apply the pushed move `<sx, sy, sphi>` if no checked pose along it
     /// collides; returns whether it was applied.
     fn try_move(&mut self, sx: i32, sy: i32, sphi: i32) -> bool {
-        let grid_len = (self.units_per_turn * self.grid_per_unit) as i32;
-        let grid0 = (self.heading_units * self.grid_per_unit) as i32;
-        let rot0 = self.rotations.get(grid0 as u32);
+        let rot0 = self.rotations.get(self.heading_units);
         let t = self.params.push.translation_m;
         let c0 = self.centre;
         let shift = rot0 * Vector2::new(t * f64::from(sx), t * f64::from(sy));
         let c1 = c0 + shift;
-        let turn = sphi * self.grid_per_unit as i32;
+        let units1 = self.wrap_units(self.heading_units as i32 + sphi);
+        let rot1 = self.rotations.get(units1);
 
         let travel = shift.norm();
         let rho = self.rho;
@@ -475,7 +502,6 @@ impl BoxWorld {
             || c0.x.max(c1.x) + rho >= field.width_m
             || c0.y.min(c1.y) - rho <= 0.0
             || c0.y.max(c1.y) + rho >= field.height_m;
-
         #[cfg(test)]
         let (disc_possible, walls_possible) = if self.force_substeps {
             (true, true)
@@ -484,67 +510,55 @@ impl BoxWorld {
         };
 
         if disc_possible || walls_possible {
-            let by_translation = ceil_to_u32(travel * self.inv_substep_translation);
-            let by_rotation = turn.unsigned_abs().div_ceil(self.grid_per_substep);
-            let n = by_translation.max(by_rotation).max(1);
+            let turn = f64::from(sphi) * self.unit_rad;
+            let n = ceil_to_u32((travel + rho * turn.abs()) * self.inv_substep_travel).max(1);
             #[cfg(test)]
             let n = n * self.substep_multiplier;
             let inv_n = 1.0 / f64::from(n);
-            // Heading of substep j is grid0 + floor(turn * j / n), stepped
-            // Bresenham-style: the quotient every substep plus one more
-            // whenever the remainder overflows. No divisions in the loop.
-            let n_i = n as i32;
-            let (q, r) = if (0..n_i).contains(&turn) {
-                // The usual case (and always when turning counter-clockwise
-                // by whole grid steps): no integer division needed.
-                (0, turn)
-            } else {
-                (turn.div_euclid(n_i), turn.rem_euclid(n_i))
-            };
-            let (mut grid, mut err) = (grid0, 0);
-            for j in 1..=n {
-                grid += q;
-                err += r;
-                if err >= n_i {
-                    err -= n_i;
-                    grid += 1;
-                }
-                // Per substep the heading moves by at most grid_per_substep,
-                // less than a full turn, so one wrap in each direction suffices.
-                if grid >= grid_len {
-                    grid -= grid_len;
-                } else if grid < 0 {
-                    grid += grid_len;
-                }
-                // At j == n the fraction is computed as n * (1/n), which need
-                // not be exactly 1: use c1 itself for the final pose.
-                let c = if j == n {
-                    c1
-                } else {
-                    c0 + shift * (f64::from(j) * inv_n)
-                };
-                let rot = self.rotations.get(grid as u32);
+            // Intermediate headings are not on the table's grid; rotate by a
+            // fixed increment instead of calling sin/cos per substep. The
+            // increment is at most delta / rho <= 0.5 rad (delta is at most a
+            // quarter of the short side, rho at least half the long side).
+            let step = small_rotation(turn * inv_n);
+            let mut rot = rot0;
+            for j in 1..n {
+                rot *= step;
+                let c = c0 + shift * (f64::from(j) * inv_n);
                 if (disc_possible && self.hits_disc(c, &rot))
                     || (walls_possible && self.hits_walls(c, &rot))
                 {
                     return false;
                 }
             }
+            // The last pose is the exact end pose, from the table.
+            if (disc_possible && self.hits_disc(c1, &rot1))
+                || (walls_possible && self.hits_walls(c1, &rot1))
+            {
+                return false;
+            }
         }
         self.centre = c1;
-        let turn_len = self.units_per_turn as i32;
-        let mut h = self.heading_units as i32 + sphi;
-        // Integer division is slow; teams rarely turn past a full wrap.
-        if h >= turn_len {
-            h -= turn_len;
-        } else if h < 0 {
-            h += turn_len;
-        }
-        if !(0..turn_len).contains(&h) {
-            h = h.rem_euclid(turn_len);
-        }
-        self.heading_units = h as u32;
+        self.heading_units = units1;
         true
+    }
+
+    /// `units` reduced to `0..units_per_turn`.
+    #[inline]
+    fn wrap_units(&self, units: i32) -> u32 {
+        let n = self.units_per_turn as i32;
+        // Integer division is slow and a step rarely turns past a full wrap.
+        let h = if units >= n {
+            units - n
+        } else if units < 0 {
+            units + n
+        } else {
+            units
+        };
+        if (0..n).contains(&h) {
+            h as u32
+        } else {
+            h.rem_euclid(n) as u32
+        }
     }
 
     #[inline]
@@ -559,19 +573,19 @@ impl BoxWorld {
         extents_hit_walls(c.x, c.y, ex, ey, &self.params.field)
     }
 
-    fn pose_collides(&self, c: Point2<f64>, grid: u32) -> bool {
-        let rot = self.rotations.get(grid);
+    fn pose_collides(&self, c: Point2<f64>, units: u32) -> bool {
+        let rot = self.rotations.get(units);
         self.hits_disc(c, &rot) || self.hits_walls(c, &rot)
     }
 
     fn abs_sin(&self, units: u32) -> f64 {
-        self.rotations.get(units * self.grid_per_unit).im.abs()
+        self.rotations.get(units).im.abs()
     }
 
     fn world_from_box(&self) -> Isometry2<f64> {
         Isometry2::from_parts(
             Translation2::from(self.centre.coords),
-            self.rotations.get(self.heading_units * self.grid_per_unit),
+            self.rotations.get(self.heading_units),
         )
     }
 
@@ -589,11 +603,13 @@ impl BoxWorld {
         self.observation[SENSING_SEGMENTS] = self.heading_features[self.heading_units as usize];
     }
 
+    #[inline]
     fn heading_deg(&self) -> f64 {
         f64::from(self.heading_units) * self.params.push.unit_rotation_deg
     }
 
     /// The box's current pose.
+    #[inline]
     pub fn pose(&self) -> BoxPose {
         BoxPose {
             x_m: self.centre.x,

@@ -27,7 +27,10 @@ fn new_refuses_unusable_params() {
 
     let mut p = default_strong_params();
     p.box_.start_heading_deg = 2.5;
-    assert!(matches!(err(p, 3), WorldError::StartHeadingNotMultiple { .. }));
+    assert!(matches!(
+        err(p, 3),
+        WorldError::StartHeadingNotMultiple { .. }
+    ));
 
     assert_eq!(err(default_strong_params(), 0), WorldError::EmptyTeam);
     assert_eq!(
@@ -46,14 +49,23 @@ fn new_refuses_unusable_params() {
     for bad in [f64::NAN, f64::INFINITY, 0.0, -1.0] {
         let mut p = default_strong_params();
         p.box_.width_m = bad;
-        assert!(matches!(err(p, 3), WorldError::InvalidNumber { name: "box.width_m", .. }));
+        assert!(matches!(
+            err(p, 3),
+            WorldError::InvalidNumber {
+                name: "box.width_m",
+                ..
+            }
+        ));
     }
     for bad in [0.0, -5.0, 720.0, f64::NAN] {
         let mut p = default_strong_params();
         p.push.unit_rotation_deg = bad;
         assert!(matches!(
             err(p, 3),
-            WorldError::InvalidNumber { name: "push.unit_rotation_deg", .. }
+            WorldError::InvalidNumber {
+                name: "push.unit_rotation_deg",
+                ..
+            }
         ));
     }
 
@@ -71,7 +83,14 @@ fn new_refuses_unusable_params() {
 
 #[test]
 fn new_accepts_other_units_and_headings() {
-    for (unit, turn) in [(5.0, 72), (2.5, 144), (7.2, 50), (30.0, 12), (0.5, 720), (360.0, 1)] {
+    for (unit, turn) in [
+        (5.0, 72),
+        (2.5, 144),
+        (7.2, 50),
+        (30.0, 12),
+        (0.5, 720),
+        (360.0, 1),
+    ] {
         let mut p = default_strong_params();
         p.push.unit_rotation_deg = unit;
         let w = BoxWorld::new(p, 4, 0).expect("unit divides 360");
@@ -128,7 +147,10 @@ fn first_observation_at_the_start_pose() {
     assert_eq!(obs, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]);
     assert_eq!(w.observation(), obs);
     let p = w.pose();
-    assert_eq!((p.x_m, p.y_m, p.heading_units, p.heading_deg), (4.0, 5.0, 0, 0.0));
+    assert_eq!(
+        (p.x_m, p.y_m, p.heading_units, p.heading_deg),
+        (4.0, 5.0, 0, 0.0)
+    );
 }
 
 #[test]
@@ -150,7 +172,10 @@ fn one_push_from_each_region_at_heading_zero() {
         assert_eq!((out.pose.x_m, out.pose.y_m), (8.0 + dx, 5.0 + dy), "{r:?}");
         assert_eq!(out.pose.heading_units, units, "{r:?}");
         assert_eq!(out.rotation_units, r.push_vector()[2]);
-        assert_eq!(out.translation_units, [r.push_vector()[0], r.push_vector()[1]]);
+        assert_eq!(
+            out.translation_units,
+            [r.push_vector()[0], r.push_vector()[1]]
+        );
     }
 }
 
@@ -198,7 +223,11 @@ fn agents_walk_the_ring_before_pushing() {
     // R1 -> R3 is 3 ring steps; one step per time step, counter-clockwise on the tie.
     let out = w.step(&[R3]).expect("running");
     assert_eq!(w.regions(), &[R5]);
-    assert_eq!(out.translation_units, [0, -1], "pushes from R5, where it now is");
+    assert_eq!(
+        out.translation_units,
+        [0, -1],
+        "pushes from R5, where it now is"
+    );
     w.step(&[R3]).expect("running");
     assert_eq!(w.regions(), &[R4]);
     w.step(&[R3]).expect("running");
@@ -245,9 +274,16 @@ fn a_rejected_move_leaves_the_box_and_costs_one() {
     assert_eq!(out.pose, before.pose);
     assert_eq!(out.observation, before.observation);
     assert_eq!(out.reward.collision, -1.0);
-    assert_eq!((out.reward.distance, out.reward.rotation, out.reward.goal), (0.0, 0.0, 0.0));
+    assert_eq!(
+        (out.reward.distance, out.reward.rotation, out.reward.goal),
+        (0.0, 0.0, 0.0)
+    );
     assert_eq!(out.reward.total, -1.0);
-    assert_eq!(out.translation_units, [10, 0], "reports what the team pushed");
+    assert_eq!(
+        out.translation_units,
+        [10, 0],
+        "reports what the team pushed"
+    );
 }
 
 #[test]
@@ -266,7 +302,10 @@ fn the_box_at_its_initial_heading_cannot_pass_a_gap() {
     let p = default_strong_params();
     let gap = p.obstacle.centre_y_m - p.obstacle.radius_m;
     assert_eq!(gap, 3.0);
-    assert_eq!(p.field.height_m - (p.obstacle.centre_y_m + p.obstacle.radius_m), 3.0);
+    assert_eq!(
+        p.field.height_m - (p.obstacle.centre_y_m + p.obstacle.radius_m),
+        3.0
+    );
     assert!(p.box_.length_m > gap);
     // Every lateral position at the disc's x collides at heading 0.
     let w = world(1);
@@ -543,6 +582,24 @@ fn the_substep_rule_rarely_misses_what_a_fine_sweep_catches() {
             }
         }
     }
-    eprintln!("{steps} steps, {collided} collisions by the fine sweep, {missed} missed by the rule");
-    assert!(f64::from(missed) <= 0.01 * f64::from(collided), "{missed} of {collided}");
+    eprintln!(
+        "{steps} steps, {collided} collisions by the fine sweep, {missed} missed by the rule"
+    );
+    assert!(
+        f64::from(missed) <= 0.01 * f64::from(collided),
+        "{missed} of {collided}"
+    );
+}
+
+#[test]
+fn small_rotations_match_sin_cos() {
+    for i in -500..=500 {
+        let a = f64::from(i) * 0.001;
+        let r = small_rotation(a);
+        let (s, c) = a.sin_cos();
+        assert!(
+            (r.im - s).abs() <= 2e-16 && (r.re - c).abs() <= 2e-16,
+            "{a}"
+        );
+    }
 }
