@@ -2,7 +2,7 @@
 //! the dotted key a user has to edit.
 
 use boxpush_box_world::geometry::box_rect;
-use boxpush_box_world::WorldParams;
+use boxpush_box_world::{BoxWorld, WorldParams};
 use nalgebra::Point2;
 
 use crate::TaskConfig;
@@ -178,7 +178,13 @@ fn check_world(config: &TaskConfig) -> Check {
     non_negative(&key("reward.w_distance"), reward.w_distance)?;
     non_negative(&key("reward.w_rotation"), reward.w_rotation)?;
     non_negative(&key("reward.w_collision"), reward.w_collision)?;
-    non_negative(&key("reward.w_goal"), reward.w_goal)
+    non_negative(&key("reward.w_goal"), reward.w_goal)?;
+
+    // Backstop: whatever the checks above let through, the world itself must
+    // accept, so a config that loads can always be run.
+    BoxWorld::new(world.clone(), 1, 0)
+        .map(drop)
+        .map_err(|refused| invalid(W, refused.to_string()))
 }
 
 fn check_agent(config: &TaskConfig) -> Check {
