@@ -66,6 +66,7 @@ trainer:
     episodes: 500                  # [recon] training episodes per seed (paper: 40,000)
     seeds: 10                      # [recon] seeds trained by default (paper: 100)
     checkpoint_every_episodes: 50  # [recon] atomic checkpoint interval
+    envs_per_seed: 8               # [recon] box worlds run side by side per seed (one forward for all)
 
 analyst:
   ros__parameters:

@@ -3,6 +3,8 @@
 //! config; none are in the paper, so each is a reconstruction (see
 //! docs/task-model.md).
 
+use std::num::NonZeroU32;
+
 use serde::{Deserialize, Serialize};
 
 /// Hyperparameters of one agent's deep Q-learning.
@@ -48,6 +50,13 @@ pub struct TrainerParams {
     pub episodes: u32,
     /// Number of seeds trained by default (seeds 0..seeds).
     pub seeds: u32,
-    /// Episodes between atomic checkpoints.
+    /// Episodes between atomic checkpoints. A checkpoint is written at the
+    /// end of the first round of episodes that reaches the next multiple.
     pub checkpoint_every_episodes: u32,
+    /// Box worlds each seed runs side by side (E). Every step, one forward
+    /// pass picks the actions of all agents in all of them. The E episodes
+    /// of a round start together; the next round starts when all have
+    /// ended. Part of the config because it changes what is learnt (the
+    /// order in which transitions reach the replay memory).
+    pub envs_per_seed: NonZeroU32,
 }

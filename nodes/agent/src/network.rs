@@ -1,8 +1,27 @@
-//! The agent's Q-network: an MLP from the 9-element state to one Q-value per
-//! push region, with an optional dueling head.
+//! The agents' Q-networks: for each agent an MLP from the 9-element state to
+//! one Q-value per push region, with an optional dueling head.
+//!
+//! [`TeamQNetwork`] holds a whole team's networks stacked on an agent axis,
+//! so one libtorch call serves every agent: layer `l` of agent `i` is the
+//! slice `i` of a `[A, in, out]` weight and a `[A, 1, out]` bias, and a
+//! forward pass is one `baddbmm` per layer. The slices never mix: a batched
+//! matrix product multiplies each agent's inputs by that agent's weights
+//! only, so agent `i`'s Q-values (and, through them, its gradients) depend on
+//! nothing but its own slice. All parameters of the team live in one flat
+//! buffer, which is what the optimiser and the checkpoints see.
+//!
+//! [`QNetwork`] is one agent's network on its own (a `tch::nn` module), for a
+//! process that runs a single agent, such as the agent node. It reads the
+//! files the trainer writes.
+//!
+//! Layers and their names are those of PyTorch `nn.Linear` modules named
+//! `hidden0 .. hidden{k-1}`, `advantage` and (dueling) `value`, with weights
+//! `[out, in]` in the files (see [`layer_specs`]).
 
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
 use tch::nn::{self, Module};
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 use crate::DqnConfig;
 
@@ -11,8 +30,297 @@ pub const STATE_DIM: i64 = 9;
 /// Number of actions: the six push regions.
 pub const NUM_ACTIONS: i64 = 6;
 
-/// One agent's Q-network. Its variables live under the path it was built on,
-/// so each agent's weights stay separate in a checkpoint.
+/// One affine layer of an agent's network, like a PyTorch `nn.Linear`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LayerSpec {
+    /// Module name: `hidden0`, ..., `advantage`, `value`.
+    pub name: String,
+    /// Inputs of the layer.
+    pub fan_in: i64,
+    /// Outputs of the layer.
+    pub fan_out: i64,
+}
+
+impl LayerSpec {
+    /// Name of the weight tensor in an agent file, `<name>.weight`.
+    pub fn weight_name(&self) -> String {
+        format!("{}.weight", self.name)
+    }
+    /// Name of the bias tensor in an agent file, `<name>.bias`.
+    pub fn bias_name(&self) -> String {
+        format!("{}.bias", self.name)
+    }
+    /// Parameters of one agent's copy of the layer (weight and bias).
+    pub fn numel(&self) -> i64 {
+        self.fan_out * (self.fan_in + 1)
+    }
+}
+
+/// The layers of one agent's network for `config`, input first: the hidden
+/// layers, the advantage head (6 outputs) and, when dueling, the value head
+/// (1 output). Without a dueling head the "advantage" head gives the
+/// Q-values directly.
+pub fn layer_specs(config: &DqnConfig) -> Vec<LayerSpec> {
+    let mut specs = Vec::with_capacity(config.hidden_sizes.len() + 2);
+    let mut width = STATE_DIM;
+    for (layer, &hidden) in config.hidden_sizes.iter().enumerate() {
+        specs.push(LayerSpec {
+            name: format!("hidden{layer}"),
+            fan_in: width,
+            fan_out: hidden,
+        });
+        width = hidden;
+    }
+    specs.push(LayerSpec {
+        name: "advantage".to_owned(),
+        fan_in: width,
+        fan_out: NUM_ACTIONS,
+    });
+    if config.dueling {
+        specs.push(LayerSpec {
+            name: "value".to_owned(),
+            fan_in: width,
+            fan_out: 1,
+        });
+    }
+    specs
+}
+
+/// The parameters of one agent, in [`layer_specs`] order: for each layer
+/// its weight in PyTorch's `[out, in]` row-major layout, then its bias.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentParams {
+    /// `(weight, bias)` per layer.
+    pub layers: Vec<(Vec<f32>, Vec<f32>)>,
+}
+
+/// Q-values from the last hidden features: the advantage head, plus the
+/// value head minus the mean advantage when dueling (Wang et al. 2016; the
+/// subtraction makes V identifiable).
+fn combine_heads(advantage: Tensor, value: Option<Tensor>) -> Tensor {
+    match value {
+        Some(value) => value + &advantage - advantage.mean_dim(-1, true, Kind::Float),
+        None => advantage,
+    }
+}
+
+/// A team's Q-networks stacked on an agent axis (see the module docs).
+#[derive(Debug)]
+pub struct TeamQNetwork {
+    team_size: i64,
+    specs: Vec<LayerSpec>,
+    hidden_layers: usize,
+    dueling: bool,
+    /// Every parameter of the team, layer by layer; within a layer the
+    /// weight `[A, in, out]` then the bias `[A, 1, out]`.
+    flat: Tensor,
+    /// Views of `flat`, `[A, in, out]` per layer; leaves of the autograd
+    /// graph when the network is trainable.
+    weights: Vec<Tensor>,
+    /// Views of `flat`, `[A, 1, out]` per layer.
+    biases: Vec<Tensor>,
+}
+
+impl TeamQNetwork {
+    /// A team of `rngs.len()` freshly initialised networks: agent `i`'s
+    /// weights are drawn from `rngs[i]`, like PyTorch's `nn.Linear` default
+    /// (weight and bias uniform in +/- 1/sqrt(fan_in)), weight then bias,
+    /// layer by layer.
+    pub fn new_random(config: &DqnConfig, rngs: &mut [ChaCha8Rng], trainable: bool) -> Self {
+        let specs = layer_specs(config);
+        let agents: Vec<AgentParams> = rngs
+            .iter_mut()
+            .map(|rng| AgentParams {
+                layers: specs
+                    .iter()
+                    .map(|spec| {
+                        let bound = 1.0 / (spec.fan_in as f32).sqrt();
+                        let mut draw = |n: i64| -> Vec<f32> {
+                            (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+                        };
+                        let weight = draw(spec.fan_in * spec.fan_out);
+                        let bias = draw(spec.fan_out);
+                        (weight, bias)
+                    })
+                    .collect(),
+            })
+            .collect();
+        Self::from_agents(config, &agents, trainable)
+    }
+
+    /// A team whose agent `i` has the parameters `agents[i]`. The caller
+    /// guarantees each matches [`layer_specs`] (the loaders check files
+    /// before calling this).
+    pub fn from_agents(config: &DqnConfig, agents: &[AgentParams], trainable: bool) -> Self {
+        let specs = layer_specs(config);
+        let team = agents.len();
+        let mut flat = Vec::with_capacity(team * specs.iter().map(|s| s.numel() as usize).sum::<usize>());
+        for (layer, spec) in specs.iter().enumerate() {
+            let (fan_in, fan_out) = (spec.fan_in as usize, spec.fan_out as usize);
+            // Stacked layout [A, in, out]: the transpose of each file's [out, in].
+            for agent in agents {
+                let weight = &agent.layers[layer].0;
+                for i in 0..fan_in {
+                    for o in 0..fan_out {
+                        flat.push(weight[o * fan_in + i]);
+                    }
+                }
+            }
+            for agent in agents {
+                flat.extend_from_slice(&agent.layers[layer].1);
+            }
+        }
+        Self::from_flat(config, team as i64, Tensor::from_slice(&flat), trainable)
+    }
+
+    /// Wraps a flat parameter buffer in the stacked layout (see `flat`).
+    fn from_flat(config: &DqnConfig, team_size: i64, flat: Tensor, trainable: bool) -> Self {
+        let specs = layer_specs(config);
+        let mut weights = Vec::with_capacity(specs.len());
+        let mut biases = Vec::with_capacity(specs.len());
+        let mut offset = 0;
+        let view = |offset: i64, shape: [i64; 3]| {
+            let n = shape.iter().product::<i64>();
+            // `detach` makes a leaf that shares `flat`'s memory, so the
+            // optimiser can update all views with one in-place op on `flat`.
+            let v = flat.narrow(0, offset, n).view(shape).detach();
+            (v.set_requires_grad(trainable), offset + n)
+        };
+        for spec in &specs {
+            let (w, next) = view(offset, [team_size, spec.fan_in, spec.fan_out]);
+            let (b, next) = view(next, [team_size, 1, spec.fan_out]);
+            weights.push(w);
+            biases.push(b);
+            offset = next;
+        }
+        Self {
+            team_size,
+            hidden_layers: config.hidden_sizes.len(),
+            dueling: config.dueling,
+            specs,
+            flat,
+            weights,
+            biases,
+        }
+    }
+
+    /// Number of agents.
+    pub fn team_size(&self) -> usize {
+        self.team_size as usize
+    }
+
+    /// The layers of every agent's network.
+    pub fn specs(&self) -> &[LayerSpec] {
+        &self.specs
+    }
+
+    /// Q-values `[A, B, 6]` for states `[A, B, 9]`: agent `i` evaluates its
+    /// own network on row `i` of the states. For states shared by all
+    /// agents, pass `[1, B, 9]` expanded to `[A, B, 9]`.
+    pub fn q_values(&self, states: &Tensor) -> Tensor {
+        let affine = |layer: usize, x: &Tensor| {
+            self.biases[layer].baddbmm(x, &self.weights[layer], 1.0, 1.0)
+        };
+        let mut x = states.shallow_clone();
+        for layer in 0..self.hidden_layers {
+            x = affine(layer, &x).relu();
+        }
+        let advantage = affine(self.hidden_layers, &x);
+        let value = self
+            .dueling
+            .then(|| affine(self.hidden_layers + 1, &x));
+        combine_heads(advantage, value)
+    }
+
+    /// Greedy actions for states shared by the whole team: `states` is
+    /// `[B, 9]` row-major, the result `[A][B]` flattened agent-major (the
+    /// first action of the lowest index wins a tie).
+    pub fn greedy_actions(&self, states: &[f32]) -> Vec<i64> {
+        let batch = (states.len() as i64) / STATE_DIM;
+        tch::no_grad(|| {
+            let x = Tensor::from_slice(states)
+                .view([1, batch, STATE_DIM])
+                .expand([self.team_size, batch, STATE_DIM], false);
+            let actions = self.q_values(&x).argmax(-1, false);
+            // A freshly computed [A, B] i64 tensor converts without failure.
+            Vec::<i64>::try_from(&actions.view([-1])).unwrap_or_default()
+        })
+    }
+
+    /// The trainable tensors, in flat order (weight, bias, layer by layer).
+    pub fn parameters(&self) -> Vec<&Tensor> {
+        self.weights
+            .iter()
+            .zip(&self.biases)
+            .flat_map(|(w, b)| [w, b])
+            .collect()
+    }
+
+    /// The flat parameter buffer.
+    pub fn flat(&self) -> &Tensor {
+        &self.flat
+    }
+
+    /// The flat parameter buffer, for in-place updates (under `no_grad`).
+    pub fn flat_mut(&mut self) -> &mut Tensor {
+        &mut self.flat
+    }
+
+    /// Number of parameters of the whole team.
+    pub fn numel(&self) -> i64 {
+        self.team_size * self.specs.iter().map(LayerSpec::numel).sum::<i64>()
+    }
+
+    /// Overwrites every parameter with `other`'s (the target-network sync).
+    pub fn copy_from(&mut self, other: &TeamQNetwork) {
+        tch::no_grad(|| self.flat.copy_(&other.flat));
+    }
+
+    /// A copy with its own memory, trainable or not.
+    pub fn duplicate(&self, config: &DqnConfig, trainable: bool) -> Self {
+        Self::from_flat(config, self.team_size, self.flat.detach().copy(), trainable)
+    }
+
+    /// Replaces the flat buffer's contents with `values` (from a
+    /// checkpoint); `values` must have [`Self::numel`] elements.
+    pub fn load_flat(&mut self, values: &[f32]) {
+        let source = Tensor::from_slice(values);
+        tch::no_grad(|| self.flat.copy_(&source));
+    }
+
+    /// The flat buffer's contents.
+    pub fn flat_values(&self) -> Vec<f32> {
+        Vec::<f32>::try_from(&self.flat.detach()).unwrap_or_default()
+    }
+
+    /// Agent `agent`'s parameters in PyTorch layout (see [`AgentParams`]).
+    pub fn agent_params(&self, agent: usize) -> AgentParams {
+        let flat = self.flat_values();
+        let team = self.team_size as usize;
+        let mut offset = 0usize;
+        let mut layers = Vec::with_capacity(self.specs.len());
+        for spec in &self.specs {
+            let (fan_in, fan_out) = (spec.fan_in as usize, spec.fan_out as usize);
+            let w_start = offset + agent * fan_in * fan_out;
+            let mut weight = vec![0.0; fan_in * fan_out];
+            for i in 0..fan_in {
+                for o in 0..fan_out {
+                    weight[o * fan_in + i] = flat[w_start + i * fan_out + o];
+                }
+            }
+            offset += team * fan_in * fan_out;
+            let b_start = offset + agent * fan_out;
+            let bias = flat[b_start..b_start + fan_out].to_vec();
+            offset += team * fan_out;
+            layers.push((weight, bias));
+        }
+        AgentParams { layers }
+    }
+}
+
+/// One agent's Q-network on its own. Its variables live under the path it
+/// was built on, named like the trainer's agent files, so
+/// `VarStore::load("agent_<i>.safetensors")` fills it.
 #[derive(Debug)]
 pub struct QNetwork {
     trunk: nn::Sequential,
@@ -23,27 +331,24 @@ pub struct QNetwork {
 impl QNetwork {
     /// Builds the network's variables under `path`.
     pub fn new(path: &nn::Path, config: &DqnConfig) -> Self {
+        let specs = layer_specs(config);
+        let linear = |spec: &LayerSpec| {
+            nn::linear(
+                path / spec.name.as_str(),
+                spec.fan_in,
+                spec.fan_out,
+                Default::default(),
+            )
+        };
+        let hidden = config.hidden_sizes.len();
         let mut trunk = nn::seq();
-        let mut width = STATE_DIM;
-        for (layer, &hidden) in config.hidden_sizes.iter().enumerate() {
-            trunk = trunk
-                .add(nn::linear(
-                    path / format!("hidden{layer}"),
-                    width,
-                    hidden,
-                    Default::default(),
-                ))
-                .add_fn(|x| x.relu());
-            width = hidden;
+        for spec in &specs[..hidden] {
+            trunk = trunk.add(linear(spec)).add_fn(|x| x.relu());
         }
-        let advantage = nn::linear(path / "advantage", width, NUM_ACTIONS, Default::default());
-        let value = config
-            .dueling
-            .then(|| nn::linear(path / "value", width, 1, Default::default()));
         Self {
             trunk,
-            advantage,
-            value,
+            advantage: linear(&specs[hidden]),
+            value: specs.get(hidden + 1).map(linear),
         }
     }
 
@@ -51,71 +356,94 @@ impl QNetwork {
     pub fn q_values(&self, states: &Tensor) -> Tensor {
         let features = self.trunk.forward(states);
         let advantage = self.advantage.forward(&features);
-        match &self.value {
-            // Subtracting the mean advantage makes V identifiable (Wang et al. 2016).
-            Some(value) => {
-                value.forward(&features) + &advantage
-                    - advantage.mean_dim(-1, true, tch::Kind::Float)
-            }
-            None => advantage,
-        }
+        combine_heads(advantage, self.value.as_ref().map(|v| v.forward(&features)))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tch::{nn::OptimizerConfig, Device, Kind};
+    use crate::rng::team_rngs;
+    use crate::test_support::tiny_config;
+    use tch::nn::OptimizerConfig;
+    use tch::Device;
 
-    fn config(dueling: bool) -> DqnConfig {
-        DqnConfig {
-            hidden_sizes: vec![16, 8],
-            dueling,
-            learning_rate: 1e-2,
-            gamma: 0.9,
-            huber_delta: 1.0,
-            epsilon_start: 1.0,
-            epsilon_end: 0.1,
-            epsilon_decay_episodes: 10,
-            replay_capacity: 100,
-            batch_size: 4,
-            learning_starts: 4,
-            train_every_steps: 1,
-            target_update_steps: 10,
-        }
+    fn random_states(batch: i64) -> Tensor {
+        tch::manual_seed(3);
+        Tensor::rand([batch, STATE_DIM], (Kind::Float, Device::Cpu)) * 2.0 - 1.0
     }
 
     #[test]
     fn outputs_one_q_value_per_region() {
         for dueling in [false, true] {
+            let config = tiny_config(dueling);
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(0, 3), false);
+            let x = random_states(5).unsqueeze(0).expand([3, 5, STATE_DIM], false);
+            assert_eq!(team.q_values(&x).size(), vec![3, 5, NUM_ACTIONS]);
             let vs = nn::VarStore::new(Device::Cpu);
-            let net = QNetwork::new(&vs.root(), &config(dueling));
-            let q = net.q_values(&Tensor::zeros([5, STATE_DIM], (Kind::Float, Device::Cpu)));
-            assert_eq!(q.size(), vec![5, NUM_ACTIONS]);
+            let net = QNetwork::new(&vs.root(), &config);
+            assert_eq!(net.q_values(&random_states(5)).size(), vec![5, NUM_ACTIONS]);
         }
     }
 
     #[test]
-    fn a_step_on_one_agent_leaves_another_untouched() {
+    fn the_files_layout_round_trips_through_the_stacked_one() {
+        let config = tiny_config(true);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(4, 3), false);
+        let agents: Vec<AgentParams> = (0..3).map(|i| team.agent_params(i)).collect();
+        let again = TeamQNetwork::from_agents(&config, &agents, false);
+        assert_eq!(team.flat_values(), again.flat_values());
+        assert_ne!(agents[0], agents[1], "agents of one team start alike");
+    }
+
+    #[test]
+    fn each_slice_is_that_agents_own_network() {
+        // Agent i's Q-values from the stack equal those of a lone QNetwork
+        // holding agent i's parameters, whatever the other agents hold.
+        let config = tiny_config(true);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(1, 3), false);
+        let states = random_states(7);
+        let stacked = team.q_values(&states.unsqueeze(0).expand([3, 7, STATE_DIM], false));
+        for agent in 0..3 {
+            let mut vs = nn::VarStore::new(Device::Cpu);
+            let net = QNetwork::new(&vs.root(), &config);
+            let params = team.agent_params(agent);
+            let mut named = vs.variables();
+            for (spec, (weight, bias)) in team.specs().iter().zip(&params.layers) {
+                let w = Tensor::from_slice(weight).view([spec.fan_out, spec.fan_in]);
+                tch::no_grad(|| {
+                    named
+                        .get_mut(&spec.weight_name())
+                        .expect("weight")
+                        .copy_(&w);
+                    named
+                        .get_mut(&spec.bias_name())
+                        .expect("bias")
+                        .copy_(&Tensor::from_slice(bias));
+                });
+            }
+            vs.freeze();
+            let alone = net.q_values(&states);
+            let diff = (alone - stacked.get(agent as i64)).abs().max().double_value(&[]);
+            assert!(diff < 1e-5, "agent {agent}: {diff}");
+        }
+    }
+
+    #[test]
+    fn a_step_on_one_lone_network_leaves_another_untouched() {
+        let config = tiny_config(true);
         tch::manual_seed(7);
         let vs_a = nn::VarStore::new(Device::Cpu);
         let vs_b = nn::VarStore::new(Device::Cpu);
-        let net_a = QNetwork::new(&vs_a.root(), &config(true));
-        let net_b = QNetwork::new(&vs_b.root(), &config(true));
-        let before_b: Vec<Tensor> = vs_b
-            .trainable_variables()
-            .iter()
-            .map(|t| t.copy())
-            .collect();
-        let before_a: Vec<Tensor> = vs_a
-            .trainable_variables()
-            .iter()
-            .map(|t| t.copy())
-            .collect();
+        let net_a = QNetwork::new(&vs_a.root(), &config);
+        let net_b = QNetwork::new(&vs_b.root(), &config);
+        let copy = |vs: &nn::VarStore| -> Vec<Tensor> {
+            vs.trainable_variables().iter().map(|t| t.copy()).collect()
+        };
+        let (before_a, before_b) = (copy(&vs_a), copy(&vs_b));
         let mut opt = nn::Adam::default().build(&vs_a, 1e-2).expect("adam");
         let states = Tensor::ones([4, STATE_DIM], (Kind::Float, Device::Cpu));
-        let loss = net_a.q_values(&states).square().mean(Kind::Float);
-        opt.backward_step(&loss);
+        opt.backward_step(&net_a.q_values(&states).square().mean(Kind::Float));
         let _ = net_b.q_values(&states);
         for (before, after) in before_b.iter().zip(vs_b.trainable_variables()) {
             assert!(before.equal(&after), "agent b changed");
