@@ -5,7 +5,7 @@ agent: sample its minibatch, TD target under no_grad from its target
 network, gather, Huber loss, Adam step. Prints team updates/s per repeat and
 the median. CPU, one thread.
 
-Run by scripts/bench-update with the venv's torch.
+Run by scripts/bench-update with the venv's torch (the same libtorch tch uses).
 """
 
 import argparse
@@ -13,6 +13,7 @@ import statistics
 import time
 
 import torch
+from ruamel.yaml import YAML
 from torch import nn
 
 STATE_DIM = 9
@@ -77,16 +78,21 @@ def measure(args, seed):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--config", default="config/strong.yaml",
+                        help="task config: network sizes, dueling and gamma come from its agent section")
     parser.add_argument("--team", type=int, default=10)
-    parser.add_argument("--hidden", type=int, nargs="+", default=[64, 64])
-    parser.add_argument("--dueling", action=argparse.BooleanOptionalAction, default=True)
     parser.add_argument("--batch", type=int, default=32)
-    parser.add_argument("--gamma", type=float, default=0.95)
-    parser.add_argument("--replay", type=int, default=50_000)
+    parser.add_argument("--replay", type=int, default=10_000,
+                        help="transitions in the replay memory (as `boxpush bench update`)")
     parser.add_argument("--updates", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
+    with open(args.config) as f:
+        dqn = YAML(typ="safe").load(f)["agent"]["ros__parameters"]["dqn"]
+    args.hidden, args.dueling, args.gamma = dqn["hidden_sizes"], dqn["dueling"], dqn["gamma"]
     torch.set_num_threads(1)
+    print(f"pytorch per-agent modules, {args.team} agents, batch {args.batch}, "
+          f"hidden {args.hidden}, dueling {args.dueling}, 1 thread")
     rates = [measure(args, seed) for seed in range(args.repeats)]
     for repeat, rate in enumerate(rates):
         print(f"pytorch per-agent modules, repeat {repeat}: {rate:,.1f} team updates/s")

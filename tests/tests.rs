@@ -1,13 +1,22 @@
 //! The one integration-test binary of the `boxpush` program. Each module
 //! drives the real `boxpush` executable as a user would.
 //!
+//! - `bag_cli`: `boxpush bag info` and `boxpush bag recover` output, and
+//!   refusals of files that are not bags.
 //! - `config_errors`: bad task configs are refused with file, key and reason,
 //!   and nothing is written.
 //! - `entropy_cli`: `boxpush entropy` tables, files and argument errors.
 //! - `field_cli`: the field drawing.
+//! - `train_cli`: `boxpush train` files, reproducibility, kill and resume,
+//!   refusals.
+//! - `eval_cli`: `boxpush eval` and `boxpush baseline`, the agent files as
+//!   Python reads them, refusals of bad weight files.
 
 mod util;
 
+mod bag_cli;
 mod config_errors;
 mod entropy_cli;
+mod eval_cli;
 mod field_cli;
+mod train_cli;

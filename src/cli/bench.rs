@@ -18,6 +18,7 @@ use super::{load_config, resolve_config, Failure};
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     World(WorldBenchArgs),
+    Update(UpdateBenchArgs),
 }
 
 /// Box-world steps per second on one core, agents choosing regions
@@ -42,10 +43,106 @@ pub struct WorldBenchArgs {
     seed: u64,
 }
 
+/// DQN gradient updates per second for a stacked team on one libtorch
+/// thread: each update is one full step of every agent (sample its own
+/// minibatch, target under no_grad, gather, Huber loss, Adam, target sync),
+/// from a replay memory of random transitions. Network sizes, dueling head,
+/// gamma and target sync come from the config. Prints every repeat and the
+/// median. Build with --release (scripts/boxpush does).
+#[derive(Debug, Args)]
+pub struct UpdateBenchArgs {
+    /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Team size (agents stacked in one network).
+    #[arg(long, default_value_t = 10)]
+    team: usize,
+    /// Minibatch per agent.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Team updates per repeat.
+    #[arg(long, default_value_t = 2_000)]
+    updates: u32,
+    /// Repeats; the median is reported.
+    #[arg(long, default_value_t = 7)]
+    repeats: usize,
+    /// Seed of the networks and the transitions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
 pub fn run(command: BenchCommand) -> Result<(), Failure> {
     match command {
         BenchCommand::World(args) => world(args),
+        BenchCommand::Update(args) => update(args),
     }
+}
+
+/// Transitions in the benchmark's replay memory.
+const BENCH_REPLAY_ROWS: usize = 10_000;
+
+fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
+    use boxpush_agent::{rng::team_rngs, TeamLearner, TeamQNetwork, TeamReplay};
+    use rand::Rng;
+
+    let config_path = resolve_config(args.config);
+    let config = load_config(&config_path)?;
+    if args.repeats == 0 || args.updates == 0 || args.team == 0 || args.batch == 0 {
+        return Err(Failure::bad_input(anyhow::anyhow!(
+            "--team, --batch, --updates and --repeats must be at least 1"
+        )));
+    }
+    tch::set_num_threads(1);
+    let mut dqn = config.dqn().clone();
+    dqn.batch_size = args.batch;
+    let mut rngs = team_rngs(args.seed, args.team);
+    let online = TeamQNetwork::new_random(&dqn, &mut rngs, true);
+    let mut learner = TeamLearner::new(&dqn, online);
+    let mut replay = TeamReplay::new(BENCH_REPLAY_ROWS, args.team);
+    let mut data_rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
+    let mut state = [0.0f32; 9];
+    let mut next = [0.0f32; 9];
+    let mut actions = vec![0u8; args.team];
+    for _ in 0..BENCH_REPLAY_ROWS {
+        for v in state.iter_mut().chain(next.iter_mut()) {
+            *v = data_rng.random_range(-1.0..1.0);
+        }
+        for a in actions.iter_mut() {
+            *a = data_rng.random_range(0..6);
+        }
+        let reward = data_rng.random_range(-1.0..1.0);
+        replay.push(&state, &actions, reward, &next, data_rng.random_bool(0.05));
+    }
+    println!(
+        "DQN update, {} agents stacked, batch {} per agent, hidden {:?}, dueling {}, 1 thread",
+        args.team, args.batch, dqn.hidden_sizes, dqn.dueling
+    );
+    // Warm-up: first calls allocate and pick kernels.
+    for _ in 0..50 {
+        let _ = black_box(learner.update(&replay, &mut rngs));
+    }
+    let mut rates = Vec::with_capacity(args.repeats);
+    for repeat in 0..args.repeats {
+        let started = Instant::now();
+        for _ in 0..args.updates {
+            let _ = black_box(learner.update(&replay, &mut rngs));
+        }
+        let rate = f64::from(args.updates) / started.elapsed().as_secs_f64();
+        println!(
+            "repeat {repeat}: {rate:.0} team updates/s ({:.0} agent updates/s, {:.3} ms per team update)",
+            rate * args.team as f64,
+            1e3 / rate
+        );
+        rates.push(rate);
+    }
+    rates.sort_by(f64::total_cmp);
+    let median = rates[rates.len() / 2];
+    println!(
+        "median: {median:.0} team updates/s ({:.0} agent updates/s) over {} repeats",
+        median * args.team as f64,
+        args.repeats
+    );
+    Ok(())
 }
 
 fn world(args: WorldBenchArgs) -> Result<(), Failure> {

@@ -2,9 +2,12 @@
 //! are its `--help`; raw arguments are checked by clap, then each command
 //! resolves its config file and paths before doing any work.
 
+mod bag;
 mod bench;
 mod entropy;
+mod eval;
 mod field;
+mod train;
 
 use std::path::{Path, PathBuf};
 
@@ -26,6 +29,11 @@ enum Command {
     Field(field::FieldArgs),
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    #[command(subcommand)]
+    Bag(bag::BagCommand),
+    Train(train::TrainArgs),
+    Eval(eval::EvalArgs),
+    Baseline(eval::BaselineArgs),
 }
 
 /// An error and how the process should exit because of it.
@@ -71,6 +79,10 @@ pub fn run() -> Result<(), Failure> {
         Command::Entropy(args) => entropy::run(args),
         Command::Field(args) => field::run(args),
         Command::Bench(command) => bench::run(command),
+        Command::Bag(command) => bag::run(command),
+        Command::Train(args) => train::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Baseline(args) => eval::run_baseline(args),
     }
 }
 

@@ -15,10 +15,10 @@
 //! flat team buffers), `replay_states`, `replay_next_states`,
 //! `replay_rewards`, `replay_terminals`, u8 `replay_actions`, and the
 //! episode log `episode_return` (f64), `episode_length` (i64),
-//! `episode_success` (u8), `episode_epsilon` (f64); everything else is JSON
-//! under the metadata key `boxpush`.
+//! `episode_success` (u8), `episode_epsilon` (f64); everything else
+//! (format, counters, generator positions, replay write position, config
+//! text) is JSON under the metadata key `boxpush`.
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors};
@@ -29,7 +29,7 @@ use crate::network::STATE_DIM;
 use crate::replay::ReplayContents;
 use crate::weights::{
     f32_bytes, f32_tensor, parse_safetensors, read_file, safetensors_metadata, write_safetensors,
-    RawTensor,
+    RawTensor, METADATA_KEY,
 };
 
 /// File name of a run's checkpoint.
@@ -74,6 +74,15 @@ pub struct CheckpointCounters {
     pub regions_rng_word: String,
     /// Seconds spent training up to this checkpoint, over all sessions.
     pub train_secs: f64,
+}
+
+/// The checkpoint's metadata entry.
+#[derive(Serialize, Deserialize)]
+struct About {
+    format: String,
+    counters: CheckpointCounters,
+    replay_next: usize,
+    config_yaml: String,
 }
 
 /// Everything a checkpoint holds.
@@ -122,10 +131,30 @@ pub fn write_checkpoint(path: &Path, checkpoint: &Checkpoint) -> Result<(), Agen
     let n_episodes = checkpoint.episodes.len();
     let episodes = &checkpoint.episodes;
     let tensors = vec![
-        raw("online", Dtype::F32, vec![checkpoint.online.len()], f32_bytes(&checkpoint.online)),
-        raw("target", Dtype::F32, vec![checkpoint.target.len()], f32_bytes(&checkpoint.target)),
-        raw("adam_m", Dtype::F32, vec![checkpoint.adam_m.len()], f32_bytes(&checkpoint.adam_m)),
-        raw("adam_v", Dtype::F32, vec![checkpoint.adam_v.len()], f32_bytes(&checkpoint.adam_v)),
+        raw(
+            "online",
+            Dtype::F32,
+            vec![checkpoint.online.len()],
+            f32_bytes(&checkpoint.online),
+        ),
+        raw(
+            "target",
+            Dtype::F32,
+            vec![checkpoint.target.len()],
+            f32_bytes(&checkpoint.target),
+        ),
+        raw(
+            "adam_m",
+            Dtype::F32,
+            vec![checkpoint.adam_m.len()],
+            f32_bytes(&checkpoint.adam_m),
+        ),
+        raw(
+            "adam_v",
+            Dtype::F32,
+            vec![checkpoint.adam_v.len()],
+            f32_bytes(&checkpoint.adam_v),
+        ),
         raw(
             "replay_states",
             Dtype::F32,
@@ -138,7 +167,12 @@ pub fn write_checkpoint(path: &Path, checkpoint: &Checkpoint) -> Result<(), Agen
             vec![replay.len, state],
             f32_bytes(&replay.next_states),
         ),
-        raw("replay_rewards", Dtype::F32, vec![replay.len], f32_bytes(&replay.rewards)),
+        raw(
+            "replay_rewards",
+            Dtype::F32,
+            vec![replay.len],
+            f32_bytes(&replay.rewards),
+        ),
         raw(
             "replay_terminals",
             Dtype::F32,
@@ -155,7 +189,10 @@ pub fn write_checkpoint(path: &Path, checkpoint: &Checkpoint) -> Result<(), Agen
             "episode_return",
             Dtype::F64,
             vec![n_episodes],
-            episodes.iter().flat_map(|e| e.episode_return.to_le_bytes()).collect(),
+            episodes
+                .iter()
+                .flat_map(|e| e.episode_return.to_le_bytes())
+                .collect(),
         ),
         raw(
             "episode_length",
@@ -176,18 +213,21 @@ pub fn write_checkpoint(path: &Path, checkpoint: &Checkpoint) -> Result<(), Agen
             "episode_epsilon",
             Dtype::F64,
             vec![n_episodes],
-            episodes.iter().flat_map(|e| e.epsilon.to_le_bytes()).collect(),
+            episodes
+                .iter()
+                .flat_map(|e| e.epsilon.to_le_bytes())
+                .collect(),
         ),
     ];
+    let about = About {
+        format: FORMAT.to_owned(),
+        counters: checkpoint.counters.clone(),
+        replay_next: replay.next,
+        config_yaml: checkpoint.config_yaml.clone(),
+    };
     // Serialising a struct of numbers and strings cannot fail.
-    let counters = serde_json::to_string(&checkpoint.counters).unwrap_or_default();
-    let metadata = HashMap::from([
-        ("format".to_owned(), FORMAT.to_owned()),
-        ("boxpush".to_owned(), counters),
-        ("config_yaml".to_owned(), checkpoint.config_yaml.clone()),
-        ("replay_next".to_owned(), replay.next.to_string()),
-    ]);
-    write_safetensors(path, &tensors, metadata)
+    let about = serde_json::to_string(&about).unwrap_or_default();
+    write_safetensors(path, &tensors, &about)
 }
 
 /// The raw bytes of a tensor of the given type and shape, or an error.
@@ -221,20 +261,20 @@ pub fn read_checkpoint(path: &Path, numel: usize) -> Result<Checkpoint, AgentErr
     let bytes = read_file(path)?;
     let file = parse_safetensors(path, &bytes)?;
     let metadata = safetensors_metadata(path, &bytes)?;
-    let field = |key: &str| {
-        metadata
-            .get(key)
-            .ok_or_else(|| corrupt(path, format!("has no `{key}` metadata")))
-    };
-    if field("format")? != FORMAT {
+    let about = metadata
+        .get(METADATA_KEY)
+        .ok_or_else(|| corrupt(path, format!("has no `{METADATA_KEY}` metadata")))?;
+    let about: About = serde_json::from_str(about)
+        .map_err(|e| corrupt(path, format!("unreadable `{METADATA_KEY}` metadata: {e}")))?;
+    if about.format != FORMAT {
         return Err(corrupt(path, format!("is not a `{FORMAT}` file")));
     }
-    let counters: CheckpointCounters = serde_json::from_str(field("boxpush")?)
-        .map_err(|e| corrupt(path, format!("unreadable counters: {e}")))?;
-    let config_yaml = field("config_yaml")?.clone();
-    let replay_next: usize = field("replay_next")?
-        .parse()
-        .map_err(|e| corrupt(path, format!("unreadable replay position: {e}")))?;
+    let About {
+        counters,
+        replay_next,
+        config_yaml,
+        ..
+    } = about;
 
     let params = |name: &str| {
         f32_tensor(
@@ -332,7 +372,10 @@ mod tests {
                 steps_owed: 1,
                 gradient_steps: 25,
                 adam_steps: 25,
-                agent_rng_words: vec!["123".into(), "340282366920938463463374607431768211455".into()],
+                agent_rng_words: vec![
+                    "123".into(),
+                    "340282366920938463463374607431768211455".into(),
+                ],
                 regions_rng_word: "8".into(),
                 train_secs: 1.5,
             },

@@ -17,7 +17,9 @@ pub fn linear_schedule(start: f64, end: f64, duration: u32, t: u64) -> f64 {
         return end;
     }
     let slope = (end - start) / f64::from(duration);
-    (start + slope * t as f64).max(start.min(end)).min(start.max(end))
+    (start + slope * t as f64)
+        .max(start.min(end))
+        .min(start.max(end))
 }
 
 /// The exploration rate of episode `episode` (0-based).

@@ -81,7 +81,10 @@ impl TeamLearner {
 
         // Hard target sync every `target_update_steps` gradient steps.
         self.gradient_steps += 1;
-        if self.gradient_steps % u64::from(c.target_update_steps) == 0 {
+        if self
+            .gradient_steps
+            .is_multiple_of(u64::from(c.target_update_steps))
+        {
             self.target.copy_from(&self.online);
         }
         agent_losses.detach()
@@ -144,12 +147,20 @@ mod tests {
     fn replay_with(team: usize, reward_scale: f32, shift2: usize) -> TeamReplay {
         let mut replay = TeamReplay::new(64, team);
         for k in 0..40usize {
-            let s: Vec<f32> = (0..S).map(|j| ((k * 7 + j * 3) % 11) as f32 / 11.0).collect();
+            let s: Vec<f32> = (0..S)
+                .map(|j| ((k * 7 + j * 3) % 11) as f32 / 11.0)
+                .collect();
             let t: Vec<f32> = (0..S).map(|j| ((k * 5 + j) % 13) as f32 / 13.0).collect();
             let actions: Vec<u8> = (0..team)
                 .map(|i| ((k + 2 * i + if i == 2 { shift2 } else { 0 }) % 6) as u8)
                 .collect();
-            replay.push(&s, &actions, reward_scale * (k % 5) as f32, &t, k % 9 == 0);
+            replay.push(
+                &s,
+                &actions,
+                reward_scale * (k % 5) as f32,
+                &t,
+                k.is_multiple_of(9),
+            );
         }
         replay
     }
@@ -176,7 +187,8 @@ mod tests {
         let config = tiny_config(true);
         let a_start = TeamQNetwork::new_random(&config, &mut team_rngs(5, 3), true);
         let mut b_agents: Vec<AgentParams> = (0..3).map(|i| a_start.agent_params(i)).collect();
-        b_agents[2] = TeamQNetwork::new_random(&config, &mut team_rngs(77, 3), false).agent_params(2);
+        b_agents[2] =
+            TeamQNetwork::new_random(&config, &mut team_rngs(77, 3), false).agent_params(2);
         let mut a = TeamLearner::new(&config, a_start);
         let mut b = TeamLearner::new(&config, TeamQNetwork::from_agents(&config, &b_agents, true));
         let (memory_a, memory_b) = (replay(3, 1.0), replay_with(3, 1.0, 3));
@@ -184,14 +196,22 @@ mod tests {
         let mut rngs_b = team_rngs(5, 3);
         rngs_b[2] = agent_rng(99, 2);
         for _ in 0..15 {
-            a.update(&memory_a, &mut rngs_a);
-            b.update(&memory_b, &mut rngs_b);
+            let _ = a.update(&memory_a, &mut rngs_a);
+            let _ = b.update(&memory_b, &mut rngs_b);
         }
         for agent in [0, 1] {
-            assert_eq!(params(&a, agent), params(&b, agent), "agent {agent} was touched");
+            assert_eq!(
+                params(&a, agent),
+                params(&b, agent),
+                "agent {agent} was touched"
+            );
         }
         assert_ne!(params(&a, 2), params(&b, 2));
-        assert_ne!(params(&a, 0), a.target().agent_params(0), "no learning happened");
+        assert_ne!(
+            params(&a, 0),
+            a.target().agent_params(0),
+            "no learning happened"
+        );
     }
 
     #[test]
@@ -219,8 +239,8 @@ mod tests {
         let mut team_rngs_ = team_rngs(8, 3);
         let mut alone_rngs = vec![agent_rng(8, 1)];
         for _ in 0..12 {
-            team.update(&shared, &mut team_rngs_);
-            alone.update(&own, &mut alone_rngs);
+            let _ = team.update(&shared, &mut team_rngs_);
+            let _ = alone.update(&own, &mut alone_rngs);
         }
         let (x, y) = (params(&team, 1), params(&alone, 0));
         for ((wx, bx), (wy, by)) in x.layers.iter().zip(&y.layers) {
@@ -239,10 +259,10 @@ mod tests {
         let memory = replay(2, 1.0);
         let mut rngs = team_rngs(1, 2);
         let initial = l.target().flat_values();
-        l.update(&memory, &mut rngs);
-        l.update(&memory, &mut rngs);
+        let _ = l.update(&memory, &mut rngs);
+        let _ = l.update(&memory, &mut rngs);
         assert_eq!(l.target().flat_values(), initial);
-        l.update(&memory, &mut rngs);
+        let _ = l.update(&memory, &mut rngs);
         assert_eq!(l.target().flat_values(), l.online().flat_values());
         assert_ne!(l.online().flat_values(), initial);
     }
@@ -257,7 +277,7 @@ mod tests {
         let mean = |t: Tensor| t.mean(Kind::Float).double_value(&[]);
         let first: f64 = (0..5).map(|_| mean(l.update(&memory, &mut rngs))).sum();
         for _ in 0..200 {
-            l.update(&memory, &mut rngs);
+            let _ = l.update(&memory, &mut rngs);
         }
         let last: f64 = (0..5).map(|_| mean(l.update(&memory, &mut rngs))).sum();
         assert!(last < first, "loss {first} -> {last}");

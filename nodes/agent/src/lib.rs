@@ -1,14 +1,51 @@
-//! One box-pushing agent: the hyperparameters of its deep Q-learning
-//! ([`DqnConfig`]) and its Q-network ([`QNetwork`]) in libtorch.
+//! Box-pushing agents: independent deep Q-learners in libtorch (tch), the
+//! in-process trainer that drives them against the box world, their greedy
+//! evaluation, their weight files and checkpoints.
 //!
-//! Every agent is an independent learner: it owns its network and shares no
-//! parameters with its teammates. This crate never talks to ROS and never
-//! steps the world; the trainer and the agent node drive it.
+//! Every agent is an independent learner (paper, Sec. 3): it sees the
+//! shared state and the team reward, and owns its Q-network, its target
+//! network, its replay memory, its epsilon-greedy exploration and its Adam
+//! optimiser; it shares no parameters with its teammates. For speed, a
+//! team's networks are stacked on an agent axis so that one libtorch call
+//! serves all agents, and the modules below say, each for its part, why
+//! the stacking changes nothing about who learns what.
+//!
+//! - [`network`]: the stacked team network and the lone [`QNetwork`].
+//! - [`replay`]: the replay memories. [`epsilon`]: exploration.
+//! - [`learner`]: the DQN update, in one function. [`adam`]: the optimiser.
+//! - [`trainer`]: training one seed in E worlds side by side.
+//! - [`evaluate`]: greedy score, random baseline, Wilson interval.
+//! - [`weights`], [`checkpoint`]: the files. [`rng`]: the seed streams.
+//!
+//! What it must not do: talk to ROS, read configs (it gets parameters
+//! from the config crate through its caller), or use libtorch's global
+//! random generator (see [`rng`]). Results depend only on the parameters
+//! and the seed, never on threads or timing.
 
 #![deny(missing_docs)]
 
+pub mod adam;
+pub mod checkpoint;
 mod config;
-mod network;
+pub mod epsilon;
+pub mod error;
+pub mod evaluate;
+pub mod learner;
+pub mod network;
+pub mod replay;
+pub mod rng;
+pub mod trainer;
+pub mod weights;
 
+#[cfg(test)]
+pub(crate) mod test_support;
+
+pub use checkpoint::{EpisodeRecord, CHECKPOINT_FILE};
 pub use config::{DqnConfig, TrainerParams};
-pub use network::{QNetwork, NUM_ACTIONS, STATE_DIM};
+pub use error::AgentError;
+pub use evaluate::{evaluate_greedy, evaluate_random, Score, StepRecord, Z_95};
+pub use learner::TeamLearner;
+pub use network::{layer_specs, LayerSpec, QNetwork, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
+pub use replay::TeamReplay;
+pub use trainer::{train_run, write_episodes_csv, RunOutcome, RunSpec, EPISODES_CSV};
+pub use weights::{agent_file_name, load_team, save_team};

@@ -154,7 +154,8 @@ impl TeamQNetwork {
     pub fn from_agents(config: &DqnConfig, agents: &[AgentParams], trainable: bool) -> Self {
         let specs = layer_specs(config);
         let team = agents.len();
-        let mut flat = Vec::with_capacity(team * specs.iter().map(|s| s.numel() as usize).sum::<usize>());
+        let mut flat =
+            Vec::with_capacity(team * specs.iter().map(|s| s.numel() as usize).sum::<usize>());
         for (layer, spec) in specs.iter().enumerate() {
             let (fan_in, fan_out) = (spec.fan_in as usize, spec.fan_out as usize);
             // Stacked layout [A, in, out]: the transpose of each file's [out, in].
@@ -226,9 +227,7 @@ impl TeamQNetwork {
             x = affine(layer, &x).relu();
         }
         let advantage = affine(self.hidden_layers, &x);
-        let value = self
-            .dueling
-            .then(|| affine(self.hidden_layers + 1, &x));
+        let value = self.dueling.then(|| affine(self.hidden_layers + 1, &x));
         combine_heads(advantage, value)
     }
 
@@ -378,7 +377,9 @@ mod tests {
         for dueling in [false, true] {
             let config = tiny_config(dueling);
             let team = TeamQNetwork::new_random(&config, &mut team_rngs(0, 3), false);
-            let x = random_states(5).unsqueeze(0).expand([3, 5, STATE_DIM], false);
+            let x = random_states(5)
+                .unsqueeze(0)
+                .expand([3, 5, STATE_DIM], false);
             assert_eq!(team.q_values(&x).size(), vec![3, 5, NUM_ACTIONS]);
             let vs = nn::VarStore::new(Device::Cpu);
             let net = QNetwork::new(&vs.root(), &config);
@@ -424,7 +425,10 @@ mod tests {
             }
             vs.freeze();
             let alone = net.q_values(&states);
-            let diff = (alone - stacked.get(agent as i64)).abs().max().double_value(&[]);
+            let diff = (alone - stacked.get(agent as i64))
+                .abs()
+                .max()
+                .double_value(&[]);
             assert!(diff < 1e-5, "agent {agent}: {diff}");
         }
     }

@@ -209,7 +209,13 @@ mod tests {
         for k in 0..pushes {
             let s = [k as f32; STATE];
             let t = [k as f32 + 0.5; STATE];
-            replay.push(&s, &[(k % 6) as u8, ((k + 1) % 6) as u8], k as f32, &t, k % 3 == 0);
+            replay.push(
+                &s,
+                &[(k % 6) as u8, ((k + 1) % 6) as u8],
+                k as f32,
+                &t,
+                k.is_multiple_of(3),
+            );
         }
         replay
     }
@@ -232,12 +238,16 @@ mod tests {
         let actions = Vec::<i64>::try_from(&batch.actions.view([-1])).expect("actions");
         let continues = Vec::<f32>::try_from(&batch.continues.view([-1])).expect("continues");
         let states = Vec::<f32>::try_from(&batch.states.view([-1])).expect("states");
-        assert_ne!(rewards[..16], rewards[16..], "both agents drew the same rows");
+        assert_ne!(
+            rewards[..16],
+            rewards[16..],
+            "both agents drew the same rows"
+        );
         for (row, &reward) in rewards.iter().enumerate() {
             let k = reward as usize;
             let agent = row / 16;
             assert_eq!(actions[row], ((k + agent) % 6) as i64, "row {row}");
-            assert_eq!(continues[row], if k % 3 == 0 { 0.0 } else { 1.0 });
+            assert_eq!(continues[row], if k.is_multiple_of(3) { 0.0 } else { 1.0 });
             assert_eq!(states[row * STATE], k as f32);
         }
     }

@@ -51,10 +51,7 @@ mod tests {
         // The collision a plain `seed + agent` would make.
         assert_ne!(first(agent_rng(0, 1)), first(agent_rng(1, 0)));
         assert_ne!(first(agent_rng(0, 0)), first(agent_rng(0, 1)));
-        assert_ne!(
-            first(agent_rng(0, 0)),
-            first(stream_rng(0, REGIONS_STREAM))
-        );
+        assert_ne!(first(agent_rng(0, 0)), first(stream_rng(0, REGIONS_STREAM)));
         assert_eq!(first(agent_rng(5, 3)), first(agent_rng(5, 3)));
     }
 

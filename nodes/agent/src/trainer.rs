@@ -234,6 +234,29 @@ pub fn write_episodes_csv(path: &Path, episodes: &[EpisodeRecord]) -> Result<(),
     Ok(())
 }
 
+/// Checks, before any work, that `spec` can run: with `resume`, that the
+/// run folder's checkpoint (if any) is readable and belongs to this run.
+/// Returns the episode count a resume would continue from (`None`: the
+/// run starts afresh).
+pub fn preflight(spec: &RunSpec<'_>) -> Result<Option<u32>, AgentError> {
+    let path = spec.run_dir.join(CHECKPOINT_FILE);
+    if !(spec.resume && path.exists()) {
+        return Ok(None);
+    }
+    let state = RunState::from_checkpoint(spec, &path)?;
+    let done = state.episodes.len() as u32;
+    if done > spec.trainer.episodes {
+        return Err(AgentError::Mismatch {
+            path,
+            reason: format!(
+                "holds {done} episodes, more than the {} planned",
+                spec.trainer.episodes
+            ),
+        });
+    }
+    Ok(Some(done))
+}
+
 /// One world of a round and its running episode.
 struct Slot {
     world: BoxWorld,
@@ -370,7 +393,7 @@ pub fn train_run(spec: &RunSpec<'_>, on_episode: &dyn Fn()) -> Result<RunOutcome
             while s.steps_owed >= train_every {
                 s.steps_owed -= train_every;
                 if s.replay.len() >= dqn.learning_starts {
-                    s.learner.update(&s.replay, &mut s.agent_rngs);
+                    let _losses = s.learner.update(&s.replay, &mut s.agent_rngs);
                 }
             }
         }

@@ -6,7 +6,7 @@
 //! [`crate::network::layer_specs`]). In Python,
 //! `safetensors.torch.load_file("agent_0.safetensors")` gives a state dict
 //! for a module with `nn.Linear` children of those names. The metadata
-//! records the agent's index and the team size.
+//! entry `boxpush` (JSON) records the agent's index and the team size.
 //!
 //! Loading checks everything before using anything: every team member has a
 //! file and no file belongs to an agent outside the team, each file is a
@@ -54,13 +54,22 @@ pub(crate) struct RawTensor {
     pub bytes: Vec<u8>,
 }
 
-/// Serialises `tensors` and `metadata` as safetensors and writes them to
-/// `path` atomically.
+/// What the `boxpush` metadata entry of an agent file says it is.
+const AGENT_FORMAT: &str = "boxpush agent q-network v1";
+
+/// The one metadata key of the files this crate writes. A single key keeps
+/// the files byte-for-byte reproducible: safetensors writes its metadata
+/// map in hash order.
+pub(crate) const METADATA_KEY: &str = "boxpush";
+
+/// Serialises `tensors` with `about` (JSON text) as the file's only
+/// metadata entry, [`METADATA_KEY`], and writes them to `path` atomically.
 pub(crate) fn write_safetensors(
     path: &Path,
     tensors: &[RawTensor],
-    metadata: HashMap<String, String>,
+    about: &str,
 ) -> Result<(), AgentError> {
+    let metadata = HashMap::from([(METADATA_KEY.to_owned(), about.to_owned())]);
     let views = tensors
         .iter()
         .map(|t| {
@@ -72,11 +81,12 @@ pub(crate) fn write_safetensors(
                 })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let bytes =
-        safetensors::tensor::serialize(views, &Some(metadata)).map_err(|e| AgentError::Mismatch {
+    let bytes = safetensors::tensor::serialize(views, &Some(metadata)).map_err(|e| {
+        AgentError::Mismatch {
             path: path.to_path_buf(),
             reason: format!("cannot be serialised: {e:?}"),
-        })?;
+        }
+    })?;
     write_bytes_atomically(path, &bytes)?;
     Ok(())
 }
@@ -161,12 +171,12 @@ pub fn save_agent(path: &Path, team: &TeamQNetwork, agent: usize) -> Result<(), 
             bytes: f32_bytes(bias),
         });
     }
-    let metadata = HashMap::from([
-        ("format".to_owned(), "boxpush agent q-network v1".to_owned()),
-        ("agent_index".to_owned(), agent.to_string()),
-        ("team_size".to_owned(), team.team_size().to_string()),
-    ]);
-    write_safetensors(path, &tensors, metadata)
+    let about = serde_json::json!({
+        "format": AGENT_FORMAT,
+        "agent_index": agent,
+        "team_size": team.team_size(),
+    });
+    write_safetensors(path, &tensors, &about.to_string())
 }
 
 /// Writes every agent of `team` to `dir/agent_<i>.safetensors`.
@@ -213,7 +223,13 @@ pub fn load_agent(
     let mut layers = Vec::with_capacity(specs.len());
     for spec in &specs {
         let (fan_in, fan_out) = (spec.fan_in as usize, spec.fan_out as usize);
-        let weight = f32_tensor(path, &file, &spec.weight_name(), &[fan_out, fan_in], &needed_by)?;
+        let weight = f32_tensor(
+            path,
+            &file,
+            &spec.weight_name(),
+            &[fan_out, fan_in],
+            &needed_by,
+        )?;
         let bias = f32_tensor(path, &file, &spec.bias_name(), &[fan_out], &needed_by)?;
         layers.push((weight, bias));
     }
@@ -307,10 +323,14 @@ mod tests {
         let net = saved_team(dir.path(), &config, 2);
         let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
         let lone = crate::QNetwork::new(&vs.root(), &config);
-        vs.load(dir.path().join(agent_file_name(1))).expect("VarStore::load");
+        vs.load(dir.path().join(agent_file_name(1)))
+            .expect("VarStore::load");
         let states = tch::Tensor::ones([1, 9], (tch::Kind::Float, tch::Device::Cpu));
         let stacked = net.q_values(&states.unsqueeze(0).expand([2, 1, 9], false));
-        let diff = (lone.q_values(&states) - stacked.get(1)).abs().max().double_value(&[]);
+        let diff = (lone.q_values(&states) - stacked.get(1))
+            .abs()
+            .max()
+            .double_value(&[]);
         assert!(diff < 1e-5, "{diff}");
     }
 
@@ -328,7 +348,12 @@ mod tests {
             assert!(message.contains(words), "`{words}` not in: {message}");
             assert!(error.is_bad_input());
         };
-        check(&|_| {}, 2, "agent_2.safetensors", "not a member of the team");
+        check(
+            &|_| {},
+            2,
+            "agent_2.safetensors",
+            "not a member of the team",
+        );
         check(&|_| {}, 4, "agent_3.safetensors", "is missing");
         check(
             &|d| {

@@ -9,7 +9,8 @@
 //! - [`entropy`]: distributions, entropies, [`EntropyTable`] and the optimum.
 //! - [`params`]: [`EntropyParams`], the analyst's section of a task config.
 //! - [`report`]: the entropy CSV and the atomic file writes every output uses.
-//! - [`plot`]: Figs. 3(a), 3(b) and 7, and a drawing of the task field.
+//! - [`plot`]: Figs. 3(a), 3(b) and 7, a drawing of the task field, and a
+//!   training run's learning curve.
 
 pub mod entropy;
 pub mod params;
@@ -23,7 +24,7 @@ pub use entropy::{
 };
 pub use params::EntropyParams;
 pub use plot::{
-    plot_effective_entropy, plot_field, plot_rotation_distributions, plot_total_entropy,
-    FieldDrawing, LabelledPolygon,
+    plot_effective_entropy, plot_field, plot_learning_curve, plot_rotation_distributions,
+    plot_total_entropy, FieldDrawing, LabelledPolygon, LEARNING_CURVE_WINDOW,
 };
 pub use report::{write_bytes_atomically, write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};

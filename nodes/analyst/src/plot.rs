@@ -337,6 +337,120 @@ pub fn plot_effective_entropy(table: &EntropyTable, path: &Path) -> Result<(), O
     })
 }
 
+/// Episodes in the moving averages of [`plot_learning_curve`].
+pub const LEARNING_CURVE_WINDOW: usize = 50;
+
+/// Means over the last `window` values (fewer at the start), one per value.
+fn trailing_means(values: impl Iterator<Item = f64>, window: usize) -> Vec<f64> {
+    let values: Vec<f64> = values.collect();
+    let mut sum = 0.0;
+    let mut out = Vec::with_capacity(values.len());
+    for (i, &v) in values.iter().enumerate() {
+        sum += v;
+        if i >= window {
+            sum -= values[i - window];
+        }
+        out.push(sum / (i + 1).min(window) as f64);
+    }
+    out
+}
+
+/// A training run's learning curve: every episode's return (light) with
+/// its moving average over [`LEARNING_CURVE_WINDOW`] episodes above, the
+/// moving share of episodes that reached the goal below. `returns` and
+/// `successes` hold one value per episode, in order.
+pub fn plot_learning_curve(
+    path: &Path,
+    title: &str,
+    returns: &[f64],
+    successes: &[bool],
+) -> Result<(), OutputError> {
+    if returns.is_empty() || returns.len() != successes.len() {
+        return Err(invalid(
+            path,
+            format!(
+                "needs one return and one success flag per episode, got {} and {}",
+                returns.len(),
+                successes.len()
+            ),
+        ));
+    }
+    if returns.iter().any(|r| !r.is_finite()) {
+        return Err(invalid(path, "every return must be finite"));
+    }
+    let window = LEARNING_CURVE_WINDOW;
+    let mean_return = trailing_means(returns.iter().copied(), window);
+    let success_rate = trailing_means(successes.iter().map(|&s| f64::from(u8::from(s))), window);
+    let r_min = returns.iter().copied().fold(f64::INFINITY, f64::min);
+    let r_max = returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let episodes = returns.len() as f64;
+
+    write_atomically(path, ".png", |temp| {
+        let root = BitMapBackend::new(temp, CHART_SIZE_PX).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_failure)?;
+        let root = root.titled(title, (FONT, 24)).map_err(plot_failure)?;
+        let (upper, lower) = root.split_vertically(CHART_SIZE_PX.1 * 3 / 5);
+
+        let mut chart = ChartBuilder::on(&upper)
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(65)
+            .build_cartesian_2d(0.0..episodes, y_around(r_min, r_max))
+            .map_err(plot_failure)?;
+        chart
+            .configure_mesh()
+            .y_desc("episode return")
+            .draw()
+            .map_err(plot_failure)?;
+        chart
+            .draw_series(LineSeries::new(
+                returns.iter().enumerate().map(|(i, &r)| (i as f64, r)),
+                ShapeStyle::from(&BLUE.mix(0.25)).stroke_width(1),
+            ))
+            .map_err(plot_failure)?
+            .label("return")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE.mix(0.25)));
+        let mean_style = ShapeStyle::from(&BLUE).stroke_width(2);
+        chart
+            .draw_series(LineSeries::new(
+                mean_return.iter().enumerate().map(|(i, &r)| (i as f64, r)),
+                mean_style,
+            ))
+            .map_err(plot_failure)?
+            .label(format!("mean of last {window}"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], mean_style));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 16))
+            .draw()
+            .map_err(plot_failure)?;
+
+        let mut chart = ChartBuilder::on(&lower)
+            .margin(10)
+            .x_label_area_size(45)
+            .y_label_area_size(65)
+            .build_cartesian_2d(0.0..episodes, 0.0..1.05)
+            .map_err(plot_failure)?;
+        chart
+            .configure_mesh()
+            .x_desc("episode")
+            .y_desc(format!("goal reached (last {window})"))
+            .draw()
+            .map_err(plot_failure)?;
+        chart
+            .draw_series(LineSeries::new(
+                success_rate.iter().enumerate().map(|(i, &r)| (i as f64, r)),
+                ShapeStyle::from(&GREEN.mix(0.9)).stroke_width(2),
+            ))
+            .map_err(plot_failure)?;
+        root.present().map_err(plot_failure)?;
+        Ok(())
+    })
+}
+
 /// A polygon to draw on the field with a label at its centroid (a sensing
 /// segment, a push region, a second box pose, ...).
 #[derive(Debug, Clone, PartialEq)]
@@ -754,5 +868,24 @@ mod tests {
 
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert!(names.is_empty());
+    }
+
+    #[test]
+    fn learning_curve_is_a_png_and_refuses_mismatched_series() {
+        let dir = tempfile::tempdir().unwrap();
+        let returns: Vec<f64> = (0..120).map(|i| f64::from(i) * 0.1 - 3.0).collect();
+        let successes: Vec<bool> = (0..120).map(|i| i % 3 == 0).collect();
+        let path = dir.path().join("curve.png");
+        plot_learning_curve(&path, "seed 0", &returns, &successes).unwrap();
+        assert_only_png(dir.path(), "curve.png");
+        let error = plot_learning_curve(&path, "x", &returns, &successes[1..]).unwrap_err();
+        assert!(
+            error.to_string().contains("one success flag per episode"),
+            "{error}"
+        );
+        assert_eq!(
+            trailing_means([1.0, 3.0, 5.0].into_iter(), 2),
+            vec![1.0, 2.0, 4.0]
+        );
     }
 }

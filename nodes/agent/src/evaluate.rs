@@ -1,0 +1,239 @@
+//! Greedy evaluation and the random-team baseline.
+//!
+//! The performance score (paper, Sec. 4.4) is the share of runs, each from
+//! initial agent regions drawn uniformly at random, in which the box
+//! reaches the finish line within the episode's step limit. A greedy run
+//! has every agent take the region of its highest Q-value (no
+//! exploration); a random run has every agent pick a region uniformly at
+//! random at every step. Initial regions come from a world seeded with the
+//! evaluation seed, so two evaluations with the same seed start their runs
+//! alike.
+//!
+//! Note: when `push.ring_moves_per_step` reaches every region in one step
+//! (the default 3), initial regions cannot change what a greedy team does,
+//! so every greedy run of a team is the same run and its score is 0 % or
+//! 100 %.
+
+use boxpush_box_world::{random_regions, BoxWorld, Region, WorldParams};
+
+use crate::error::AgentError;
+use crate::network::TeamQNetwork;
+use crate::rng::stream_rng;
+
+/// z for a two-sided 95 % interval.
+pub const Z_95: f64 = 1.959_963_984_540_054;
+
+/// The random team's region choices use this stream of the evaluation
+/// seed (the world's own generator draws the initial regions).
+const RANDOM_ACTIONS_STREAM: u64 = 1;
+
+/// How many runs reached the goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Score {
+    /// Runs made.
+    pub runs: u32,
+    /// Runs in which the box reached the finish line.
+    pub successes: u32,
+}
+
+impl Score {
+    /// The share of successful runs, 0..=1 (0 for no runs).
+    pub fn fraction(&self) -> f64 {
+        if self.runs == 0 {
+            0.0
+        } else {
+            f64::from(self.successes) / f64::from(self.runs)
+        }
+    }
+
+    /// Wilson score interval for the success probability at `z` (use
+    /// [`Z_95`]): it stays inside [0, 1] and is sensible at 0 % and 100 %,
+    /// where the normal approximation collapses to a point.
+    pub fn wilson_interval(&self, z: f64) -> (f64, f64) {
+        if self.runs == 0 {
+            return (0.0, 1.0);
+        }
+        let n = f64::from(self.runs);
+        let p = self.fraction();
+        let z2 = z * z;
+        let denom = 1.0 + z2 / n;
+        let centre = (p + z2 / (2.0 * n)) / denom;
+        let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
+        ((centre - half).max(0.0), (centre + half).min(1.0))
+    }
+}
+
+/// One step of an evaluation run, for the action maps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRecord {
+    /// Run index, from 0.
+    pub run: u32,
+    /// Steps taken in the run before this one (0 for the first).
+    pub step: u32,
+    /// Box centre x where the team pushed from (the pose before the step), m.
+    pub box_x_m: f64,
+    /// Box centre y before the step, m.
+    pub box_y_m: f64,
+    /// Box heading before the step, degrees in [0, 360).
+    pub heading_deg: f64,
+    /// Team rotation the pushes produced this step, degrees (signed; applied
+    /// unless the move collided).
+    pub rotation_deg: f64,
+    /// The move collided and was rejected.
+    pub collided: bool,
+}
+
+/// Runs `runs` episodes; `choose` fills the team's regions from the state.
+fn evaluate(
+    world_params: &WorldParams,
+    team_size: usize,
+    runs: u32,
+    seed: u64,
+    on_step: &mut dyn FnMut(&StepRecord),
+    choose: &mut dyn FnMut(&[f64], &mut [Region]),
+) -> Result<Score, AgentError> {
+    let mut world = BoxWorld::new(world_params.clone(), team_size, seed)?;
+    let unit_deg = world_params.push.unit_rotation_deg;
+    let mut regions = vec![Region::R1; team_size];
+    let mut successes = 0;
+    for run in 0..runs {
+        let mut observation = world.reset();
+        loop {
+            let before = world.pose();
+            choose(&observation, &mut regions);
+            let outcome = world.step(&regions)?;
+            on_step(&StepRecord {
+                run,
+                step: outcome.step_index - 1,
+                box_x_m: before.x_m,
+                box_y_m: before.y_m,
+                heading_deg: before.heading_deg,
+                rotation_deg: f64::from(outcome.rotation_units) * unit_deg,
+                collided: outcome.collided,
+            });
+            observation = outcome.observation;
+            if outcome.done {
+                successes += u32::from(outcome.success);
+                break;
+            }
+        }
+    }
+    Ok(Score { runs, successes })
+}
+
+/// The greedy performance score of `team` over `runs` runs.
+pub fn evaluate_greedy(
+    team: &TeamQNetwork,
+    world_params: &WorldParams,
+    runs: u32,
+    seed: u64,
+    on_step: &mut dyn FnMut(&StepRecord),
+) -> Result<Score, AgentError> {
+    let mut state = [0.0f32; 9];
+    evaluate(
+        world_params,
+        team.team_size(),
+        runs,
+        seed,
+        on_step,
+        &mut |observation, regions| {
+            for (s, &o) in state.iter_mut().zip(observation) {
+                *s = o as f32;
+            }
+            let actions = team.greedy_actions(&state);
+            for (r, &a) in regions.iter_mut().zip(&actions) {
+                *r = Region::ALL[a as usize];
+            }
+        },
+    )
+}
+
+/// The score of a team of `team_size` agents that picks every agent's
+/// region uniformly at random at every step.
+pub fn evaluate_random(
+    world_params: &WorldParams,
+    team_size: usize,
+    runs: u32,
+    seed: u64,
+    on_step: &mut dyn FnMut(&StepRecord),
+) -> Result<Score, AgentError> {
+    let mut rng = stream_rng(seed, RANDOM_ACTIONS_STREAM);
+    evaluate(
+        world_params,
+        team_size,
+        runs,
+        seed,
+        on_step,
+        &mut |_, regions| random_regions(&mut rng, regions),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::team_rngs;
+    use crate::test_support::{strong_world, tiny_config};
+
+    #[test]
+    fn wilson_interval_matches_known_values() {
+        // Known values (e.g. Newcombe 1998, Table I): 81/263 -> 0.2553..0.3662.
+        let (lo, hi) = Score {
+            runs: 263,
+            successes: 81,
+        }
+        .wilson_interval(Z_95);
+        assert!(
+            (lo - 0.2553).abs() < 5e-4 && (hi - 0.3662).abs() < 5e-4,
+            "{lo} {hi}"
+        );
+        // 0/100 and 100/100: one end at the bound, the other 3.7 % away.
+        let (lo, hi) = Score {
+            runs: 100,
+            successes: 0,
+        }
+        .wilson_interval(Z_95);
+        assert!(lo.abs() < 1e-12 && (hi - 0.0370).abs() < 5e-4, "{lo} {hi}");
+        let (lo, hi) = Score {
+            runs: 100,
+            successes: 100,
+        }
+        .wilson_interval(Z_95);
+        assert!(
+            (lo - 0.9630).abs() < 5e-4 && (hi - 1.0).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+    }
+
+    #[test]
+    fn the_step_log_follows_the_runs() {
+        let mut world = strong_world();
+        world.episode.max_steps = 9;
+        let team = crate::network::TeamQNetwork::new_random(
+            &tiny_config(true),
+            &mut team_rngs(0, 4),
+            false,
+        );
+        let mut log = Vec::new();
+        let score = evaluate_greedy(&team, &world, 3, 0, &mut |r| log.push(*r)).expect("eval");
+        assert_eq!(score.runs, 3);
+        assert_eq!(log.len(), 27, "3 runs of 9 steps, none at the goal");
+        assert_eq!((log[0].run, log[0].step), (0, 0));
+        assert_eq!((log[0].box_x_m, log[0].box_y_m), (4.0, 5.0));
+        assert_eq!((log[26].run, log[26].step), (2, 8));
+        let rotations: Vec<f64> = log.iter().map(|r| r.rotation_deg).collect();
+        assert!(rotations.iter().all(|d| (d / 5.0).fract() == 0.0));
+    }
+
+    #[test]
+    fn random_runs_depend_on_the_seed_only() {
+        let world = strong_world();
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        evaluate_random(&world, 5, 2, 7, &mut |r| a.push(*r)).expect("a");
+        evaluate_random(&world, 5, 2, 7, &mut |r| b.push(*r)).expect("b");
+        assert_eq!(a, b);
+        let mut c = Vec::new();
+        evaluate_random(&world, 5, 2, 8, &mut |r| c.push(*r)).expect("c");
+        assert_ne!(a, c);
+    }
+}

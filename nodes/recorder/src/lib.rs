@@ -1,0 +1,49 @@
+//! `boxpush_recorder`: writing, reading and recovering rosbag2 bags of boxpush's messages, in
+//! the format ROS 2 Jazzy's `ros2 bag` writes (a bag directory with metadata.yaml version 9
+//! and an MCAP file), so that recorded runs open in `ros2 bag`, Foxglove and Python rosbags
+//! as well as in boxpush's own offline analysis.
+//!
+//! - [`BagWriter`] writes a bag directory, crash-aware: a provisional metadata.yaml marks a
+//!   recording in progress, [`BagWriter::flush`] bounds what a crash loses, and
+//!   [`BagWriter::finish`] writes the summary and the final metadata.yaml atomically.
+//! - [`BagReader`] opens a bag directory (MCAP or sqlite3 storage, e.g. bags written by
+//!   Python rosbags), a bare `.mcap` or `.db3` file, checks that it holds boxpush's topics
+//!   and types, and iterates messages in log-time order, decoded into `boxpush_msgs` types.
+//! - [`recover()`] rewrites the readable part of a bag whose writer was killed and reports what
+//!   was lost.
+//!
+//! This crate only moves bytes between files and message values. It never publishes or
+//! subscribes (the recorder node does the ROS 2 side), never interprets what it reads (the
+//! analyst does the analysis), and never panics on any input file: damage of any kind is a
+//! [`BagError`] naming the file and, where it can, the byte offset or topic.
+
+#![deny(missing_docs)]
+
+mod error;
+mod mcap_format;
+mod metadata;
+mod project;
+mod reader;
+mod recover;
+mod sqlite;
+#[cfg(test)]
+mod tests;
+mod type_hash;
+mod writer;
+
+pub use error::{BagError, Result};
+pub use metadata::{
+    BagMetadata, MetadataTopic, QosDuration, QosProfile, INFINITE_DURATION, METADATA_FILE,
+    METADATA_VERSION, RECORDING_MARKER_KEY, RECORDING_MARKER_VALUE, ROS_DISTRO,
+};
+pub use project::{BoxpushMessage, ProjectType};
+pub use reader::{
+    BagInfo, BagMessage, BagReader, Decoded, Messages, ReadOptions, SkippedTopic, StorageKind,
+    TopicInfo,
+};
+pub use recover::{
+    default_recovery_dir, recover, DamagedChunk, FileRecovery, LostMessages, RecoveryReport,
+    TornTail, RECOVERED_FROM_KEY,
+};
+pub use type_hash::{rihs01_from_ros2msg_schema, type_hash};
+pub use writer::{BagSummary, BagWriter, ChunkCompression, TopicSummary, WriterOptions};

@@ -1,0 +1,184 @@
+//! `boxpush eval` and `boxpush baseline`: performance scores of a trained
+//! team run greedily, and of a team that pushes from random regions.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Context};
+use boxpush_agent::{
+    evaluate_greedy, evaluate_random, load_team, AgentError, Score, StepRecord, Z_95,
+};
+use boxpush_analyst::write_bytes_atomically;
+use clap::Args;
+
+use super::{load_config, resolve_config, Failure};
+
+/// Greedy performance score of a trained team: the share of `--runs` runs,
+/// each from initial agent regions drawn at random, in which the box
+/// reaches the finish line, with a Wilson 95 % interval.
+///
+/// Reads DIR/config.yaml (as `boxpush train` wrote it: the world, the
+/// network and the team size) and DIR/agent_<i>.safetensors, one per agent.
+/// With the default `ring_moves_per_step` of 3 every region is reachable in
+/// one step, so initial regions do not change a greedy team's run and the
+/// score is 0 % or 100 %.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A training run's folder (runs/train/<config>__team<N>__seed<S>).
+    #[arg(long)]
+    weights: PathBuf,
+    /// Greedy runs.
+    #[arg(long, default_value_t = 100)]
+    runs: u32,
+    /// Seed of the initial regions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write every step as CSV (run, step, box pose before the step,
+    /// team rotation in degrees, collided), for action maps.
+    #[arg(long)]
+    step_log: Option<PathBuf>,
+}
+
+/// Performance score of a team that picks every agent's region uniformly
+/// at random at every step (the bar a trained team must clear), with a
+/// Wilson 95 % interval.
+#[derive(Debug, Args)]
+pub struct BaselineArgs {
+    /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Team size [default: the config's trainer.team_size].
+    #[arg(long)]
+    team: Option<u32>,
+    /// Runs.
+    #[arg(long, default_value_t = 100)]
+    runs: u32,
+    /// Seed of the initial regions and the random choices.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write every step as CSV, like `boxpush eval --step-log`.
+    #[arg(long)]
+    step_log: Option<PathBuf>,
+}
+
+/// Header of the step log.
+pub const STEP_LOG_HEADER: &str = "run,step,box_x_m,box_y_m,heading_deg,rotation_deg,collided";
+
+fn agent_failure(error: AgentError) -> Failure {
+    if error.is_bad_input() {
+        Failure::bad_input(error)
+    } else {
+        Failure::from(anyhow::Error::new(error))
+    }
+}
+
+fn check_runs(runs: u32) -> Result<(), Failure> {
+    if runs == 0 {
+        return Err(Failure::bad_input(anyhow!("--runs must be at least 1")));
+    }
+    Ok(())
+}
+
+/// Appends one step to the CSV text.
+fn log_step(log: &mut String, r: &StepRecord) {
+    // Writing into a String cannot fail.
+    let _ = writeln!(
+        log,
+        "{},{},{},{},{},{},{}",
+        r.run,
+        r.step,
+        r.box_x_m,
+        r.box_y_m,
+        r.heading_deg,
+        r.rotation_deg,
+        u8::from(r.collided)
+    );
+}
+
+fn print_score(what: &str, score: &Score) {
+    let (lo, hi) = score.wilson_interval(Z_95);
+    println!(
+        "{what}: {:.1} % ({} of {} runs reached the goal; Wilson 95 % interval {:.1}-{:.1} %)",
+        100.0 * score.fraction(),
+        score.successes,
+        score.runs,
+        100.0 * lo,
+        100.0 * hi
+    );
+}
+
+fn write_log(path: Option<&Path>, log: &str) -> Result<(), Failure> {
+    if let Some(path) = path {
+        write_bytes_atomically(path, log.as_bytes())
+            .with_context(|| format!("writing the step log {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+pub fn run(args: EvalArgs) -> Result<(), Failure> {
+    check_runs(args.runs)?;
+    let config_path = args.weights.join("config.yaml");
+    if !config_path.exists() {
+        return Err(Failure::bad_input(anyhow!(
+            "{} is missing: is {} a `boxpush train` run folder?",
+            config_path.display(),
+            args.weights.display()
+        )));
+    }
+    let config = load_config(&config_path)?;
+    let team_size = config.trainer().team_size as usize;
+    let team =
+        load_team(&args.weights, config.dqn(), team_size, &config_path).map_err(agent_failure)?;
+    tch::set_num_threads(1);
+    let mut log = String::new();
+    let logging = args.step_log.is_some();
+    if logging {
+        log.push_str(STEP_LOG_HEADER);
+        log.push('\n');
+    }
+    let score = evaluate_greedy(&team, config.world(), args.runs, args.seed, &mut |r| {
+        if logging {
+            log_step(&mut log, r);
+        }
+    })
+    .map_err(agent_failure)?;
+    println!(
+        "{}: team of {team_size}, {} greedy runs from random initial regions (seed {})",
+        args.weights.display(),
+        args.runs,
+        args.seed
+    );
+    print_score("performance score", &score);
+    write_log(args.step_log.as_deref(), &log)
+}
+
+pub fn run_baseline(args: BaselineArgs) -> Result<(), Failure> {
+    check_runs(args.runs)?;
+    let config_path = resolve_config(args.config);
+    let config = load_config(&config_path)?;
+    let team_size = args.team.unwrap_or(config.trainer().team_size) as usize;
+    if team_size == 0 {
+        return Err(Failure::bad_input(anyhow!("--team must be at least 1")));
+    }
+    let mut log = String::new();
+    let logging = args.step_log.is_some();
+    if logging {
+        log.push_str(STEP_LOG_HEADER);
+        log.push('\n');
+    }
+    let score = evaluate_random(config.world(), team_size, args.runs, args.seed, &mut |r| {
+        if logging {
+            log_step(&mut log, r);
+        }
+    })
+    .map_err(agent_failure)?;
+    println!(
+        "{}: random team of {team_size}, regions drawn uniformly at every step, {} runs (seed {})",
+        config_path.display(),
+        args.runs,
+        args.seed
+    );
+    print_score("random-team score", &score);
+    write_log(args.step_log.as_deref(), &log)
+}

@@ -1,0 +1,459 @@
+//! `boxpush train`: trains a team of independent deep Q-learners for each
+//! seed, in this process, seeds spread over threads.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::{anyhow, Context};
+use boxpush_agent::trainer::{preflight, run_dir_name};
+use boxpush_agent::{
+    agent_file_name, evaluate_greedy, train_run, AgentError, RunSpec, Score, CHECKPOINT_FILE,
+    EPISODES_CSV, Z_95,
+};
+use boxpush_analyst::{plot_learning_curve, write_bytes_atomically};
+use boxpush_config::TaskConfig;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::{load_config, resolve_config, Failure};
+
+/// Train a team of independent deep Q-learners per seed, then score it.
+///
+/// Each seed's run trains `--team` agents (one Q-network, target network,
+/// replay memory, epsilon schedule and Adam optimiser each; shared state
+/// and team reward) for the config's `trainer.episodes`, in
+/// `trainer.envs_per_seed` box worlds side by side, writing an atomic
+/// checkpoint every `trainer.checkpoint_every_episodes`. Seeds run in
+/// parallel, one libtorch thread each; a seed's results do not depend on
+/// --jobs. Each run writes, into
+/// `<out-dir>/<config stem>__team<N>__seed<S>/`: agent_<i>.safetensors,
+/// config.yaml (the resolved config), episodes.csv, learning_curve.png and
+/// checkpoint.safetensors. Afterwards every team is run greedily from
+/// random initial regions (`--eval-runs`) and its performance score printed
+/// with the training seconds.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Team size [default: the config's trainer.team_size].
+    #[arg(long)]
+    team: Option<u32>,
+    /// Seeds: `A..B` (B excluded), `A..=B`, `S`, or a comma list of those
+    /// [default: 0..trainer.seeds].
+    #[arg(long, value_parser = parse_seeds)]
+    seeds: Option<Seeds>,
+    /// Training episodes per seed [default: the config's trainer.episodes].
+    #[arg(long)]
+    episodes: Option<u32>,
+    /// Seeds trained at once, one thread each [default: available cores].
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Folder that receives one folder per seed [default: runs/train].
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// Continue each seed from its checkpoint (seeds without one start
+    /// afresh). The config and arguments must be those of the first run.
+    #[arg(long)]
+    resume: bool,
+    /// Delete an earlier run's files in a seed's folder and start again.
+    #[arg(long, conflicts_with = "resume")]
+    overwrite: bool,
+    /// Greedy evaluation runs per trained team (0: none).
+    #[arg(long, default_value_t = 100)]
+    eval_runs: u32,
+    /// Seed of the evaluation's initial regions (as `boxpush eval --seed`).
+    #[arg(long, default_value_t = 0)]
+    eval_seed: u64,
+}
+
+/// A list of seeds, in the order given.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seeds(Vec<u64>);
+
+fn parse_seeds(text: &str) -> Result<Seeds, String> {
+    let mut seeds = Vec::new();
+    for part in text.split(',').map(str::trim) {
+        let number = |s: &str| {
+            s.trim()
+                .parse::<u64>()
+                .map_err(|_| format!("`{s}` is not a seed (a whole number >= 0)"))
+        };
+        if let Some((a, b)) = part.split_once("..=") {
+            seeds.extend(number(a)?..=number(b)?);
+        } else if let Some((a, b)) = part.split_once("..") {
+            seeds.extend(number(a)?..number(b)?);
+        } else {
+            seeds.push(number(part)?);
+        }
+    }
+    if seeds.is_empty() {
+        return Err(format!("`{text}` names no seed"));
+    }
+    let mut sorted = seeds.clone();
+    sorted.sort_unstable();
+    if let Some(pair) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        return Err(format!("seed {} is given twice", pair[0]));
+    }
+    Ok(Seeds(seeds))
+}
+
+/// Files a training run writes into its folder.
+const RUN_FILES: [&str; 4] = [
+    CHECKPOINT_FILE,
+    EPISODES_CSV,
+    "learning_curve.png",
+    "config.yaml",
+];
+
+/// Share of greedy runs that counts as "trained" in the summary (the
+/// calibration criterion of docs/calibration.md).
+const TRAINED_SCORE: f64 = 0.8;
+
+/// One seed's run, resolved.
+struct SeedRun {
+    seed: u64,
+    dir: PathBuf,
+    config: TaskConfig,
+    config_yaml: String,
+    resume_from: Option<u32>,
+}
+
+/// What one seed's run reported.
+struct SeedResult {
+    seed: u64,
+    episodes: usize,
+    session_secs: f64,
+    total_secs: f64,
+    gradient_steps: u64,
+    recent_success: f64,
+    score: Option<Score>,
+    resumed_from: Option<u32>,
+}
+
+fn bad(error: anyhow::Error) -> Failure {
+    Failure::bad_input(error)
+}
+
+/// Whether `dir` holds any file of an earlier run.
+fn holds_a_run(dir: &Path) -> bool {
+    RUN_FILES.iter().any(|f| dir.join(f).exists()) || dir.join(agent_file_name(0)).exists()
+}
+
+/// Deletes an earlier run's files in `dir` (and nothing else).
+fn clear_run(dir: &Path) -> anyhow::Result<()> {
+    let entries = std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?;
+    for entry in entries {
+        let entry = entry.with_context(|| format!("reading {}", dir.display()))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let ours = RUN_FILES.contains(&name.as_str())
+            || (name.starts_with("agent_") && name.ends_with(".safetensors"));
+        if ours {
+            std::fs::remove_file(entry.path())
+                .with_context(|| format!("removing {}", entry.path().display()))?;
+        }
+    }
+    Ok(())
+}
+
+pub fn run(args: TrainArgs) -> Result<(), Failure> {
+    // Resolve and check everything before any training starts.
+    let config_path = resolve_config(args.config);
+    let mut config = load_config(&config_path)?;
+    {
+        let trainer = &mut config.trainer.ros_parameters;
+        if let Some(team) = args.team {
+            trainer.team_size = team;
+        }
+        if let Some(episodes) = args.episodes {
+            trainer.episodes = episodes;
+        }
+    }
+    // The overrides pass the same checks as the file.
+    let config =
+        TaskConfig::from_yaml(&config.to_yaml(), &config_path).map_err(Failure::bad_input)?;
+    let trainer = config.trainer().clone();
+    let team = trainer.team_size as usize;
+    let seeds = args
+        .seeds
+        .map(|s| s.0)
+        .unwrap_or_else(|| (0..u64::from(trainer.seeds)).collect());
+    let jobs = match args.jobs {
+        Some(0) => return Err(bad(anyhow!("--jobs must be at least 1"))),
+        Some(jobs) => jobs,
+        None => std::thread::available_parallelism().map_or(1, usize::from),
+    }
+    .min(seeds.len());
+    let root = args.out_dir.unwrap_or_else(|| PathBuf::from("runs/train"));
+    let stem = config_path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "config".to_owned());
+
+    let mut runs = Vec::with_capacity(seeds.len());
+    for &seed in &seeds {
+        let dir = run_dir_name(&root, &stem, team, seed);
+        if dir.exists() && holds_a_run(&dir) && !args.resume {
+            if args.overwrite {
+                clear_run(&dir)?;
+            } else {
+                return Err(bad(anyhow!(
+                    "{} already holds a training run; pass --resume to continue it or \
+                     --overwrite to start again",
+                    dir.display()
+                )));
+            }
+        }
+        let config_yaml = format!(
+            "# boxpush train: seed {seed}, team of {team}\n{}",
+            config.to_yaml()
+        );
+        let spec = RunSpec {
+            world: config.world(),
+            dqn: config.dqn(),
+            trainer: &trainer,
+            seed,
+            run_dir: &dir,
+            config_yaml: &config_yaml,
+            resume: args.resume,
+        };
+        let resume_from = preflight(&spec).map_err(agent_failure)?;
+        runs.push(SeedRun {
+            seed,
+            dir,
+            config: config.clone(),
+            config_yaml,
+            resume_from,
+        });
+    }
+
+    // Work: seeds over threads, each taking the next seed when free.
+    let total: u64 = runs
+        .iter()
+        .map(|r| u64::from(trainer.episodes - r.resume_from.unwrap_or(0)))
+        .sum();
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{wide_bar}] {pos}/{len} episodes, {per_sec}, eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    println!(
+        "training {} seed(s) of a {team}-agent team, {} episodes each, {} worlds per seed, {jobs} job(s)",
+        runs.len(),
+        trainer.episodes,
+        trainer.envs_per_seed
+    );
+    let started = Instant::now();
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(u64, Result<SeedResult, AgentError>)>> = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                // One intra-op thread per seed: the cores go to seeds, and
+                // one-thread libtorch gives the same bits on every run.
+                tch::set_num_threads(1);
+                loop {
+                    let index = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(run) = runs.get(index) else { break };
+                    let result = train_seed(run, &bar, args.eval_runs, args.eval_seed);
+                    if let Ok(r) = &result {
+                        bar.suspend(|| println!("{}", seed_line(r)));
+                    }
+                    // A poisoned lock means another thread panicked, which
+                    // the scope reports anyway; keep the results we have.
+                    let mut all = results.lock().unwrap_or_else(|e| e.into_inner());
+                    all.push((run.seed, result));
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let mut results = results.into_inner().unwrap_or_else(|e| e.into_inner());
+    results.sort_by_key(|(seed, _)| *seed);
+    print_summary(&results, started.elapsed().as_secs_f64(), args.eval_runs);
+
+    let failures: Vec<&AgentError> = results
+        .iter()
+        .filter_map(|(_, r)| r.as_ref().err())
+        .collect();
+    if failures.is_empty() {
+        return Ok(());
+    }
+    for (seed, result) in &results {
+        if let Err(error) = result {
+            eprintln!("boxpush: seed {seed} failed: {error}");
+        }
+    }
+    let error = anyhow!("{} of {} seeds failed", failures.len(), results.len());
+    if failures.iter().all(|e| e.is_bad_input()) {
+        Err(bad(error))
+    } else {
+        Err(error.into())
+    }
+}
+
+/// Exit status 2 for a bad file, 1 otherwise.
+fn agent_failure(error: AgentError) -> Failure {
+    if error.is_bad_input() {
+        Failure::bad_input(error)
+    } else {
+        Failure::from(anyhow::Error::new(error))
+    }
+}
+
+fn train_seed(
+    run: &SeedRun,
+    bar: &ProgressBar,
+    eval_runs: u32,
+    eval_seed: u64,
+) -> Result<SeedResult, AgentError> {
+    let config = &run.config;
+    std::fs::create_dir_all(&run.dir).map_err(|source| AgentError::Read {
+        path: run.dir.clone(),
+        source,
+    })?;
+    write_bytes_atomically(&run.dir.join("config.yaml"), run.config_yaml.as_bytes())?;
+    let spec = RunSpec {
+        world: config.world(),
+        dqn: config.dqn(),
+        trainer: config.trainer(),
+        seed: run.seed,
+        run_dir: &run.dir,
+        config_yaml: &run.config_yaml,
+        resume: run.resume_from.is_some(),
+    };
+    let outcome = train_run(&spec, &|| bar.inc(1))?;
+    let returns: Vec<f64> = outcome.episodes.iter().map(|e| e.episode_return).collect();
+    let successes: Vec<bool> = outcome.episodes.iter().map(|e| e.success).collect();
+    plot_learning_curve(
+        &run.dir.join("learning_curve.png"),
+        &format!(
+            "seed {}, team of {}: learning curve",
+            run.seed,
+            outcome.team.team_size()
+        ),
+        &returns,
+        &successes,
+    )?;
+    let score = if eval_runs > 0 {
+        Some(evaluate_greedy(
+            &outcome.team,
+            config.world(),
+            eval_runs,
+            eval_seed,
+            &mut |_| {},
+        )?)
+    } else {
+        None
+    };
+    let recent = successes.len().min(100);
+    let recent_success = successes[successes.len() - recent..]
+        .iter()
+        .filter(|&&s| s)
+        .count() as f64
+        / recent.max(1) as f64;
+    Ok(SeedResult {
+        seed: run.seed,
+        episodes: outcome.episodes.len(),
+        session_secs: outcome.session_secs,
+        total_secs: outcome.total_train_secs,
+        gradient_steps: outcome.gradient_steps,
+        recent_success,
+        score,
+        resumed_from: outcome.resumed_from,
+    })
+}
+
+fn score_text(score: &Score) -> String {
+    let (lo, hi) = score.wilson_interval(Z_95);
+    format!(
+        "{:.1} % ({} of {}; 95 % CI {:.1}-{:.1} %)",
+        100.0 * score.fraction(),
+        score.successes,
+        score.runs,
+        100.0 * lo,
+        100.0 * hi
+    )
+}
+
+fn seed_line(r: &SeedResult) -> String {
+    let resumed = r
+        .resumed_from
+        .map(|at| format!(", resumed at episode {at}"))
+        .unwrap_or_default();
+    let score = r
+        .score
+        .as_ref()
+        .map(|s| format!(", greedy score {}", score_text(s)))
+        .unwrap_or_default();
+    format!(
+        "seed {}: {} episodes in {:.1} s{resumed}{score}",
+        r.seed, r.episodes, r.session_secs
+    )
+}
+
+fn print_summary(
+    results: &[(u64, Result<SeedResult, AgentError>)],
+    wall_secs: f64,
+    eval_runs: u32,
+) {
+    println!(
+        "{:>6}  {:>8}  {:>10}  {:>14}  {:>16}  {:>12}",
+        "seed", "episodes", "train_secs", "gradient_steps", "last100_success", "greedy_score"
+    );
+    let mut trained = 0;
+    let mut secs = Vec::new();
+    for (seed, result) in results {
+        match result {
+            Ok(r) => {
+                let score = r
+                    .score
+                    .map(|s| format!("{:.1} %", 100.0 * s.fraction()))
+                    .unwrap_or_else(|| "-".to_owned());
+                trained += usize::from(r.score.is_some_and(|s| s.fraction() >= TRAINED_SCORE));
+                secs.push(r.total_secs);
+                println!(
+                    "{:>6}  {:>8}  {:>10.1}  {:>14}  {:>14.1} %  {:>12}",
+                    r.seed,
+                    r.episodes,
+                    r.total_secs,
+                    r.gradient_steps,
+                    100.0 * r.recent_success,
+                    score
+                );
+            }
+            Err(_) => println!("{seed:>6}  failed"),
+        }
+    }
+    secs.sort_by(f64::total_cmp);
+    if let Some(median) = secs.get(secs.len() / 2) {
+        println!("training seconds per seed: median {median:.1} (wall {wall_secs:.1} s in all)");
+    }
+    if eval_runs > 0 {
+        println!(
+            "{trained} of {} seeds reached a greedy score >= {:.0} %",
+            results.len(),
+            100.0 * TRAINED_SCORE
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_lists() {
+        assert_eq!(parse_seeds("0..3"), Ok(Seeds(vec![0, 1, 2])));
+        assert_eq!(parse_seeds("2..=3,7"), Ok(Seeds(vec![2, 3, 7])));
+        assert_eq!(parse_seeds("5"), Ok(Seeds(vec![5])));
+        assert!(parse_seeds("3..3").is_err());
+        assert!(parse_seeds("1,1").is_err());
+        assert!(parse_seeds("-1").is_err());
+        assert!(parse_seeds("a..b").is_err());
+    }
+}
