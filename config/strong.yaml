@@ -48,7 +48,8 @@ agent:
     dqn:                          # all [recon]: the paper gives no DQN details
       hidden_sizes: [64, 64]      # MLP 9 -> 64 -> 64 -> 6
       dueling: true               # value + advantage heads (the earlier papers' architecture, per a secondary source)
-      learning_rate: 0.001        # Adam
+      learning_rate: 0.001        # Adam, while epsilon decays
+      learning_rate_end: 0.001    # Adam at the last episode (linear after the epsilon decay)
       gamma: 0.95                 # discount per step
       huber_delta: 1.0            # Huber loss transition, Q units
       epsilon_start: 1.0          # exploration at episode 0

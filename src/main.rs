@@ -13,7 +13,10 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                // RustDDS and ros2-client log every socket and match at info.
+                .unwrap_or_else(|_| {
+                    tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+                }),
         )
         .with_writer(std::io::stderr)
         .init();

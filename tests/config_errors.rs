@@ -23,6 +23,11 @@ fn assert_refused(from: &str, to: &str, key: &str, reason: &str) {
     assert!(stderr.contains(key), "no key `{key}` in: {stderr}");
     assert!(stderr.contains(reason), "no reason `{reason}` in: {stderr}");
     assert_eq!(
+        stderr.matches(key).count(),
+        1,
+        "the key is repeated in: {stderr}"
+    );
+    assert_eq!(
         stderr.lines().filter(|line| line.contains("error")).count(),
         1,
         "not exactly one error line: {stderr}"
@@ -36,7 +41,7 @@ fn unknown_key() {
     assert_refused(
         "      height_m: 10.0",
         "      height_m: 10.0\n      depth_m: 3.0",
-        "box_world.ros__parameters.field",
+        "box_world.ros__parameters.field.depth_m",
         "unknown field `depth_m`",
     );
 }

@@ -7,6 +7,9 @@
 //!   and nothing is written.
 //! - `entropy_cli`: `boxpush entropy` tables, files and argument errors.
 //! - `field_cli`: the field drawing.
+//! - `record_cli`: `boxpush record` recording what Eclipse Cyclone DDS (from
+//!   Python) publishes; SIGINT, SIGTERM, SIGKILL and recovery, the bag read
+//!   back with our reader and Python rosbags. Uses ROS domains 61 to 65.
 //! - `train_cli`: `boxpush train` files, reproducibility, kill and resume,
 //!   refusals.
 //! - `eval_cli`: `boxpush eval` and `boxpush baseline`, the agent files as
@@ -19,4 +22,5 @@ mod config_errors;
 mod entropy_cli;
 mod eval_cli;
 mod field_cli;
+mod record_cli;
 mod train_cli;

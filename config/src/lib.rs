@@ -118,10 +118,12 @@ impl TaskConfig {
 /// The YAML parser's message without the key it repeats, and with negative
 /// counts said plainly instead of as a type mismatch.
 fn plain_reason(key: &str, message: &str) -> String {
-    let message = message
-        .strip_prefix(key)
-        .and_then(|rest| rest.strip_prefix(": "))
-        .unwrap_or(message);
+    // serde_yaml_ng prefixes the path it was at, which is the key or, for an
+    // unknown field, the key's parent.
+    let message = match message.split_once(": ") {
+        Some((path, rest)) if key.starts_with(path) && !path.contains(' ') => rest,
+        _ => message,
+    };
     if let Some(rest) = message.strip_prefix("invalid type: integer `-") {
         if let Some((digits, tail)) = rest.split_once('`') {
             if tail.starts_with(", expected u") {

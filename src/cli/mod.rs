@@ -7,6 +7,7 @@ mod bench;
 mod entropy;
 mod eval;
 mod field;
+mod record;
 mod train;
 
 use std::path::{Path, PathBuf};
@@ -34,6 +35,7 @@ enum Command {
     Train(train::TrainArgs),
     Eval(eval::EvalArgs),
     Baseline(eval::BaselineArgs),
+    Record(record::RecordArgs),
 }
 
 /// An error and how the process should exit because of it.
@@ -83,6 +85,7 @@ pub fn run() -> Result<(), Failure> {
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Baseline(args) => eval::run_baseline(args),
+        Command::Record(args) => record::run(args),
     }
 }
 

@@ -63,6 +63,16 @@ impl FlatAdam {
         });
     }
 
+    /// Changes the learning rate of the following steps.
+    pub fn set_learning_rate(&mut self, learning_rate: f64) {
+        self.learning_rate = learning_rate;
+    }
+
+    /// The current learning rate.
+    pub fn learning_rate(&self) -> f64 {
+        self.learning_rate
+    }
+
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
         self.steps

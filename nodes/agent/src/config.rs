@@ -16,8 +16,15 @@ pub struct DqnConfig {
     /// Split the last hidden layer into a value and an advantage head
     /// (dueling architecture): Q = V + A - mean(A).
     pub dueling: bool,
-    /// Adam learning rate.
+    /// Adam learning rate while epsilon decays.
     pub learning_rate: f64,
+    /// Adam learning rate at the last training episode: after
+    /// `epsilon_decay_episodes` the rate falls linearly from
+    /// `learning_rate` to this (equal to `learning_rate` for a constant
+    /// rate). Annealing it makes the final greedy policy the one the last
+    /// episodes ran: with a large rate, updates within an episode steer
+    /// the team out of trouble that the frozen network would stay in.
+    pub learning_rate_end: f64,
     /// Discount factor per step.
     pub gamma: f64,
     /// Huber loss transition point between quadratic and linear, in Q units.

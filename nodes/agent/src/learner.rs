@@ -21,6 +21,19 @@ use crate::network::TeamQNetwork;
 use crate::replay::TeamReplay;
 use crate::DqnConfig;
 
+/// The learning rate for episode `episode` (0-based) of a run of
+/// `episodes`: `learning_rate` while epsilon decays, then linear down to
+/// `learning_rate_end` at the last episode.
+pub fn learning_rate(config: &DqnConfig, episode: u64, episodes: u32) -> f64 {
+    let hold = u64::from(config.epsilon_decay_episodes);
+    let last = u64::from(episodes.saturating_sub(1));
+    if episode <= hold || last <= hold {
+        return config.learning_rate;
+    }
+    let t = (episode.min(last) - hold) as f64 / (last - hold) as f64;
+    config.learning_rate + (config.learning_rate_end - config.learning_rate) * t
+}
+
 /// A team of independent DQN learners: online networks, target networks and
 /// Adam state, all stacked on the agent axis.
 #[derive(Debug)]
@@ -88,6 +101,12 @@ impl TeamLearner {
             self.target.copy_from(&self.online);
         }
         agent_losses.detach()
+    }
+
+    /// Sets the Adam learning rate of the following updates (see
+    /// [`learning_rate`]).
+    pub fn set_learning_rate(&mut self, learning_rate: f64) {
+        self.adam.set_learning_rate(learning_rate);
     }
 
     /// The online networks (what acts and what is saved).
@@ -249,6 +268,22 @@ mod tests {
             }
         }
         assert!(alone.gradient_steps() == 12 && team.gradient_steps() == 12);
+    }
+
+    #[test]
+    fn the_learning_rate_holds_then_falls_to_its_end() {
+        let mut config = tiny_config(true);
+        config.learning_rate = 1e-3;
+        config.learning_rate_end = 0.0;
+        config.epsilon_decay_episodes = 10;
+        let lr = |episode| learning_rate(&config, episode, 21);
+        assert_eq!(lr(0), 1e-3);
+        assert_eq!(lr(10), 1e-3);
+        assert!((lr(15) - 0.5e-3).abs() < 1e-15);
+        assert_eq!(lr(20), 0.0);
+        assert_eq!(lr(99), 0.0);
+        // No room to anneal: constant.
+        assert_eq!(learning_rate(&config, 5, 8), 1e-3);
     }
 
     #[test]

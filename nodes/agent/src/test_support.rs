@@ -10,6 +10,7 @@ pub fn tiny_config(dueling: bool) -> DqnConfig {
         hidden_sizes: vec![16, 8],
         dueling,
         learning_rate: 1e-2,
+        learning_rate_end: 1e-2,
         gamma: 0.9,
         huber_delta: 1.0,
         epsilon_start: 1.0,

@@ -34,7 +34,7 @@ use crate::checkpoint::{
 };
 use crate::epsilon::{epsilon, epsilon_greedy};
 use crate::error::AgentError;
-use crate::learner::TeamLearner;
+use crate::learner::{learning_rate, TeamLearner};
 use crate::network::{TeamQNetwork, STATE_DIM};
 use crate::replay::TeamReplay;
 use crate::rng::{stream_rng, team_rngs, REGIONS_STREAM};
@@ -239,6 +239,13 @@ pub fn write_episodes_csv(path: &Path, episodes: &[EpisodeRecord]) -> Result<(),
 /// Returns the episode count a resume would continue from (`None`: the
 /// run starts afresh).
 pub fn preflight(spec: &RunSpec<'_>) -> Result<Option<u32>, AgentError> {
+    let end = spec.dqn.learning_rate_end;
+    if !(end.is_finite() && end >= 0.0) {
+        return Err(AgentError::InvalidParameter {
+            key: "agent.ros__parameters.dqn.learning_rate_end".to_owned(),
+            reason: format!("must be a finite number >= 0, got {end}"),
+        });
+    }
     let path = spec.run_dir.join(CHECKPOINT_FILE);
     if !(spec.resume && path.exists()) {
         return Ok(None);
@@ -345,6 +352,8 @@ pub fn train_run(spec: &RunSpec<'_>, on_episode: &dyn Fn()) -> Result<RunOutcome
             slot.running = true;
             slot.record = None;
         }
+        s.learner
+            .set_learning_rate(learning_rate(dqn, first, planned));
         loop {
             running.clear();
             running.extend((0..round).filter(|&k| slots[k].running));

@@ -11,17 +11,22 @@
 //!   and types, and iterates messages in log-time order, decoded into `boxpush_msgs` types.
 //! - [`recover()`] rewrites the readable part of a bag whose writer was killed and reports what
 //!   was lost.
+//! - [`node`] is the recorder node itself (`boxpush record`): it subscribes to every boxpush
+//!   topic and writes what arrives through [`BagWriter`], flushing every second and
+//!   finishing the bag on SIGINT or SIGTERM.
 //!
-//! This crate only moves bytes between files and message values. It never publishes or
-//! subscribes (the recorder node does the ROS 2 side), never interprets what it reads (the
-//! analyst does the analysis), and never panics on any input file: damage of any kind is a
-//! [`BagError`] naming the file and, where it can, the byte offset or topic.
+//! The [`node`] module is the only part of the crate that talks to DDS, and it only
+//! subscribes: nothing here ever publishes. The rest only moves bytes between files and
+//! message values. The crate never interprets what it reads (the analyst does the
+//! analysis), and never panics on any input file: damage of any kind is a [`BagError`]
+//! naming the file and, where it can, the byte offset or topic.
 
 #![deny(missing_docs)]
 
 mod error;
 mod mcap_format;
 mod metadata;
+pub mod node;
 mod project;
 mod reader;
 mod recover;
