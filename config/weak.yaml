@@ -45,15 +45,15 @@ box_world:
 
 agent:
   ros__parameters:
-    dqn:                          # all [recon]: the paper gives no DQN details
+    dqn:                          # all [recon]: the paper gives no DQN details; calibrated in docs/calibration.md
       hidden_sizes: [64, 64]      # MLP 9 -> 64 -> 64 -> 6
       dueling: true               # value + advantage heads (the earlier papers' architecture, per a secondary source)
       learning_rate: 0.001        # Adam, while epsilon decays
-      learning_rate_end: 0.001    # Adam at the last episode (linear after the epsilon decay)
+      learning_rate_end: 0.0      # Adam at the last episode, linear after the decay: freezes the greedy policy
       gamma: 0.95                 # discount per step
       huber_delta: 1.0            # Huber loss transition, Q units
       epsilon_start: 1.0          # exploration at episode 0
-      epsilon_end: 0.05           # exploration after the decay
+      epsilon_end: 0.01           # exploration after the decay (0.05 left greedy teams stuck, see calibration)
       epsilon_decay_episodes: 300 # linear decay length, episodes
       replay_capacity: 50000      # transitions per agent
       batch_size: 32              # transitions per gradient step

@@ -661,17 +661,9 @@ where
 
     let started = tokio::time::Instant::now();
     let outcome = record_until_stopped(&mut recording, &readers, &options, stop).await;
-    let outcome = match outcome {
-        Ok(reason) => {
-            let drained = if reason == StopReason::MaxMessages {
-                Ok(())
-            } else {
-                drain_all(&mut recording, &readers)
-            };
-            drained.map(|()| reason)
-        }
-        Err(err) => Err(err),
-    };
+    // What the readers already hold arrived before the stop: record it too (up to the
+    // message limit).
+    let outcome = outcome.and_then(|reason| drain_all(&mut recording, &readers).map(|()| reason));
     let elapsed = started.elapsed();
     let topics: Vec<TopicReport> = recording.topics.iter().map(|t| t.report.clone()).collect();
     // Finish the bag before leaving DDS: the data is safe even if teardown hangs.
