@@ -324,6 +324,11 @@ fn an_existing_run_is_neither_overwritten_nor_resumed_from_bad_files() {
         "checkpoint rewritten"
     );
 
+    // Results without a checkpoint cannot be resumed either.
+    std::fs::remove_file(&checkpoint).expect("rm checkpoint");
+    let orphaned = train(dir.path(), &config, &["--seeds", "0", "--resume"]);
+    assert_refused(&orphaned, &["no checkpoint.safetensors to resume from"]);
+
     // --overwrite starts again, from the same seed: the same weights.
     assert_ok(&train(
         dir.path(),
@@ -362,6 +367,18 @@ fn bad_arguments_are_refused_before_any_output() {
             text(&output.stderr)
         );
     }
+    // A learning rate the config crate does not check yet.
+    let yaml = std::fs::read_to_string(&config).expect("tiny");
+    let bad_rate = yaml.replacen("learning_rate_end: 0.0 ", "learning_rate_end: -1.0 ", 1);
+    assert_ne!(bad_rate, yaml, "no learning_rate_end in the config");
+    std::fs::write(&config, bad_rate).expect("write");
+    let output = train(dir.path(), &config, &["--seeds", "0"]);
+    let stderr = text(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("agent.ros__parameters.dqn.learning_rate_end"),
+        "{stderr}"
+    );
     assert!(
         !dir.path().join("runs").exists(),
         "output written for bad input"

@@ -206,6 +206,16 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
                 )));
             }
         }
+        let orphaned = [agent_file_name(0).as_str(), EPISODES_CSV]
+            .iter()
+            .any(|f| dir.join(f).exists());
+        if args.resume && orphaned && !dir.join(CHECKPOINT_FILE).exists() {
+            return Err(bad(anyhow!(
+                "{} holds a run's results but no {CHECKPOINT_FILE} to resume from; pass \
+                 --overwrite to start again",
+                dir.display()
+            )));
+        }
         let config_yaml = format!(
             "# boxpush train: seed {seed}, team of {team}\n{}",
             config.to_yaml()

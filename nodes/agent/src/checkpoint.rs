@@ -8,7 +8,8 @@
 //! update schedule), the episode log, and the run's resolved config text.
 //! Checkpoints are only taken between rounds of episodes, when no episode
 //! is in flight, so the worlds need no saving: the next round starts them
-//! afresh. Nothing is left out, so a resumed run continues bit for bit as
+//! afresh, and the learning rate and epsilon follow from the episode count.
+//! Nothing is left out, so a resumed run continues bit for bit as
 //! if it had never stopped (the integration tests check exactly that).
 //!
 //! Layout: float32 tensors `online`, `target`, `adam_m`, `adam_v` (the

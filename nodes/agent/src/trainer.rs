@@ -8,7 +8,9 @@
 //! each agent explores with its own generator, each world steps, and each
 //! transition goes to the team's replay memories. Gradient steps follow
 //! the transitions: one per `train_every_steps` transitions, over all
-//! worlds, once the memories hold `learning_starts`. The round ends when
+//! worlds, once the memories hold `learning_starts`, at the learning rate
+//! of the round's first episode (see [`crate::learner::learning_rate`]);
+//! exploration uses each episode's own epsilon. The round ends when
 //! its last episode ends. Between rounds, when the episode count has
 //! reached the next multiple of `checkpoint_every_episodes` (or the end),
 //! the run writes its checkpoint and `episodes.csv`.
