@@ -201,6 +201,16 @@ fn check_agent(config: &TaskConfig) -> Check {
         at_least(&format!("{}[{layer}]", key("hidden_sizes")), width, 1)?;
     }
     positive(&key("learning_rate"), dqn.learning_rate)?;
+    non_negative(&key("learning_rate_end"), dqn.learning_rate_end)?;
+    if dqn.learning_rate_end > dqn.learning_rate {
+        return Err(invalid(
+            &key("learning_rate_end"),
+            format!(
+                "must not exceed learning_rate ({}), got {}",
+                dqn.learning_rate, dqn.learning_rate_end
+            ),
+        ));
+    }
     if !(0.0..1.0).contains(&dqn.gamma) {
         return Err(invalid(
             &key("gamma"),
