@@ -415,8 +415,11 @@ pub fn train_run(spec: &RunSpec<'_>, on_episode: &dyn Fn()) -> Result<RunOutcome
         let done = s.episodes.len() as u64;
         if done >= next_checkpoint || done == u64::from(planned) {
             let secs = s.train_secs_before + started.elapsed().as_secs_f64();
-            write_checkpoint(&checkpoint_path, &s.checkpoint(spec, secs))?;
+            // The CSV first: once a checkpoint exists, so does a whole CSV
+            // (at most one checkpoint ahead of it, and a resume rewrites it
+            // from the checkpoint's own log).
             write_episodes_csv(&spec.run_dir.join(EPISODES_CSV), &s.episodes)?;
+            write_checkpoint(&checkpoint_path, &s.checkpoint(spec, secs))?;
             next_checkpoint = (done / every + 1) * every;
         }
     }
