@@ -412,7 +412,36 @@ impl BoxWorld {
     #[inline]
     pub fn step(&mut self, chosen: &[Region]) -> Result<StepOutcome, StepError> {
         let a = self.advance(chosen)?;
-        Ok(StepOutcome {
+        Ok(self.outcome(a))
+    }
+
+    /// One time step in which some agents may be absent (`None`): an absent
+    /// agent neither moves nor pushes, as when its choice did not arrive in
+    /// time over the network. With every agent present this is exactly
+    /// [`BoxWorld::step`].
+    ///
+    /// Errors like [`BoxWorld::step`].
+    pub fn step_with_absent(
+        &mut self,
+        chosen: &[Option<Region>],
+    ) -> Result<StepOutcome, StepError> {
+        self.check_can_step(chosen.len())?;
+        let mut packed = 0u64;
+        let mut pushing = 0usize;
+        for (current, want) in self.regions.iter_mut().zip(chosen) {
+            if let Some(want) = *want {
+                *current = self.moves.next(*current, want);
+                packed += self.moves.packed_push(*current);
+                pushing += 1;
+            }
+        }
+        let a = self.apply_push(unpack_push_sum(packed, pushing));
+        Ok(self.outcome(a))
+    }
+
+    #[inline]
+    fn outcome(&self, a: Advance) -> StepOutcome {
+        StepOutcome {
             observation: self.observation,
             reward: a.reward,
             done: self.done,
@@ -423,31 +452,45 @@ impl BoxWorld {
             translation_units: [a.push[0], a.push[1]],
             pose: self.pose(),
             step_index: self.step_index,
-        })
+        }
     }
 
-    /// The work of [`BoxWorld::step`], returning only what is not already
-    /// stored in the world.
-    fn advance(&mut self, chosen: &[Region]) -> Result<Advance, StepError> {
+    /// Refuses a step before the first reset, after the episode is over, or
+    /// with a choice slice that does not hold one entry per agent.
+    #[inline]
+    fn check_can_step(&self, choices: usize) -> Result<(), StepError> {
         if self.episode_index.is_none() {
             return Err(StepError::NotStarted);
         }
         if self.done {
             return Err(StepError::EpisodeDone);
         }
-        if chosen.len() != self.team_size {
+        if choices != self.team_size {
             return Err(StepError::WrongTeamSize {
                 expected: self.team_size,
-                got: chosen.len(),
+                got: choices,
             });
         }
+        Ok(())
+    }
 
+    /// The work of [`BoxWorld::step`], returning only what is not already
+    /// stored in the world.
+    #[inline]
+    fn advance(&mut self, chosen: &[Region]) -> Result<Advance, StepError> {
+        self.check_can_step(chosen.len())?;
         let mut packed = 0u64;
         for (current, &want) in self.regions.iter_mut().zip(chosen) {
             *current = self.moves.next(*current, want);
             packed += self.moves.packed_push(*current);
         }
-        let push = unpack_push_sum(packed, self.team_size);
+        Ok(self.apply_push(unpack_push_sum(packed, self.team_size)))
+    }
+
+    /// Applies the team's summed push `<sx, sy, sphi>` (in units), unless it
+    /// collides, and ends the step: rewards, success, step limit.
+    #[inline]
+    fn apply_push(&mut self, push: [i32; 3]) -> Advance {
         let [sx, sy, sphi] = push;
         let still = sx == 0 && sy == 0 && sphi == 0;
 
@@ -471,12 +514,12 @@ impl BoxWorld {
         let goal = if success { 1.0 } else { 0.0 };
         self.done = success || self.step_index >= self.params.episode.max_steps;
         let collision = if collided { -1.0 } else { 0.0 };
-        Ok(Advance {
+        Advance {
             reward: Reward::weighted(&self.params.reward, distance, rotation, collision, goal),
             push,
             success,
             collided,
-        })
+        }
     }
 
     /// Apply the pushed move `<sx, sy, sphi>` if no checked pose along it

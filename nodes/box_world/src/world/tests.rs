@@ -603,3 +603,50 @@ fn small_rotations_match_sin_cos() {
         );
     }
 }
+
+#[test]
+fn absent_agents_neither_move_nor_push() {
+    let team = [Region::R1, Region::R1, Region::R3, Region::R5];
+    let mut full = world(4);
+    let mut partial = world(4);
+    full.reset_with_regions(&team).expect("reset");
+    partial.reset_with_regions(&team).expect("reset");
+
+    // All present: exactly `step`, bit for bit.
+    let chosen = [Region::R3, Region::R4, Region::R3, Region::R6];
+    let a = full.step(&chosen).expect("step");
+    let b = partial
+        .step_with_absent(&chosen.map(Some))
+        .expect("step with everyone present");
+    assert_eq!(format!("{a:?}"), format!("{b:?}"));
+
+    // Agents 1 and 3 absent: only agents 0 and 2 push (both R3: <+1, 0, +1>
+    // each), and the absent ones stay where they were.
+    let before = partial.regions().to_vec();
+    let outcome = partial
+        .step_with_absent(&[Some(Region::R3), None, Some(Region::R3), None])
+        .expect("step with two absent");
+    assert_eq!(outcome.translation_units, [2, 0]);
+    assert_eq!(outcome.rotation_units, 2);
+    assert_eq!(partial.regions()[1], before[1]);
+    assert_eq!(partial.regions()[3], before[3]);
+
+    // Nobody present: nothing moves, and the step still counts.
+    let pose = partial.pose();
+    let outcome = partial
+        .step_with_absent(&[None; 4])
+        .expect("step with all absent");
+    assert_eq!(outcome.translation_units, [0, 0]);
+    assert_eq!(outcome.rotation_units, 0);
+    assert!(!outcome.collided);
+    assert_eq!(partial.pose(), pose);
+    assert_eq!(outcome.step_index, 3);
+
+    assert!(matches!(
+        partial.step_with_absent(&[None; 3]),
+        Err(StepError::WrongTeamSize {
+            expected: 4,
+            got: 3
+        })
+    ));
+}
