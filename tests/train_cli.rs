@@ -367,7 +367,7 @@ fn bad_arguments_are_refused_before_any_output() {
             text(&output.stderr)
         );
     }
-    // A learning rate the config crate does not check yet.
+    // A negative end learning rate, refused by the config validator.
     let yaml = std::fs::read_to_string(&config).expect("tiny");
     let bad_rate = yaml.replacen("learning_rate_end: 0.0 ", "learning_rate_end: -1.0 ", 1);
     assert_ne!(bad_rate, yaml, "no learning_rate_end in the config");

@@ -43,15 +43,6 @@ pub enum AgentError {
         /// Why it is expected.
         reason: String,
     },
-    /// A hyperparameter is out of range (checked here until the config
-    /// crate's validator knows it).
-    #[error("key `{key}`: {reason}")]
-    InvalidParameter {
-        /// The dotted key in the task config.
-        key: String,
-        /// What is wrong with it.
-        reason: String,
-    },
     /// An output could not be written.
     #[error(transparent)]
     Output(#[from] OutputError),
@@ -72,7 +63,6 @@ impl AgentError {
             AgentError::Corrupt { .. }
                 | AgentError::Mismatch { .. }
                 | AgentError::MissingFile { .. }
-                | AgentError::InvalidParameter { .. }
                 | AgentError::World(_)
         )
     }

@@ -241,13 +241,6 @@ pub fn write_episodes_csv(path: &Path, episodes: &[EpisodeRecord]) -> Result<(),
 /// Returns the episode count a resume would continue from (`None`: the
 /// run starts afresh).
 pub fn preflight(spec: &RunSpec<'_>) -> Result<Option<u32>, AgentError> {
-    let end = spec.dqn.learning_rate_end;
-    if !(end.is_finite() && end >= 0.0) {
-        return Err(AgentError::InvalidParameter {
-            key: "agent.ros__parameters.dqn.learning_rate_end".to_owned(),
-            reason: format!("must be a finite number >= 0, got {end}"),
-        });
-    }
     let path = spec.run_dir.join(CHECKPOINT_FILE);
     if !(spec.resume && path.exists()) {
         return Ok(None);

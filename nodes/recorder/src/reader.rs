@@ -191,6 +191,33 @@ struct FoundChannel {
     end: Option<u64>,
 }
 
+impl FoundChannel {
+    /// A channel record with its message count and log-time span (the span
+    /// only counts when there are messages).
+    fn new(
+        path: &Path,
+        schemas: &BTreeMap<u16, SchemaRec>,
+        channel: &ChannelRec,
+        count: u64,
+        (start, end): (u64, u64),
+    ) -> Result<Self> {
+        Ok(FoundChannel {
+            id: channel.id,
+            topic: channel.topic.clone(),
+            type_name: schema_name(path, schemas, channel)?,
+            encoding: channel.message_encoding.clone(),
+            type_hash: channel
+                .metadata
+                .get("topic_type_hash")
+                .cloned()
+                .unwrap_or_default(),
+            count,
+            start: (count > 0).then_some(start),
+            end: (count > 0).then_some(end),
+        })
+    }
+}
+
 /// A topic as gathered across files, before the project checks.
 #[derive(Debug)]
 pub(crate) struct FoundTopic {
@@ -582,20 +609,13 @@ fn open_mcap(path: &Path) -> Result<(McapFile, Vec<FoundChannel>)> {
                 .get(&channel.id)
                 .copied()
                 .unwrap_or(0);
-            channels.push(FoundChannel {
-                id: channel.id,
-                topic: channel.topic.clone(),
-                type_name: schema_name(path, &scan.schemas, channel)?,
-                encoding: channel.message_encoding.clone(),
-                type_hash: channel
-                    .metadata
-                    .get("topic_type_hash")
-                    .cloned()
-                    .unwrap_or_default(),
+            channels.push(FoundChannel::new(
+                path,
+                &scan.schemas,
+                channel,
                 count,
-                start: (count > 0).then_some(stats.message_start_time),
-                end: (count > 0).then_some(stats.message_end_time),
-            });
+                (stats.message_start_time, stats.message_end_time),
+            )?);
         }
         for id in stats.channel_message_counts.keys() {
             if !scan.channels.contains_key(id) {
@@ -665,20 +685,13 @@ fn full_pass(path: &Path, scan: &Scan) -> Result<Vec<FoundChannel>> {
     let mut found = Vec::new();
     for channel in channels.values() {
         let (count, start, end) = stats.get(&channel.id).copied().unwrap_or((0, 0, 0));
-        found.push(FoundChannel {
-            id: channel.id,
-            topic: channel.topic.clone(),
-            type_name: schema_name(path, &schemas, channel)?,
-            encoding: channel.message_encoding.clone(),
-            type_hash: channel
-                .metadata
-                .get("topic_type_hash")
-                .cloned()
-                .unwrap_or_default(),
+        found.push(FoundChannel::new(
+            path,
+            &schemas,
+            channel,
             count,
-            start: (count > 0).then_some(start),
-            end: (count > 0).then_some(end),
-        });
+            (start, end),
+        )?);
     }
     if let Some(id) = stats.keys().find(|id| !channels.contains_key(id)) {
         return Err(BagError::corrupt(
