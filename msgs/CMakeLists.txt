@@ -11,6 +11,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RotationEvent.msg"
   "msg/EntropyRow.msg"
   "msg/EntropyReport.msg"
+  "msg/AgentDecision.msg"
+  "msg/LockstepStatus.msg"
   "srv/ResetWorld.srv"
 )
 

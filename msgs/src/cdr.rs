@@ -112,8 +112,8 @@ pub fn from_cdr<T: RosMessage>(bytes: &[u8]) -> Result<T, MsgError> {
 mod tests {
     use super::*;
     use crate::{
-        BoxState, EntropyReport, EntropyRow, PushChoice, ResetWorldRequest, ResetWorldResponse,
-        RotationEvent,
+        AgentDecision, BoxState, EntropyReport, EntropyRow, LockstepStatus, PushChoice,
+        ResetWorldRequest, ResetWorldResponse, RotationEvent,
     };
     use std::fmt::Debug;
 
@@ -190,7 +190,32 @@ mod tests {
             rotation_deg: -7.5,
             box_x_m: 0.1,
             box_y_m: -3.75,
+            heading_deg: 355.0,
+            collided: true,
             team_size: 10,
+            pushing_agents: 9,
+        });
+        round_trip(&AgentDecision {
+            agent_id: 3,
+            episode: 2,
+            step: 17,
+            q_values: [0.5, -1.25, 3.0, f64::MIN_POSITIVE, -0.0, 7.0],
+            region: 6,
+            explored: true,
+            epsilon: 0.05,
+        });
+        round_trip(&LockstepStatus {
+            episode: 4,
+            step: 9,
+            team_size: 10,
+            absent_agents: vec![2, 7],
+            steps_total: 1000,
+            absent_total: 12,
+            late_choices: 1,
+            future_choices: 2,
+            duplicate_choices: 3,
+            invalid_region_choices: 4,
+            unknown_agent_choices: 5,
         });
         round_trip(&entropy_report());
         round_trip(&EntropyReport::default());

@@ -27,10 +27,12 @@ mod topics;
 
 pub use cdr::{from_cdr, to_cdr, MsgError, CDR_BE_HEADER, CDR_LE_HEADER};
 pub use messages::{
-    BoxState, EntropyReport, EntropyRow, PushChoice, ResetWorld, ResetWorldRequest,
-    ResetWorldResponse, RotationEvent, STATE_LEN,
+    AgentDecision, BoxState, EntropyReport, EntropyRow, LockstepStatus, PushChoice, ResetWorld,
+    ResetWorldRequest, ResetWorldResponse, RotationEvent, STATE_LEN,
 };
 pub use schema::{RosMessage, RosService, SchemaDependency, PACKAGE_NAME, SCHEMA_DELIMITER};
 pub use topics::{
+    agent_decision_topic, agent_namespace, agent_node_name, DIAGNOSTICS_TOPIC,
     ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, RESET_SERVICE, ROTATION_TOPIC, STATE_TOPIC,
+    TEAM_NAMESPACE,
 };

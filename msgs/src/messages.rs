@@ -7,6 +7,8 @@ use crate::schema::{split_srv, RosMessage, RosService, SchemaDependency};
 const BOX_STATE_MSG: &str = include_str!("../msg/BoxState.msg");
 const PUSH_CHOICE_MSG: &str = include_str!("../msg/PushChoice.msg");
 const ROTATION_EVENT_MSG: &str = include_str!("../msg/RotationEvent.msg");
+const AGENT_DECISION_MSG: &str = include_str!("../msg/AgentDecision.msg");
+const LOCKSTEP_STATUS_MSG: &str = include_str!("../msg/LockstepStatus.msg");
 const ENTROPY_ROW_MSG: &str = include_str!("../msg/EntropyRow.msg");
 const ENTROPY_REPORT_MSG: &str = include_str!("../msg/EntropyReport.msg");
 const RESET_WORLD_SRV: &str = include_str!("../srv/ResetWorld.srv");
@@ -83,21 +85,76 @@ impl PushChoice {
     }
 }
 
-/// `boxpush_msgs/msg/RotationEvent`: the rotation the whole team gave the box in one step.
+/// `boxpush_msgs/msg/RotationEvent`: what the team's pushes did to the box in one step.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct RotationEvent {
     /// Episode number.
     pub episode: u32,
-    /// Step within the episode.
+    /// The step's index: the push answered the state with this step number.
     pub step: u32,
-    /// Team rotation of the box this step, degrees, counter-clockwise positive.
+    /// Team rotation of the box this step, degrees, counter-clockwise positive (applied
+    /// unless `collided`).
     pub rotation_deg: f64,
-    /// Box centre x at the end of the step, metres.
+    /// Box centre x where the team pushed from (before the step), metres.
     pub box_x_m: f64,
-    /// Box centre y at the end of the step, metres.
+    /// Box centre y before the step, metres.
     pub box_y_m: f64,
+    /// Box heading before the step, degrees in [0, 360).
+    pub heading_deg: f64,
+    /// The move collided and was rejected.
+    pub collided: bool,
     /// Number of agents in the team.
     pub team_size: u32,
+    /// Number of agents whose choice arrived in time and pushed.
+    pub pushing_agents: u32,
+}
+
+/// `boxpush_msgs/msg/AgentDecision`: one agent's Q-values and choice for one step, on its
+/// debug topic.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct AgentDecision {
+    /// The agent's id within the team.
+    pub agent_id: u32,
+    /// Episode of the state decided on.
+    pub episode: u32,
+    /// Step of the state decided on.
+    pub step: u32,
+    /// Q-values for regions 1..6.
+    pub q_values: [f64; 6],
+    /// The region chosen, 1..6.
+    pub region: u8,
+    /// Drawn at random (exploration) rather than the argmax.
+    pub explored: bool,
+    /// The exploration rate in force.
+    pub epsilon: f64,
+}
+
+/// `boxpush_msgs/msg/LockstepStatus`: box_world's lockstep health (absent agents, dropped
+/// choices), on `/box_world/diagnostics`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct LockstepStatus {
+    /// Episode the report was made at.
+    pub episode: u32,
+    /// The step just completed.
+    pub step: u32,
+    /// Number of agents in the team.
+    pub team_size: u32,
+    /// Agents whose choice for this step did not arrive before the timeout.
+    pub absent_agents: Vec<u32>,
+    /// Steps completed since box_world started.
+    pub steps_total: u64,
+    /// Agent-steps counted absent since box_world started.
+    pub absent_total: u64,
+    /// Choices dropped for answering an earlier step or episode.
+    pub late_choices: u64,
+    /// Choices dropped for answering a later step or episode.
+    pub future_choices: u64,
+    /// Second and later choices of one agent for one step, dropped.
+    pub duplicate_choices: u64,
+    /// Choices dropped for a region outside 1..6.
+    pub invalid_region_choices: u64,
+    /// Choices dropped for an agent id outside the team.
+    pub unknown_agent_choices: u64,
 }
 
 /// `boxpush_msgs/msg/EntropyRow`: rotation entropies for one team size, in bits.
@@ -179,6 +236,20 @@ impl RosMessage for RotationEvent {
     const NAME: &'static str = "RotationEvent";
     fn definition() -> &'static str {
         ROTATION_EVENT_MSG
+    }
+}
+
+impl RosMessage for AgentDecision {
+    const NAME: &'static str = "AgentDecision";
+    fn definition() -> &'static str {
+        AGENT_DECISION_MSG
+    }
+}
+
+impl RosMessage for LockstepStatus {
+    const NAME: &'static str = "LockstepStatus";
+    fn definition() -> &'static str {
+        LOCKSTEP_STATUS_MSG
     }
 }
 
@@ -345,6 +416,8 @@ mod tests {
         check::<BoxState>(&read("BoxState.msg"));
         check::<PushChoice>(&read("PushChoice.msg"));
         check::<RotationEvent>(&read("RotationEvent.msg"));
+        check::<AgentDecision>(&read("AgentDecision.msg"));
+        check::<LockstepStatus>(&read("LockstepStatus.msg"));
         check::<EntropyRow>(&read("EntropyRow.msg"));
         check::<EntropyReport>(&read("EntropyReport.msg"));
         let srv = std::fs::read_to_string(
@@ -414,6 +487,8 @@ mod tests {
         assert_eq!(BoxState::schema_text(), BOX_STATE_MSG);
         assert_eq!(PushChoice::schema_text(), PUSH_CHOICE_MSG);
         assert_eq!(RotationEvent::schema_text(), ROTATION_EVENT_MSG);
+        assert_eq!(AgentDecision::schema_text(), AGENT_DECISION_MSG);
+        assert_eq!(LockstepStatus::schema_text(), LOCKSTEP_STATUS_MSG);
         assert_eq!(EntropyRow::schema_text(), ENTROPY_ROW_MSG);
     }
 

@@ -26,6 +26,32 @@ pub const ROTATION_TOPIC: &str = "/box_world/rotation";
 /// joins late still gets the latest report.
 pub const ENTROPY_REPORT_TOPIC: &str = "/analyst/entropy_report";
 
+/// [`crate::LockstepStatus`], published by box_world after every step in which an agent was
+/// absent or a choice was dropped, and at the end of every episode. QoS: reliable, volatile,
+/// keep-last 10.
+pub const DIAGNOSTICS_TOPIC: &str = "/box_world/diagnostics";
+
+/// The namespace of the agent nodes: agent `i` is the node `/team/agent_<i>`.
+pub const TEAM_NAMESPACE: &str = "/team";
+
+/// The node name (within [`TEAM_NAMESPACE`]) of agent `id`, e.g. `agent_3`.
+pub fn agent_node_name(id: u32) -> String {
+    format!("agent_{id}")
+}
+
+/// The fully qualified name of agent `id`'s node, which is also the namespace of its own
+/// topics, e.g. `/team/agent_3`.
+pub fn agent_namespace(id: u32) -> String {
+    format!("{TEAM_NAMESPACE}/{}", agent_node_name(id))
+}
+
+/// [`crate::AgentDecision`], agent `id`'s debug topic, e.g. `/team/agent_3/decision`:
+/// published only while the agent's `publish_decisions` parameter is true. QoS: reliable,
+/// volatile, keep-last 100.
+pub fn agent_decision_topic(id: u32) -> String {
+    format!("{}/decision", agent_namespace(id))
+}
+
 /// The [`crate::ResetWorld`] service, served by box_world: start a new episode from a seed.
 /// QoS: the ROS 2 services default (reliable, volatile, keep-last 10).
 pub const RESET_SERVICE: &str = "/box_world/reset";
@@ -42,6 +68,10 @@ mod tests {
             ROTATION_TOPIC,
             ENTROPY_REPORT_TOPIC,
             RESET_SERVICE,
+            DIAGNOSTICS_TOPIC,
+            TEAM_NAMESPACE,
+            &agent_namespace(3),
+            &agent_decision_topic(12),
         ] {
             assert!(name.starts_with('/'), "{name}");
             assert!(!name.ends_with('/'), "{name}");

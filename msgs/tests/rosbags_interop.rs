@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use boxpush_msgs::{
-    from_cdr, to_cdr, BoxState, EntropyReport, EntropyRow, PushChoice, ResetWorldRequest,
-    ResetWorldResponse, RosMessage, RotationEvent,
+    from_cdr, to_cdr, AgentDecision, BoxState, EntropyReport, EntropyRow, LockstepStatus,
+    PushChoice, ResetWorldRequest, ResetWorldResponse, RosMessage, RotationEvent,
 };
 
 fn python() -> PathBuf {
@@ -104,7 +104,38 @@ fn rosbags_decodes_our_bytes_and_schemas() {
                 rotation_deg: -3.75,
                 box_x_m: 0.1,
                 box_y_m: 1e-300,
+                heading_deg: 359.5,
+                collided: true,
                 team_size: 7,
+                pushing_agents: 5,
+            },
+        ),
+        case(
+            d,
+            AgentDecision {
+                agent_id: 3,
+                episode: 41,
+                step: 199,
+                q_values: [0.5, -1.25, 3.0, f64::MIN_POSITIVE, -0.0, 7.0],
+                region: PushChoice::REGION_3,
+                explored: true,
+                epsilon: 0.05,
+            },
+        ),
+        case(
+            d,
+            LockstepStatus {
+                episode: 41,
+                step: 199,
+                team_size: 10,
+                absent_agents: vec![2, 7],
+                steps_total: 1000,
+                absent_total: 12,
+                late_choices: 1,
+                future_choices: 2,
+                duplicate_choices: 3,
+                invalid_region_choices: 4,
+                unknown_agent_choices: u64::MAX,
             },
         ),
         case(

@@ -58,7 +58,10 @@ fn rotation(i: u32) -> RotationEvent {
         rotation_deg: f64::from(i) * 2.5 - 10.0,
         box_x_m: 1e-300,
         box_y_m: f64::from(i),
+        heading_deg: f64::from(i % 360),
+        collided: i % 3 == 0,
         team_size: 4,
+        pushing_agents: 4 - i % 2,
     }
 }
 
