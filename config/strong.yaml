@@ -42,6 +42,9 @@ box_world:
       w_rotation: 1.0        # [recon] w2, per unit of alignment of the long side with the corridor
       w_collision: 1.0       # [recon] w3, per rejected (colliding) move
       w_goal: 10.0           # [recon] w4, on reaching the finish line
+    lockstep:                # how the box_world node waits for the team over DDS (docs/lockstep.md)
+      choice_timeout_ms: 1000  # [recon] wait for a step's choices; then a missing agent counts as not pushing
+      startup_timeout_s: 30.0  # [recon] wait for the whole team to be discovered before the first step
 
 agent:
   ros__parameters:

@@ -30,7 +30,10 @@ fn write_bag(dir: &Path, n: u32, finish: bool) {
             rotation_deg: 2.5,
             box_x_m: 0.0,
             box_y_m: 0.0,
+            heading_deg: 0.0,
+            collided: false,
             team_size: 2,
+            pushing_agents: 2,
         };
         bag.write(ROTATION_TOPIC, t, &event).expect("write");
         let choice = PushChoice {

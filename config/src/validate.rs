@@ -179,6 +179,15 @@ fn check_world(config: &TaskConfig) -> Check {
     non_negative(&key("reward.w_rotation"), reward.w_rotation)?;
     non_negative(&key("reward.w_collision"), reward.w_collision)?;
     non_negative(&key("reward.w_goal"), reward.w_goal)?;
+    at_least(
+        &key("lockstep.choice_timeout_ms"),
+        world.lockstep.choice_timeout_ms,
+        1,
+    )?;
+    non_negative(
+        &key("lockstep.startup_timeout_s"),
+        world.lockstep.startup_timeout_s,
+    )?;
 
     // Backstop: whatever the checks above let through, the world itself must
     // accept, so a config that loads can always be run.

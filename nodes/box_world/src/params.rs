@@ -25,6 +25,8 @@ pub struct WorldParams {
     pub episode: EpisodeParams,
     /// Weights of the four reward terms (paper: R = w1 R_dis + w2 R_rot + w3 R_col + w4 R_goal).
     pub reward: RewardParams,
+    /// How the box_world node waits for the team over DDS (not used by the world itself).
+    pub lockstep: LockstepParams,
 }
 
 /// The field: a corridor with walls along y = 0 and y = height_m, closed at
@@ -124,4 +126,17 @@ pub struct RewardParams {
     pub w_collision: f64,
     /// w4: weight of the goal term (+1 when the finish line is reached).
     pub w_goal: f64,
+}
+
+/// The box_world node's lockstep over DDS (docs/lockstep.md): how long it waits for the
+/// team. The in-process trainer and evaluator never wait, so they ignore it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LockstepParams {
+    /// How long the world waits for a step's choices before counting the missing agents
+    /// as not pushing, milliseconds.
+    pub choice_timeout_ms: u32,
+    /// How long the world waits, before its first step, for every agent of the team to be
+    /// discovered on DDS; after it, the world starts with whoever is there, seconds.
+    pub startup_timeout_s: f64,
 }

@@ -35,6 +35,10 @@ pub(crate) fn default_strong_params() -> WorldParams {
         },
         sensing: SensingParams { range_m: 1.0 },
         episode: EpisodeParams { max_steps: 150 },
+        lockstep: LockstepParams {
+            choice_timeout_ms: 1000,
+            startup_timeout_s: 30.0,
+        },
         reward: RewardParams {
             w_distance: 1.0,
             w_rotation: 1.0,

@@ -99,7 +99,10 @@ fn samples() -> Vec<(u64, &'static str, BoxpushMessage)> {
                 rotation_deg: -3.75 * f,
                 box_x_m: 1e300,
                 box_y_m: f.sqrt(),
+                heading_deg: f64::from(i % 72) * 5.0,
+                collided: i % 4 == 1,
                 team_size: 3,
+                pushing_agents: 3 - i % 2,
             }),
         ));
         if i % 6 == 0 {
