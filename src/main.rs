@@ -10,16 +10,6 @@ mod cli;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                // RustDDS and ros2-client log every socket and match at info.
-                .unwrap_or_else(|_| {
-                    tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
-                }),
-        )
-        .with_writer(std::io::stderr)
-        .init();
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {

@@ -80,7 +80,7 @@ fn check_runs(runs: u32) -> Result<(), Failure> {
 }
 
 /// Appends one step to the CSV text.
-fn log_step(log: &mut String, r: &StepRecord) {
+pub fn log_step(log: &mut String, r: &StepRecord) {
     // Writing into a String cannot fail.
     let _ = writeln!(
         log,

@@ -7,6 +7,8 @@ mod bench;
 mod entropy;
 mod eval;
 mod field;
+mod launch;
+mod nodes;
 mod record;
 mod train;
 
@@ -36,6 +38,9 @@ enum Command {
     Eval(eval::EvalArgs),
     Baseline(eval::BaselineArgs),
     Record(record::RecordArgs),
+    World(nodes::WorldArgs),
+    Agent(nodes::AgentArgs),
+    Launch(launch::LaunchArgs),
 }
 
 /// An error and how the process should exit because of it.
@@ -77,6 +82,12 @@ impl From<anyhow::Error> for Failure {
 /// Parses the command line and runs the subcommand.
 pub fn run() -> Result<(), Failure> {
     let cli = Cli::parse();
+    // An agent node writes its own log file besides stderr.
+    let log_file = match &cli.command {
+        Command::Agent(args) => Some(nodes::log_file_of(&args.log_file())?),
+        _ => None,
+    };
+    init_tracing(log_file);
     match cli.command {
         Command::Entropy(args) => entropy::run(args),
         Command::Field(args) => field::run(args),
@@ -86,7 +97,33 @@ pub fn run() -> Result<(), Failure> {
         Command::Eval(args) => eval::run(args),
         Command::Baseline(args) => eval::run_baseline(args),
         Command::Record(args) => record::run(args),
+        Command::World(args) => nodes::run_world(args),
+        Command::Agent(args) => nodes::run_agent(args),
+        Command::Launch(args) => launch::run(args),
     }
+}
+
+/// Logs to stderr and, when given, to `file` too: `RUST_LOG` filters, else info with
+/// RustDDS and ros2-client at warn (they log every socket and match at info).
+fn init_tracing(file: Option<std::fs::File>) {
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    let filter = || {
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+            tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+        })
+    };
+    let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
+    let file = file.map(|file| {
+        tracing_subscriber::fmt::layer()
+            .with_ansi(false)
+            .with_writer(std::sync::Mutex::new(file))
+    });
+    tracing_subscriber::registry()
+        .with(filter())
+        .with(stderr)
+        .with(file)
+        .init();
 }
 
 /// The config every command uses when `--config` is not given, relative to

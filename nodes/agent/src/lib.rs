@@ -15,9 +15,10 @@
 //! - [`learner`]: the DQN update, in one function. [`adam`]: the optimiser.
 //! - [`trainer`]: training one seed in E worlds side by side.
 //! - [`evaluate`]: greedy score, random baseline, Wilson interval.
+//! - [`lone`]: one agent alone, as its ROS 2 node runs it; [`node`]: that node.
 //! - [`weights`], [`checkpoint`]: the files. [`rng`]: the seed streams.
 //!
-//! What it must not do: talk to ROS, read configs (it gets parameters
+//! What it must not do, outside [`node`]: talk to ROS, read configs (it gets parameters
 //! from the config crate through its caller), or use libtorch's global
 //! random generator (see [`rng`]). Results depend only on the parameters
 //! and the seed, never on threads or timing.
@@ -31,7 +32,9 @@ pub mod epsilon;
 pub mod error;
 pub mod evaluate;
 pub mod learner;
+pub mod lone;
 pub mod network;
+pub mod node;
 pub mod replay;
 pub mod rng;
 pub mod trainer;
@@ -45,6 +48,7 @@ pub use config::{DqnConfig, TrainerParams};
 pub use error::AgentError;
 pub use evaluate::{evaluate_greedy, evaluate_random, Score, StepRecord, Z_95};
 pub use learner::TeamLearner;
+pub use lone::{Decision, LoneAgent};
 pub use network::{layer_specs, LayerSpec, QNetwork, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
 pub use replay::TeamReplay;
 pub use trainer::{train_run, write_episodes_csv, RunOutcome, RunSpec, EPISODES_CSV};

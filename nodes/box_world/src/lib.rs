@@ -9,19 +9,26 @@
 //! ([`reward`]). [`params`] holds its parameters as they appear in a task
 //! config.
 //!
-//! What it must not do: it never talks to ROS, reads or writes files, reads
-//! the clock or the environment, or draws randomness from anywhere but the
-//! seed it is given. Loading and validating configs belongs to the config
-//! crate, learning to the agent node, and analysis and plotting to the
-//! analyst; they all drive this crate through [`BoxWorld`]. Given the same
-//! parameters, team size, seed and actions it produces bit-identical
+//! What the task model must not do: it never talks to ROS, reads or writes
+//! files, reads the clock or the environment, or draws randomness from
+//! anywhere but the seed it is given. Loading and validating configs belongs
+//! to the config crate, learning to the agent node, and analysis and plotting
+//! to the analyst; they all drive this crate through [`BoxWorld`]. Given the
+//! same parameters, team size, seed and actions it produces bit-identical
 //! episodes, and [`BoxWorld::step`] does not allocate.
+//!
+//! The one exception is the box_world ROS 2 node, [`node`], which runs the
+//! same [`BoxWorld`] in lockstep with the agents over DDS; [`lockstep`] is
+//! its protocol (which choices count), kept free of DDS so it is unit-tested
+//! on its own.
 //!
 //! Which numbers come from the paper and which are reconstructions is
 //! documented on each item (and in the project's `docs/`).
 
 pub mod error;
 pub mod geometry;
+pub mod lockstep;
+pub mod node;
 pub mod params;
 pub mod region;
 pub mod reward;

@@ -94,7 +94,8 @@ impl RosNode {
     }
 }
 
-/// Logs to rosout (and, through ros2-client, to this process's tracing output).
+/// Logs to rosout (and, through ros2-client, to this process's tracing output); `$log` is
+/// the node's `logging_handle()`.
 #[macro_export]
 macro_rules! ros_log {
     ($node:expr, $level:ident, $($arg:tt)+) => {

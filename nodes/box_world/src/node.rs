@@ -1,0 +1,460 @@
+//! The box_world ROS 2 node, `/box_world`: runs [`BoxWorld`] in lockstep with the team over
+//! DDS (docs/lockstep.md).
+//!
+//! Each step it publishes the [`BoxState`] on `/box_world/state`, collects one
+//! [`PushChoice`] per agent from `/team/push_choice` through [`Lockstep`] (up to
+//! `lockstep.choice_timeout_ms`; a missing agent does not push), steps the world, and
+//! publishes the step's [`RotationEvent`] on `/box_world/rotation`. Absent agents and dropped
+//! choices go to `/box_world/diagnostics` ([`LockstepStatus`]) and to rosout. The service
+//! `/box_world/reset` reseeds the world and starts a new episode.
+//!
+//! Parameters: every leaf of the config's `box_world` section (`push.unit_rotation_deg`,
+//! `lockstep.choice_timeout_ms`, ...), declared with the config's values; `ros2 param set`
+//! is checked by the same rules as the file ([`BoxWorld::new`]) and takes effect at the next
+//! episode (the world is rebuilt and its random stream replayed to where it was, so a change
+//! alters nothing but the parameter). `team_size`, `seed` and `episodes` are declared too,
+//! read-only.
+//!
+//! The world is the same [`BoxWorld`] the in-process trainer and evaluator run, created with
+//! the same seed and reset once per episode, so with the same agents the node gives the same
+//! trajectories as `boxpush eval`.
+
+use std::future::Future;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use boxpush_msgs::{
+    BoxState, LockstepStatus, PushChoice, ResetWorldRequest, ResetWorldResponse, RotationEvent,
+    DIAGNOSTICS_TOPIC, PUSH_CHOICE_TOPIC, RESET_SERVICE, ROTATION_TOPIC, STATE_TOPIC,
+};
+use boxpush_node::params::{declare, with_parameter};
+use boxpush_node::ros2_client::{
+    Message, Name, NodeOptions, ParameterValue, Publisher, ServiceMapping, ServiceTypeName,
+};
+use boxpush_node::{ros_log, topic, NodeError, RosNode};
+use futures::StreamExt;
+use serde::{Deserialize, Serialize};
+
+use crate::lockstep::{Lockstep, Verdict};
+use crate::{BoxWorld, Observation, StepOutcome, WorldError, WorldParams};
+
+/// The node's name (no namespace: `/box_world`).
+pub const NODE_NAME: &str = "box_world";
+
+/// How the node is run.
+#[derive(Debug, Clone)]
+pub struct WorldNodeOptions {
+    /// The world (the config's `box_world` section).
+    pub params: WorldParams,
+    /// Agents in the team: ids `0..team_size`.
+    pub team_size: usize,
+    /// Seed of the world's random stream (initial regions).
+    pub seed: u64,
+    /// Stop after this many episodes; `None` runs until stopped.
+    pub episodes: Option<u64>,
+    /// The DDS domain.
+    pub domain_id: u16,
+}
+
+/// Why the node stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WorldStop {
+    /// The planned episodes are done.
+    EpisodesDone,
+    /// The caller's stop future completed (a signal).
+    Stopped,
+}
+
+/// What a run of the node did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldRunSummary {
+    /// Episodes completed.
+    pub episodes: u64,
+    /// Of them, at the goal.
+    pub successes: u64,
+    /// The lockstep counters at the end.
+    pub status: LockstepStatus,
+    /// Why it stopped.
+    pub stop: WorldStop,
+    /// Whether the whole team was discovered before the first step.
+    pub team_seen_at_start: bool,
+}
+
+/// Why the node failed.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldNodeError {
+    /// DDS set-up or publishing failed.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// The world refused its parameters or a step.
+    #[error("the world: {0}")]
+    World(String),
+}
+
+impl From<WorldError> for WorldNodeError {
+    fn from(err: WorldError) -> Self {
+        WorldNodeError::World(err.to_string())
+    }
+}
+
+// ros2-client's services need its `Message` trait, which boxpush_msgs (a leaf crate) does
+// not know; these transparent wrappers put the same bytes on the wire.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(transparent)]
+struct ResetRequest(ResetWorldRequest);
+impl Message for ResetRequest {}
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(transparent)]
+struct ResetResponse(ResetWorldResponse);
+impl Message for ResetResponse {}
+
+/// The parameters `ros2 param set` may not change while the node runs.
+const READ_ONLY: [&str; 3] = ["team_size", "seed", "episodes"];
+
+/// The world's parameters as the node holds them: what is running and what `ros2 param
+/// set` asked for.
+struct LiveParams {
+    pending: Mutex<WorldParams>,
+}
+
+fn node_options(
+    options: &WorldNodeOptions,
+    live: &Arc<LiveParams>,
+) -> Result<NodeOptions, NodeError> {
+    let as_int = |v: u64| ParameterValue::Integer(i64::try_from(v).unwrap_or(i64::MAX));
+    let mut node_options = NodeOptions::new()
+        .declare_parameter("team_size", as_int(options.team_size as u64))
+        .declare_parameter("seed", as_int(options.seed))
+        .declare_parameter("episodes", as_int(options.episodes.unwrap_or(0)));
+    node_options = declare(node_options, "", &options.params).map_err(|reason| {
+        NodeError::dds(
+            "declaring the world's parameters",
+            std::io::Error::other(reason),
+        )
+    })?;
+    let (team_size, seed) = (options.team_size, options.seed);
+    let initial = (
+        options.team_size as u64,
+        options.seed,
+        options.episodes.unwrap_or(0),
+    );
+    let check = Arc::clone(live);
+    let apply = Arc::clone(live);
+    Ok(node_options
+        .parameter_validator(Box::new(move |name, value| {
+            if READ_ONLY.contains(&name) {
+                let unchanged = match (name, value) {
+                    ("team_size", ParameterValue::Integer(v)) => *v as u64 == initial.0,
+                    ("seed", ParameterValue::Integer(v)) => *v as u64 == initial.1,
+                    ("episodes", ParameterValue::Integer(v)) => *v as u64 == initial.2,
+                    _ => false,
+                };
+                return if unchanged {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "{name} is read-only: restart box_world to change it"
+                    ))
+                };
+            }
+            let pending = check.pending.lock().map_err(|_| "poisoned".to_owned())?;
+            let candidate = with_parameter(&*pending, name, value)?;
+            BoxWorld::new(candidate, team_size, seed)
+                .map(|_| ())
+                .map_err(|err| format!("{name}: {err}"))
+        }))
+        .parameter_set_action(Box::new(move |name, value| {
+            if READ_ONLY.contains(&name) {
+                return Ok(());
+            }
+            let mut pending = apply.pending.lock().map_err(|_| "poisoned".to_owned())?;
+            *pending = with_parameter(&*pending, name, value)?;
+            Ok(())
+        })))
+}
+
+fn state_message(
+    episode: u32,
+    step: u32,
+    observation: &Observation,
+    world: &BoxWorld,
+    outcome: Option<&StepOutcome>,
+) -> BoxState {
+    let pose = world.pose();
+    BoxState {
+        episode,
+        step,
+        state: *observation,
+        x_m: pose.x_m,
+        y_m: pose.y_m,
+        heading_deg: pose.heading_deg,
+        reward: outcome.map_or(0.0, |o| o.reward.total),
+        done: outcome.is_some_and(|o| o.done),
+        success: outcome.is_some_and(|o| o.success),
+    }
+}
+
+async fn send<T: Serialize>(
+    publisher: &Publisher<T>,
+    topic_name: &str,
+    message: T,
+) -> Result<(), NodeError> {
+    if !topic::publish(publisher, topic_name, message).await? {
+        tracing::warn!(
+            topic = topic_name,
+            "DDS did not take a sample in time; dropped it"
+        );
+    }
+    Ok(())
+}
+
+/// Tracks which agents are absent, so the log says when one goes missing and when it is
+/// back rather than every step.
+struct AbsenceLog {
+    absent: Vec<bool>,
+}
+
+/// Runs the node until the planned episodes are done or `stop` completes; `on_step` sees
+/// every rotation event as it is published. Must run inside a tokio runtime with time
+/// enabled.
+pub async fn run<F: Future<Output = ()>>(
+    options: WorldNodeOptions,
+    stop: F,
+    on_step: &mut dyn FnMut(&RotationEvent),
+) -> Result<WorldRunSummary, WorldNodeError> {
+    let team_size = options.team_size;
+    let live = Arc::new(LiveParams {
+        pending: Mutex::new(options.params.clone()),
+    });
+    let mut world = BoxWorld::new(options.params.clone(), team_size, options.seed)?;
+    let mut running_params = options.params.clone();
+    let mut ros = RosNode::start(
+        options.domain_id,
+        "/",
+        NODE_NAME,
+        node_options(&options, &live)?,
+    )?;
+    let log = ros.node().logging_handle();
+    let node = ros.node_mut();
+    let state_pub = topic::publisher::<BoxState>(node, STATE_TOPIC)?;
+    let rotation_pub = topic::publisher::<RotationEvent>(node, ROTATION_TOPIC)?;
+    let diagnostics_pub = topic::publisher::<LockstepStatus>(node, DIAGNOSTICS_TOPIC)?;
+    let choices = topic::subscription::<PushChoice>(node, PUSH_CHOICE_TOPIC)?;
+    let service_qos = boxpush_node::ros2_client::QosProfile::publisher_default()
+        .history(boxpush_node::ros2_client::qos::History::KeepLast { depth: 10 });
+    let service_name = Name::parse(RESET_SERVICE)
+        .map_err(|err| NodeError::dds(format!("naming {RESET_SERVICE}"), err))?;
+    let reset_server = node
+        .create_server::<ResetRequest, ResetResponse>(
+            ServiceMapping::Enhanced,
+            &service_name,
+            &ServiceTypeName::new(boxpush_msgs::PACKAGE_NAME, "ResetWorld"),
+            service_qos.clone(),
+            service_qos,
+        )
+        .map_err(|err| NodeError::dds(format!("creating the service {RESET_SERVICE}"), err))?;
+
+    let mut stop = std::pin::pin!(stop);
+    let mut choice_stream = std::pin::pin!(choices.async_stream());
+    let mut reset_stream = std::pin::pin!(reset_server.receive_request_stream());
+
+    // Wait for the team: every agent's choice publisher discovered, and as many state
+    // readers matched, or the startup timeout.
+    let startup = Duration::from_secs_f64(options.params.lockstep.startup_timeout_s);
+    let started = tokio::time::Instant::now();
+    let team_seen_at_start = loop {
+        let writers = ros.node().publisher_count(PUSH_CHOICE_TOPIC);
+        let readers = state_pub.get_subscription_count(ros.node());
+        if writers >= team_size && readers >= team_size {
+            // Discovery runs both ways: give the agents a moment to match our state writer.
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            break true;
+        }
+        if started.elapsed() >= startup {
+            ros_log!(
+                log,
+                Warn,
+                "only {writers} of {team_size} agents discovered after {:.1} s; starting without \
+                 the rest (they join at the next step they see)",
+                startup.as_secs_f64()
+            );
+            break false;
+        }
+        tokio::select! {
+            () = &mut stop => {
+                ros.shutdown().await;
+                return Ok(WorldRunSummary {
+                    episodes: 0,
+                    successes: 0,
+                    status: Lockstep::new(team_size).status(Vec::new()),
+                    stop: WorldStop::Stopped,
+                    team_seen_at_start: false,
+                });
+            }
+            () = tokio::time::sleep(Duration::from_millis(20)) => {}
+        }
+    };
+    ros_log!(
+        log,
+        Info,
+        "box_world: team of {team_size}, seed {}, {} episodes, choice timeout {} ms",
+        options.seed,
+        options
+            .episodes
+            .map_or("unlimited".to_owned(), |e| e.to_string()),
+        running_params.lockstep.choice_timeout_ms
+    );
+
+    let mut lockstep = Lockstep::new(team_size);
+    let mut absence = AbsenceLog {
+        absent: vec![false; team_size],
+    };
+    let (mut episode, mut successes, mut resets_in_world) = (0u32, 0u64, 0u64);
+    let mut world_seed = options.seed;
+    let result: Result<WorldStop, WorldNodeError> = 'episodes: loop {
+        if options
+            .episodes
+            .is_some_and(|planned| u64::from(episode) >= planned)
+        {
+            break Ok(WorldStop::EpisodesDone);
+        }
+        // A parameter change takes effect here: a new world at the old one's place in its
+        // random stream.
+        let pending = live.pending.lock().map(|p| p.clone()).ok();
+        if let Some(pending) = pending.filter(|p| *p != running_params) {
+            let mut rebuilt = BoxWorld::new(pending.clone(), team_size, world_seed)?;
+            for _ in 0..resets_in_world {
+                rebuilt.reset();
+            }
+            world = rebuilt;
+            running_params = pending;
+            ros_log!(
+                log,
+                Info,
+                "new parameters take effect from episode {episode}"
+            );
+        }
+        let timeout = Duration::from_millis(u64::from(running_params.lockstep.choice_timeout_ms));
+        let mut observation = world.reset();
+        resets_in_world += 1;
+        let mut step = 0u32;
+        send(
+            &state_pub,
+            STATE_TOPIC,
+            state_message(episode, step, &observation, &world, None),
+        )
+        .await?;
+        loop {
+            lockstep.begin(episode, step);
+            let deadline = tokio::time::sleep(timeout);
+            let mut deadline = std::pin::pin!(deadline);
+            while !lockstep.is_complete() {
+                tokio::select! {
+                    biased;
+                    () = &mut stop => break 'episodes Ok(WorldStop::Stopped),
+                    request = reset_stream.next() => {
+                        let Some(Ok((id, ResetRequest(request)))) = request else { continue };
+                        world_seed = request.seed;
+                        world = BoxWorld::new(running_params.clone(), team_size, world_seed)?;
+                        resets_in_world = 0;
+                        episode = episode.saturating_add(1);
+                        let response = ResetResponse(ResetWorldResponse { accepted: true, episode });
+                        if let Err(err) = reset_server.send_response(id, response) {
+                            ros_log!(log, Warn, "answering {RESET_SERVICE}: {err}");
+                        }
+                        ros_log!(log, Info, "reset with seed {world_seed}: episode {episode} starts");
+                        continue 'episodes;
+                    }
+                    choice = choice_stream.next() => match choice {
+                        Some(Ok((choice, _info))) => {
+                            if let Verdict::Rejected { why, first_of_kind: true } = lockstep.offer(&choice) {
+                                ros_log!(log,
+                                    Warn,
+                                    "dropped a choice that {} ({choice:?}); further ones of this \
+                                     kind are counted on {DIAGNOSTICS_TOPIC}, not logged",
+                                    why.describe()
+                                );
+                            }
+                        }
+                        Some(Err(err)) => tracing::debug!("an undecodable choice: {err}"),
+                        None => break,
+                    },
+                    () = &mut deadline => break,
+                }
+            }
+            let rejected_before = lockstep.rejected_total();
+            let (regions, absent) = lockstep.close();
+            let before = world.pose();
+            let outcome = world
+                .step_with_absent(regions)
+                .map_err(|err| WorldNodeError::World(err.to_string()))?;
+            let unit_deg = running_params.push.unit_rotation_deg;
+            let event = RotationEvent {
+                episode,
+                step,
+                rotation_deg: f64::from(outcome.rotation_units) * unit_deg,
+                box_x_m: before.x_m,
+                box_y_m: before.y_m,
+                heading_deg: before.heading_deg,
+                collided: outcome.collided,
+                team_size: team_size as u32,
+                pushing_agents: (team_size - absent.len()) as u32,
+            };
+            on_step(&event);
+            send(&rotation_pub, ROTATION_TOPIC, event).await?;
+            for id in 0..team_size {
+                let now_absent = absent.contains(&(id as u32));
+                if now_absent != absence.absent[id] {
+                    absence.absent[id] = now_absent;
+                    if now_absent {
+                        ros_log!(
+                            log,
+                            Warn,
+                            "agent {id} sent no choice for episode {episode} step {step} within \
+                             {} ms: counted as not pushing until it answers again",
+                            timeout.as_millis()
+                        );
+                    } else {
+                        ros_log!(
+                            log,
+                            Info,
+                            "agent {id} is back at episode {episode} step {step}"
+                        );
+                    }
+                }
+            }
+            let newly_rejected = lockstep.rejected_total() != rejected_before;
+            let report = !absent.is_empty() || newly_rejected || outcome.done;
+            if report {
+                send(&diagnostics_pub, DIAGNOSTICS_TOPIC, lockstep.status(absent)).await?;
+            }
+            observation = outcome.observation;
+            step += 1;
+            send(
+                &state_pub,
+                STATE_TOPIC,
+                state_message(episode, step, &observation, &world, Some(&outcome)),
+            )
+            .await?;
+            if outcome.done {
+                successes += u64::from(outcome.success);
+                break;
+            }
+        }
+        episode = episode.saturating_add(1);
+    };
+    let status = lockstep.status(Vec::new());
+    // The last diagnostics and the final state must reach the readers before we leave.
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    drop(reset_stream);
+    drop(choice_stream);
+    ros.shutdown().await;
+    let stop = result?;
+    Ok(WorldRunSummary {
+        episodes: u64::from(episode),
+        successes,
+        status,
+        stop,
+        team_seen_at_start,
+    })
+}

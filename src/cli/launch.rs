@@ -1,0 +1,380 @@
+//! `boxpush launch`: the whole node set as separate processes, supervised. It starts
+//! `boxpush record` (with --record), `boxpush analyst`, one `boxpush agent` per team member
+//! and `boxpush world`, each with its own log file, waits for the world to finish its
+//! episodes, then stops the rest with SIGINT. SIGINT or SIGTERM to launch is forwarded to
+//! every node; a node that dies stops the run and makes launch exit non-zero, naming it.
+//! `launch_scripts/` holds the same launch as a ROS 2 Python launch file and a shell script.
+
+use std::path::{Path, PathBuf};
+use std::process::{ExitStatus, Stdio};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, Context as _};
+use boxpush_node::{parse_domain_id, ShutdownSignals};
+use clap::Args;
+use tokio::process::{Child, Command};
+
+use super::nodes::{resolve_domain, ModeArg};
+use super::{load_config, resolve_config, Failure};
+
+/// How long stopped nodes get to finish (bags, logs) before they are killed.
+const STOP_GRACE: Duration = Duration::from_secs(10);
+
+/// Run the world, N agent processes and the analyst as separate ROS 2 nodes.
+///
+/// Every node is a child process of this one, running `boxpush world`, `boxpush agent --id
+/// I` (one per agent), `boxpush analyst` and, with --record, `boxpush record`, on one ROS
+/// domain. Each writes its log to OUT/logs/<node>.log. Launch waits for the world to finish
+/// --episodes, then stops the others with SIGINT. Ctrl-C (SIGINT) or SIGTERM stops every
+/// node cleanly. If a node exits on its own with an error or dies from a signal, launch
+/// stops the rest and exits 1, naming it and its log.
+///
+/// To debug one agent, pass --manual-agent ID: launch starts the others and prints the
+/// command that starts that one, to run by hand (e.g. under gdb); the world waits for it
+/// up to the config's lockstep.startup_timeout_s.
+#[derive(Debug, Args)]
+pub struct LaunchArgs {
+    /// Task config [default: DIR/config.yaml with --weights, else config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Agents in the team [default: the config's trainer.team_size].
+    #[arg(long)]
+    team: Option<u32>,
+    /// A `boxpush train` run folder with one agent_<i>.safetensors per agent.
+    #[arg(long, value_name = "DIR")]
+    weights: Option<PathBuf>,
+    /// Greedy (needs --weights) or train.
+    #[arg(long, value_enum, default_value_t = ModeArg::Greedy)]
+    mode: ModeArg,
+    /// Episodes the world runs; 0 runs until Ctrl-C.
+    #[arg(long, default_value_t = 10)]
+    episodes: u64,
+    /// Seed of the world's initial regions and the agents' streams.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
+    #[arg(long, value_parser = parse_domain_id)]
+    domain_id: Option<u16>,
+    /// Record every topic into OUT/bag (a rosbag2 MCAP bag).
+    #[arg(long)]
+    record: bool,
+    /// Leave out the analyst node.
+    #[arg(long)]
+    no_analyst: bool,
+    /// Do not start agent ID; print its command to run by hand. Repeatable.
+    #[arg(long, value_name = "ID")]
+    manual_agent: Vec<u32>,
+    /// Agents that publish their decisions on /team/agent_<id>/decision. Repeatable.
+    #[arg(long, value_name = "ID")]
+    publish_decisions: Vec<u32>,
+    /// Output folder for logs, the bag and the world's step log [default:
+    /// runs/launch/<config stem>__<unix seconds>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+struct NodeProcess {
+    name: String,
+    log: PathBuf,
+    child: Child,
+    status: Option<ExitStatus>,
+}
+
+fn spawn(name: &str, args: &[String], logs: &Path) -> Result<NodeProcess, Failure> {
+    let exe = std::env::current_exe().context("finding the boxpush executable")?;
+    let log = logs.join(format!("{name}.log"));
+    let file = std::fs::File::create(&log)
+        .with_context(|| format!("creating the log file {}", log.display()))?;
+    let err = file
+        .try_clone()
+        .with_context(|| format!("opening {} twice", log.display()))?;
+    let child = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(file)
+        .stderr(err)
+        // Launch forwards SIGINT itself; a terminal's Ctrl-C must not reach them twice.
+        .process_group(0)
+        .kill_on_drop(true)
+        .spawn()
+        .with_context(|| format!("starting {name}"))?;
+    Ok(NodeProcess {
+        name: name.to_owned(),
+        log,
+        child,
+        status: None,
+    })
+}
+
+fn signal(process: &NodeProcess, signal: i32) {
+    if process.status.is_some() {
+        return;
+    }
+    if let Some(pid) = process.child.id() {
+        // A child that has just exited may be gone already; nothing to do then.
+        let _ = std::process::Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(pid.to_string())
+            .status();
+    }
+}
+
+fn describe(status: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(code), _) => format!("exit status {code}"),
+        (None, Some(sig)) => format!("signal {sig}"),
+        _ => "an unknown status".to_owned(),
+    }
+}
+
+/// Stops every running node with SIGINT, then SIGKILL after the grace period.
+async fn stop_all(nodes: &mut [NodeProcess]) {
+    for node in nodes.iter() {
+        signal(node, 2);
+    }
+    let deadline = tokio::time::Instant::now() + STOP_GRACE;
+    for node in nodes.iter_mut() {
+        if node.status.is_some() {
+            continue;
+        }
+        match tokio::time::timeout_at(deadline, node.child.wait()).await {
+            Ok(Ok(status)) => node.status = Some(status),
+            Ok(Err(err)) => tracing::warn!("waiting for {}: {err}", node.name),
+            Err(_) => {
+                eprintln!(
+                    "launch: {} did not stop within {STOP_GRACE:?} of SIGINT; killing it",
+                    node.name
+                );
+                let _ = node.child.kill().await;
+                node.status = node.child.wait().await.ok();
+            }
+        }
+    }
+}
+
+pub fn run(args: LaunchArgs) -> Result<(), Failure> {
+    let config_path = match (&args.config, &args.weights) {
+        (Some(path), _) => path.clone(),
+        (None, Some(dir)) => dir.join("config.yaml"),
+        (None, None) => resolve_config(None),
+    };
+    let config = load_config(&config_path)?;
+    let team = args.team.unwrap_or(config.trainer().team_size);
+    if team == 0 || team as usize > boxpush_box_world::MAX_TEAM_SIZE {
+        return Err(Failure::bad_input(anyhow!(
+            "--team must be from 1 to {}, got {team}",
+            boxpush_box_world::MAX_TEAM_SIZE
+        )));
+    }
+    if args.mode == ModeArg::Greedy {
+        let Some(dir) = &args.weights else {
+            return Err(Failure::bad_input(anyhow!(
+                "greedy mode needs --weights DIR (a `boxpush train` run folder)"
+            )));
+        };
+        for id in 0..team {
+            let file = dir.join(boxpush_agent::agent_file_name(id as usize));
+            if !file.exists() {
+                return Err(Failure::bad_input(anyhow!(
+                    "{} is missing: --weights must hold one file per agent of the team of {team}",
+                    file.display()
+                )));
+            }
+        }
+    }
+    for &id in args.manual_agent.iter().chain(&args.publish_decisions) {
+        if id >= team {
+            return Err(Failure::bad_input(anyhow!(
+                "agent {id} is not in the team of {team} (ids 0..{})",
+                team - 1
+            )));
+        }
+    }
+    let domain_id = resolve_domain(args.domain_id)?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = config_path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "config".into());
+        let secs = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        PathBuf::from("runs")
+            .join("launch")
+            .join(format!("{stem}__{secs}"))
+    });
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs)
+        .with_context(|| format!("creating the log folder {}", logs.display()))?;
+
+    let config_arg = config_path.display().to_string();
+    let common = |extra: &[String]| -> Vec<String> {
+        let mut v = vec![
+            "--config".to_owned(),
+            config_arg.clone(),
+            "--team".to_owned(),
+            team.to_string(),
+            "--domain-id".to_owned(),
+            domain_id.to_string(),
+        ];
+        v.extend_from_slice(extra);
+        v
+    };
+    let agent_args = |id: u32| -> Vec<String> {
+        let mut v = vec!["agent".to_owned(), "--id".to_owned(), id.to_string()];
+        v.extend(common(&[
+            "--mode".to_owned(),
+            match args.mode {
+                ModeArg::Greedy => "greedy",
+                ModeArg::Train => "train",
+            }
+            .to_owned(),
+            "--seed".to_owned(),
+            args.seed.to_string(),
+            "--log-file".to_owned(),
+            logs.join(format!("agent_{id}.node.log"))
+                .display()
+                .to_string(),
+        ]));
+        if let Some(dir) = &args.weights {
+            v.push("--weights".to_owned());
+            v.push(dir.display().to_string());
+        }
+        if args.publish_decisions.contains(&id) {
+            v.push("--publish-decisions".to_owned());
+        }
+        v
+    };
+
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async {
+        let mut signals = ShutdownSignals::install().map_err(anyhow::Error::from)?;
+        let mut nodes: Vec<NodeProcess> = Vec::new();
+        let started = (|| -> Result<(), Failure> {
+            if args.record {
+                let mut v = vec![
+                    "record".to_owned(),
+                    "--out".to_owned(),
+                    out.join("bag").display().to_string(),
+                    "--domain-id".to_owned(),
+                    domain_id.to_string(),
+                ];
+                v.shrink_to_fit();
+                nodes.push(spawn("recorder", &v, &logs)?);
+            }
+            if !args.no_analyst {
+                let mut v = vec!["analyst".to_owned()];
+                v.extend(common(&[
+                    "--out-dir".to_owned(),
+                    out.join("analyst").display().to_string(),
+                ]));
+                nodes.push(spawn("analyst", &v, &logs)?);
+            }
+            for id in 0..team {
+                if args.manual_agent.contains(&id) {
+                    eprintln!(
+                        "launch: agent {id} is yours to start; run:\n  {} {}",
+                        std::env::current_exe()
+                            .map(|p| p.display().to_string())
+                            .unwrap_or_else(|_| "boxpush".into()),
+                        agent_args(id).join(" ")
+                    );
+                    continue;
+                }
+                nodes.push(spawn(&format!("agent_{id}"), &agent_args(id), &logs)?);
+            }
+            let mut v = vec!["world".to_owned()];
+            v.extend(common(&[
+                "--episodes".to_owned(),
+                args.episodes.to_string(),
+                "--seed".to_owned(),
+                args.seed.to_string(),
+                "--step-log".to_owned(),
+                out.join("steps.csv").display().to_string(),
+            ]));
+            nodes.push(spawn("world", &v, &logs)?);
+            Ok(())
+        })();
+        if let Err(failure) = started {
+            stop_all(&mut nodes).await;
+            return Err(failure);
+        }
+        eprintln!(
+            "launch: {} nodes on ROS domain {domain_id}; logs in {}",
+            nodes.len(),
+            logs.display()
+        );
+        let world = nodes.len() - 1;
+        // Wait for the world to finish, a node to exit, or a signal.
+        let outcome: Result<(), String> = loop {
+            tokio::select! {
+                signal = signals.recv() => {
+                    eprintln!("launch: {signal}: stopping every node");
+                    break Ok(());
+                }
+                () = tokio::time::sleep(Duration::from_millis(50)) => {}
+            }
+            let mut exited = None;
+            for (i, node) in nodes.iter_mut().enumerate() {
+                if node.status.is_none() {
+                    if let Ok(Some(status)) = node.child.try_wait() {
+                        node.status = Some(status);
+                        exited = Some(i);
+                        break;
+                    }
+                }
+            }
+            let Some(i) = exited else { continue };
+            let (node, status) = (&nodes[i], nodes[i].status.unwrap_or_default());
+            if i == world && status.success() {
+                break Ok(());
+            }
+            break Err(format!(
+                "{} stopped unexpectedly ({}); see {}",
+                node.name,
+                describe(status),
+                node.log.display()
+            ));
+        };
+        stop_all(&mut nodes).await;
+        let mut failed: Vec<String> = Vec::new();
+        for node in &nodes {
+            match node.status {
+                Some(status) if status.success() => {}
+                Some(status) => failed.push(format!(
+                    "{} ({}; see {})",
+                    node.name,
+                    describe(status),
+                    node.log.display()
+                )),
+                None => failed.push(format!("{} (status unknown)", node.name)),
+            }
+        }
+        match outcome {
+            Err(first) => Err(Failure::from(anyhow!(
+                "{first}{}",
+                if failed.len() > 1 {
+                    format!("; not clean either: {}", failed.join(", "))
+                } else {
+                    String::new()
+                }
+            ))),
+            Ok(()) if !failed.is_empty() => Err(Failure::from(anyhow!(
+                "nodes that did not stop cleanly: {}",
+                failed.join(", ")
+            ))),
+            Ok(()) => {
+                println!(
+                    "launch: all {} nodes stopped cleanly; outputs in {}",
+                    nodes.len(),
+                    out.display()
+                );
+                Ok(())
+            }
+        }
+    })
+}

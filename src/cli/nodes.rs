@@ -1,0 +1,303 @@
+//! `boxpush world` and `boxpush agent`: one ROS 2 node each, in this process. The nodes are
+//! `boxpush_box_world::node` and `boxpush_agent::node`; this module resolves arguments, runs
+//! one until it is done or stopped by SIGINT/SIGTERM, and prints its summary. `boxpush
+//! launch` starts these same commands as child processes.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Context as _};
+use boxpush_agent::node::{AgentNodeOptions, Mode};
+use boxpush_agent::weights::{agent_file_name, load_agent};
+use boxpush_agent::{LoneAgent, StepRecord};
+use boxpush_analyst::write_bytes_atomically;
+use boxpush_box_world::node::{WorldNodeOptions, WorldStop};
+use boxpush_msgs::RotationEvent;
+use boxpush_node::{domain_id_from_env, parse_domain_id, ShutdownSignals};
+use clap::{Args, ValueEnum};
+
+use super::eval::{log_step, STEP_LOG_HEADER};
+use super::{load_config, resolve_config, Failure};
+
+/// The DDS domain: the one given, else `ROS_DOMAIN_ID`, else 0.
+pub fn resolve_domain(given: Option<u16>) -> Result<u16, Failure> {
+    match given {
+        Some(id) => Ok(id),
+        None => domain_id_from_env().map_err(Failure::bad_input),
+    }
+}
+
+fn runtime() -> Result<tokio::runtime::Runtime, Failure> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+        .map_err(Failure::from)
+}
+
+/// Run the box_world node: the world in lockstep with the team over DDS.
+///
+/// Publishes /box_world/state each step, waits for one /team/push_choice per agent (up to
+/// the config's lockstep.choice_timeout_ms; a missing agent does not push), steps the world
+/// and publishes /box_world/rotation; absent agents and dropped choices go to
+/// /box_world/diagnostics. Serves /box_world/reset. Its parameters are the config's
+/// box_world section (`ros2 param list /box_world`). Stops after --episodes, or on SIGINT or
+/// SIGTERM. The lockstep protocol is described in docs/lockstep.md.
+#[derive(Debug, Args)]
+pub struct WorldArgs {
+    /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Agents in the team (ids 0..N) [default: the config's trainer.team_size].
+    #[arg(long)]
+    team: Option<u32>,
+    /// Episodes to run before stopping; 0 runs until stopped.
+    #[arg(long, default_value_t = 0)]
+    episodes: u64,
+    /// Seed of the world's initial regions (as `boxpush eval --seed`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
+    #[arg(long, value_parser = parse_domain_id)]
+    domain_id: Option<u16>,
+    /// Write every step (the format of `boxpush eval --step-log`) to this CSV at the end.
+    #[arg(long)]
+    step_log: Option<PathBuf>,
+}
+
+pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
+    let config_path = resolve_config(args.config);
+    let config = load_config(&config_path)?;
+    let team_size = args.team.unwrap_or(config.trainer().team_size);
+    if team_size == 0 || team_size as usize > boxpush_box_world::MAX_TEAM_SIZE {
+        return Err(Failure::bad_input(anyhow!(
+            "--team must be from 1 to {}, got {team_size}",
+            boxpush_box_world::MAX_TEAM_SIZE
+        )));
+    }
+    let domain_id = resolve_domain(args.domain_id)?;
+    let options = WorldNodeOptions {
+        params: config.world().clone(),
+        team_size: team_size as usize,
+        seed: args.seed,
+        episodes: (args.episodes > 0).then_some(args.episodes),
+        domain_id,
+    };
+    let mut log = String::new();
+    log.push_str(STEP_LOG_HEADER);
+    log.push('\n');
+    let mut on_step = |event: &RotationEvent| {
+        log_step(
+            &mut log,
+            &StepRecord {
+                run: event.episode,
+                step: event.step,
+                box_x_m: event.box_x_m,
+                box_y_m: event.box_y_m,
+                heading_deg: event.heading_deg,
+                rotation_deg: event.rotation_deg,
+                collided: event.collided,
+            },
+        )
+    };
+    let summary = runtime()?.block_on(async {
+        let mut signals = ShutdownSignals::install()?;
+        let stop = async move {
+            let signal = signals.recv().await;
+            tracing::info!("{signal}: stopping box_world");
+        };
+        boxpush_box_world::node::run(options, stop, &mut on_step)
+            .await
+            .map_err(anyhow::Error::from)
+    })?;
+    let status = &summary.status;
+    println!(
+        "box_world: {} episodes ({} at the goal), {} steps; absent agent-steps {}, dropped \
+         choices: late {}, future {}, duplicate {}, invalid region {}, unknown agent {} ({})",
+        summary.episodes,
+        summary.successes,
+        status.steps_total,
+        status.absent_total,
+        status.late_choices,
+        status.future_choices,
+        status.duplicate_choices,
+        status.invalid_region_choices,
+        status.unknown_agent_choices,
+        match summary.stop {
+            WorldStop::EpisodesDone => "episodes done",
+            WorldStop::Stopped => "stopped by signal",
+        }
+    );
+    if let Some(path) = &args.step_log {
+        write_bytes_atomically(path, log.as_bytes())
+            .with_context(|| format!("writing the step log {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// How an agent acts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Act on the weights, learn nothing.
+    Greedy,
+    /// Explore and learn online with the trainer's algorithm.
+    Train,
+}
+
+/// Run one agent node, /team/agent_<id>, in this process.
+///
+/// Answers every /box_world/state with a /team/push_choice from its own Q-network. In
+/// greedy mode it loads DIR/agent_<id>.safetensors from --weights (a `boxpush train` run
+/// folder); in train mode it learns online (from --weights if given, else from a fresh
+/// network). Its parameters (`ros2 param list /team/agent_<id>`): id, team_size,
+/// weights_path and seed (read-only), and mode, epsilon and publish_decisions, which
+/// `ros2 param set` changes while it runs. With publish_decisions it publishes its
+/// Q-values and choice for every step on /team/agent_<id>/decision.
+///
+/// Start one agent by hand (e.g. under gdb or lldb) with the same arguments
+/// `boxpush launch --manual-agent ID` prints, while launch runs the others.
+#[derive(Debug, Args)]
+pub struct AgentArgs {
+    /// The agent's id within the team (0..team size).
+    #[arg(long)]
+    id: u32,
+    /// Task config [default: DIR/config.yaml with --weights, else config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Agents in the team [default: the config's trainer.team_size].
+    #[arg(long)]
+    team: Option<u32>,
+    /// A `boxpush train` run folder holding agent_<id>.safetensors.
+    #[arg(long, value_name = "DIR")]
+    weights: Option<PathBuf>,
+    /// Greedy (needs --weights) or train.
+    #[arg(long, value_enum, default_value_t = ModeArg::Greedy)]
+    mode: ModeArg,
+    /// Exploration rate in [0, 1]; -1 follows the config's schedule in train mode (0 in
+    /// greedy mode).
+    #[arg(long, default_value_t = -1.0, allow_negative_numbers = true)]
+    epsilon: f64,
+    /// Root seed of the agent's random stream.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Publish Q-values and choice of every step on /team/agent_<id>/decision.
+    #[arg(long)]
+    publish_decisions: bool,
+    /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
+    #[arg(long, value_parser = parse_domain_id)]
+    domain_id: Option<u16>,
+    /// Where the agent writes its log [default: runs/agents/agent_<id>.log].
+    #[arg(long)]
+    log_file: Option<PathBuf>,
+}
+
+impl AgentArgs {
+    /// The agent's log file.
+    pub fn log_file(&self) -> PathBuf {
+        self.log_file.clone().unwrap_or_else(|| {
+            PathBuf::from("runs")
+                .join("agents")
+                .join(format!("agent_{}.log", self.id))
+        })
+    }
+}
+
+pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
+    let config_path = match (&args.config, &args.weights) {
+        (Some(path), _) => path.clone(),
+        (None, Some(dir)) => dir.join("config.yaml"),
+        (None, None) => resolve_config(None),
+    };
+    let config = load_config(&config_path)?;
+    let team_size = args.team.unwrap_or(config.trainer().team_size);
+    if args.id >= team_size {
+        return Err(Failure::bad_input(anyhow!(
+            "--id {} is not in a team of {team_size} (ids 0..{})",
+            args.id,
+            team_size.saturating_sub(1)
+        )));
+    }
+    if !(args.epsilon == -1.0 || (0.0..=1.0).contains(&args.epsilon)) {
+        return Err(Failure::bad_input(anyhow!(
+            "--epsilon must be within [0, 1], or -1 for the schedule; got {}",
+            args.epsilon
+        )));
+    }
+    let mode = match args.mode {
+        ModeArg::Greedy => Mode::Greedy,
+        ModeArg::Train => Mode::Train,
+    };
+    tch::set_num_threads(1);
+    let agent = match &args.weights {
+        Some(dir) => {
+            let file = dir.join(agent_file_name(args.id as usize));
+            let params = load_agent(&file, config.dqn(), &config_path).map_err(|err| {
+                if err.is_bad_input() {
+                    Failure::bad_input(err)
+                } else {
+                    Failure::from(anyhow::Error::new(err))
+                }
+            })?;
+            LoneAgent::from_params(config.dqn(), &params, args.seed, args.id as usize)
+        }
+        None if mode == Mode::Greedy => {
+            return Err(Failure::bad_input(anyhow!(
+                "greedy mode needs --weights DIR (a `boxpush train` run folder); use --mode \
+                 train to learn from a fresh network"
+            )))
+        }
+        None => LoneAgent::new_random(config.dqn(), args.seed, args.id as usize),
+    };
+    let options = AgentNodeOptions {
+        id: args.id,
+        team_size,
+        dqn: config.dqn().clone(),
+        mode,
+        epsilon: args.epsilon,
+        weights_path: args.weights.clone(),
+        seed: args.seed,
+        planned_episodes: config.trainer().episodes,
+        publish_decisions: args.publish_decisions,
+        domain_id: resolve_domain(args.domain_id)?,
+    };
+    let summary = runtime()?.block_on(async {
+        let mut signals = ShutdownSignals::install()?;
+        let stop = async move {
+            let signal = signals.recv().await;
+            tracing::info!("{signal}: stopping");
+        };
+        boxpush_agent::node::run(options, agent, stop)
+            .await
+            .map_err(anyhow::Error::from)
+    })?;
+    let mut line = String::new();
+    let _ = write!(
+        line,
+        "agent_{}: {} choices, {} stale states skipped",
+        args.id, summary.choices, summary.skipped_states
+    );
+    if summary.transitions > 0 {
+        let _ = write!(
+            line,
+            ", {} transitions learned, {} gradient steps",
+            summary.transitions, summary.gradient_steps
+        );
+    }
+    println!("{line}");
+    tracing::info!("{line}");
+    Ok(())
+}
+
+/// The log file a command writes besides stderr, if it has one.
+pub fn log_file_of(path: &Path) -> Result<std::fs::File, Failure> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating the log folder {}", parent.display()))?;
+    }
+    std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening the log file {}", path.display()))
+        .map_err(Failure::from)
+}
