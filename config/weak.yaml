@@ -80,3 +80,15 @@ analyst:
       seed: 0                   # [recon] root seed of the Monte Carlo estimate
       paper_threshold_deg: 10.0 # [paper] Fig. 9 threshold; `boxpush entropy` uses it unless
                                 #         --threshold-deg is given. `predict` measures its own.
+    action_map:                 # the rotation maps and the threshold rule (nodes/analyst/src/analysis.rs)
+      learning_region:          # [recon] the effective learning region (paper Fig. 4): the approach to the
+                                #         two gaps, from 2 m before the disc's front to its centre line,
+                                #         where the box must have turned to fit a gap; world frame, metres
+        lower_gap_approach:
+          rectangle_m: [8.0, 12.0, 0.0, 5.0]   # [recon] [x_min, x_max, y_min, y_max]
+        upper_gap_approach:
+          rectangle_m: [8.0, 12.0, 5.0, 10.0]  # [recon]
+                                # a shape may instead be a polygon: `polygon_m: [x0, y0, x1, y1, x2, y2, ...]`
+      min_count_inside: 10      # [recon] a magnitude with fewer applied rotations than this inside the
+                                #         region is beyond the threshold (paper Sec. 4.2: "a set limit")
+      successful_episodes_only: true  # [paper] maps "combine all successful box-pushing runs" (Sec. 4.2)

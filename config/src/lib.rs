@@ -15,7 +15,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use boxpush_agent::{DqnConfig, TrainerParams};
-use boxpush_analyst::EntropyParams;
+use boxpush_analyst::{ActionMapParams, EntropyParams};
 use boxpush_box_world::WorldParams;
 use serde::{Deserialize, Serialize};
 
@@ -56,6 +56,8 @@ pub struct AgentParams {
 pub struct AnalystParams {
     /// Effective-entropy settings.
     pub entropy: EntropyParams,
+    /// Action maps: the effective learning region and the threshold rule.
+    pub action_map: ActionMapParams,
 }
 
 impl TaskConfig {
@@ -74,6 +76,10 @@ impl TaskConfig {
     /// The analyst's entropy settings.
     pub fn entropy(&self) -> &EntropyParams {
         &self.analyst.ros_parameters.entropy
+    }
+    /// The analyst's action-map settings (learning region, threshold rule).
+    pub fn action_map(&self) -> &ActionMapParams {
+        &self.analyst.ros_parameters.action_map
     }
 
     /// Reads and validates a task config file.

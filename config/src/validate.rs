@@ -1,6 +1,8 @@
 //! Value checks that the YAML types alone cannot express. Each failure names
 //! the dotted key a user has to edit.
 
+use boxpush_analyst::action_map::region_key;
+use boxpush_analyst::{ActionMapError, LearningRegion};
 use boxpush_box_world::geometry::box_rect;
 use boxpush_box_world::{BoxWorld, WorldParams};
 use nalgebra::Point2;
@@ -276,7 +278,33 @@ fn check_analyst(config: &TaskConfig) -> Check {
             ),
         ));
     }
-    Ok(())
+    check_action_map(config)
+}
+
+fn check_action_map(config: &TaskConfig) -> Check {
+    const M: &str = "analyst.ros__parameters.action_map";
+    let action_map = config.action_map();
+    at_least(
+        &format!("{M}.min_count_inside"),
+        action_map.min_count_inside,
+        1,
+    )?;
+    let field = &config.world().field;
+    // The analyst's own check, so a region the config accepts is one the
+    // analysis accepts; only the error is reshaped to name the key.
+    LearningRegion::new(&action_map.learning_region, field.width_m, field.height_m)
+        .map(drop)
+        .map_err(|error| match error {
+            ActionMapError::Region {
+                shape,
+                field,
+                reason,
+            } => invalid(
+                &format!("{M}.{}", region_key(shape.as_deref(), &field)),
+                reason,
+            ),
+            other => invalid(&format!("{M}.learning_region"), other.to_string()),
+        })
 }
 
 /// The box must start clear of the obstacle and the walls, or no episode

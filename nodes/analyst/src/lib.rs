@@ -6,25 +6,45 @@
 //! reads and computes: it never publishes commands to the team and never
 //! trains, so nothing it does can change what the agents learn.
 //!
+//! - [`action_map`]: [`ActionMaps`], the accumulator the world's rotation
+//!   events and states are fed to (live or from a bag), and the effective
+//!   learning region.
+//! - [`analysis`]: the threshold rule, [`analyse`] (maps to threshold,
+//!   entropy table, optimum and the `EntropyReport` message) and
+//!   [`write_analysis`] (maps, counts, tables, report.json): the one
+//!   analysis the live node and `boxpush analyze` share.
 //! - [`entropy`]: distributions, entropies, [`EntropyTable`] and the optimum.
-//! - [`params`]: [`EntropyParams`], the analyst's section of a task config.
+//! - [`params`]: [`EntropyParams`] and [`ActionMapParams`], the analyst's
+//!   section of a task config.
 //! - [`report`]: the entropy CSV and the atomic file writes every output uses.
-//! - [`plot`]: Figs. 3(a), 3(b) and 7, a drawing of the task field, and a
-//!   training run's learning curve.
+//! - [`plot`]: Figs. 3(a), 3(b) and 7, a drawing of the task field, action
+//!   maps on it (Figs. 5, 6, 9), and a training run's learning curve.
 
+pub mod action_map;
+pub mod analysis;
 pub mod entropy;
 pub mod params;
 pub mod plot;
 pub mod report;
 
+pub use action_map::{
+    ActionMapError, ActionMaps, EventError, LearningRegion, MagnitudeCount, MagnitudeCounts,
+    MapEvent, RejectedEvents, MAX_MAGNITUDE_UNITS,
+};
+pub use analysis::{
+    action_map_file_name, analyse, decide_threshold, write_analysis, write_counts_csv,
+    AnalysisError, AnalysisReport, AnalysisSource, ThresholdDecision, WrittenFiles,
+    ACTION_MAP_CSV_HEADER,
+};
 pub use entropy::{
     EntropyError, EntropyEstimate, EntropyRow, EntropyTable, EntropyTableParams,
     MonteCarloRotationCounts, OptimalTeamSize, RotationThreshold, RunnerUp,
     TeamRotationDistribution, MAX_ROTATION_RANGE_UNITS, MAX_TEAM_SIZE, PAPER_REGION_ROTATION_UNITS,
 };
-pub use params::EntropyParams;
+pub use params::{ActionMapParams, EntropyParams, RegionShape};
 pub use plot::{
-    plot_effective_entropy, plot_field, plot_learning_curve, plot_rotation_distributions,
-    plot_total_entropy, FieldDrawing, LabelledPolygon, LEARNING_CURVE_WINDOW,
+    plot_action_map, plot_effective_entropy, plot_field, plot_learning_curve,
+    plot_rotation_distributions, plot_total_entropy, FieldDrawing, LabelledPolygon,
+    LEARNING_CURVE_WINDOW,
 };
 pub use report::{write_bytes_atomically, write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};

@@ -1,5 +1,8 @@
-//! The analyst's parameters, as they appear under
-//! `analyst: ros__parameters: entropy:` in a task config.
+//! The analyst's parameters, as they appear under `analyst: ros__parameters:`
+//! in a task config: `entropy:` (the effective-entropy table) and
+//! `action_map:` (the effective learning region and the threshold rule).
+
+use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
@@ -17,4 +20,64 @@ pub struct EntropyParams {
     /// `boxpush entropy` when no threshold is given on the command line.
     /// The `predict` workflow measures its own threshold from data instead.
     pub paper_threshold_deg: f64,
+}
+
+/// Settings of the action maps and of the rule that reads the rotation
+/// threshold off them (see [`crate::analysis`] for the rule itself).
+///
+/// Everything here is a plain number, boolean or array of doubles under
+/// nested names, so the section stays a valid ROS 2 parameter file (ROS 2
+/// parameters cannot be lists of maps).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionMapParams {
+    /// The effective learning region: the union of these named shapes, in
+    /// world-frame metres. Rotations whose box centre lies in it are the
+    /// ones the threshold rule counts. The names label the shapes in the
+    /// maps and in error messages.
+    pub learning_region: BTreeMap<String, RegionShape>,
+    /// A rotation magnitude with fewer applied rotations than this inside
+    /// the region is beyond the threshold (paper Sec. 4.2: "a set limit").
+    pub min_count_inside: u64,
+    /// Only episodes whose final `BoxState` says `success` go into the maps
+    /// (the paper's maps "combine all successful box-pushing runs"); `false`
+    /// counts every episode's rotations.
+    pub successful_episodes_only: bool,
+}
+
+/// One named shape of the effective learning region, world frame, metres:
+/// exactly one of the two fields.
+///
+/// In YAML: `lower_gap: {rectangle_m: [8.0, 12.0, 0.0, 5.0]}` or
+/// `funnel: {polygon_m: [7.0, 0.0, 12.0, 0.0, 12.0, 3.0]}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegionShape {
+    /// An axis-aligned rectangle `[x_min, x_max, y_min, y_max]`; its edges
+    /// belong to it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rectangle_m: Option<Vec<f64>>,
+    /// A simple polygon, its corners in order (either direction) as
+    /// `[x0, y0, x1, y1, ...]`: at least 3 corners, not self-intersecting,
+    /// non-zero area; points on its edges belong to it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub polygon_m: Option<Vec<f64>>,
+}
+
+impl RegionShape {
+    /// A rectangle shape.
+    pub fn rectangle(x_min_m: f64, x_max_m: f64, y_min_m: f64, y_max_m: f64) -> Self {
+        Self {
+            rectangle_m: Some(vec![x_min_m, x_max_m, y_min_m, y_max_m]),
+            polygon_m: None,
+        }
+    }
+
+    /// A polygon shape from its corners.
+    pub fn polygon(corners_m: &[(f64, f64)]) -> Self {
+        Self {
+            rectangle_m: None,
+            polygon_m: Some(corners_m.iter().flat_map(|&(x, y)| [x, y]).collect()),
+        }
+    }
 }

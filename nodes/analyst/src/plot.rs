@@ -1,6 +1,6 @@
 //! PNG figures: the paper's Fig. 3(a) (team-rotation distributions), Fig.
-//! 3(b) (total entropy), Fig. 7 (effective entropy with its optimum), and a
-//! drawing of the task field.
+//! 3(b) (total entropy), Fig. 7 (effective entropy with its optimum), a
+//! drawing of the task field, and action maps on it (Figs. 5, 6 and 9).
 //!
 //! Every figure is written atomically like the CSV (see `report`): it is
 //! rendered to a hidden `.…tmp.png` beside the destination and renamed. The
@@ -9,6 +9,7 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -544,19 +545,33 @@ impl FieldDrawing {
 /// box, and any extra labelled polygons. One metre is the same number of
 /// pixels along x and y (a 24 x 10 m field comes out about 1165 x 550 px).
 pub fn plot_field(path: &Path, field: &FieldDrawing) -> Result<(), OutputError> {
-    if let Some(reason) = field.problem() {
-        return Err(invalid(path, reason));
-    }
+    draw_field_with(path, field, |_, _| Ok(()))
+}
+
+/// Pixels per metre and image size of a field drawing. The plotting area is
+/// the image less the margins and label areas, so sizing the image from
+/// them makes the plotting area exactly w x h metres at the scale.
+fn field_layout(field: &FieldDrawing) -> (f64, (u32, u32)) {
     let px_per_m = (FIELD_MAX_EXTENT_PX / field.width_m).min(FIELD_MAX_EXTENT_PX / field.height_m);
-    // The plotting area is the image less the margins and label areas, so
-    // sizing the image from them makes the plotting area exactly w x h
-    // metres at `px_per_m`.
     let plot_w = (field.width_m * px_per_m).round().max(1.0) as u32;
     let plot_h = (field.height_m * px_per_m).round().max(1.0) as u32;
     let image_px = (
         plot_w + 2 * FIELD_MARGIN_PX + FIELD_Y_LABEL_PX,
         plot_h + 2 * FIELD_MARGIN_PX + FIELD_X_LABEL_PX + FIELD_TITLE_PX,
     );
+    (px_per_m, image_px)
+}
+
+/// Draws the field like [`plot_field`], then lets `more` draw on its chart
+/// (given the chart and the pixels per metre).
+fn draw_field_with<F>(path: &Path, field: &FieldDrawing, more: F) -> Result<(), OutputError>
+where
+    F: FnOnce(&mut FieldChart<'_, '_>, f64) -> Result<(), WriteFailure>,
+{
+    if let Some(reason) = field.problem() {
+        return Err(invalid(path, reason));
+    }
+    let (px_per_m, image_px) = field_layout(field);
     let title = field
         .title
         .clone()
@@ -569,17 +584,62 @@ pub fn plot_field(path: &Path, field: &FieldDrawing) -> Result<(), OutputError> 
         title_area
             .titled(&title, (FONT, 22))
             .map_err(plot_failure)?;
-        draw_field_body(&body, field, px_per_m)?;
+        let mut chart = draw_field_body(&body, field, px_per_m)?;
+        more(&mut chart, px_per_m)?;
         root.present().map_err(plot_failure)?;
         Ok(())
     })
 }
 
-fn draw_field_body(
-    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+/// One action map (paper Figs. 5, 6 and 9): the field as [`plot_field`]
+/// draws it (the learning region is among `field.extra_polygons`), with a
+/// dot at each box centre, `inside` the learning region in blue and
+/// `outside` it in grey. Centres that fall on the same pixel are drawn once,
+/// so a map of a million events costs no more than one of a thousand.
+pub fn plot_action_map(
+    path: &Path,
+    field: &FieldDrawing,
+    inside: &[(f64, f64)],
+    outside: &[(f64, f64)],
+) -> Result<(), OutputError> {
+    if inside
+        .iter()
+        .chain(outside)
+        .any(|p| !(p.0.is_finite() && p.1.is_finite()))
+    {
+        return Err(invalid(path, "every box centre must be finite"));
+    }
+    draw_field_with(path, field, |chart, px_per_m| {
+        for (points, colour) in [
+            (outside, RGBColor(110, 110, 110).mix(0.8)),
+            (inside, RGBColor(20, 60, 220).mix(0.9)),
+        ] {
+            let mut pixels: Vec<(i64, i64)> = points
+                .iter()
+                .map(|&(x, y)| ((x * px_per_m).round() as i64, (y * px_per_m).round() as i64))
+                .collect();
+            pixels.sort_unstable();
+            pixels.dedup();
+            let style = ShapeStyle::from(&colour).filled();
+            chart
+                .draw_series(pixels.iter().map(|&(px, py)| {
+                    Circle::new((px as f64 / px_per_m, py as f64 / px_per_m), 3, style)
+                }))
+                .map_err(plot_failure)?;
+        }
+        Ok(())
+    })
+}
+
+/// The chart the field is drawn on, in field metres, for further series.
+type FieldChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+fn draw_field_body<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
     field: &FieldDrawing,
     px_per_m: f64,
-) -> Result<(), WriteFailure> {
+) -> Result<FieldChart<'a, 'b>, WriteFailure> {
     let (w, h) = (field.width_m, field.height_m);
     let mut chart = ChartBuilder::on(area)
         .margin(FIELD_MARGIN_PX)
@@ -738,7 +798,7 @@ fn draw_field_body(
             )])
             .map_err(plot_failure)?;
     }
-    Ok(())
+    Ok(chart)
 }
 
 /// The corners with the first repeated at the end, for drawing an outline.
