@@ -67,7 +67,10 @@ class RotationEvent(IdlStruct, typename="boxpush_msgs::msg::dds_::RotationEvent_
     rotation_deg: types.float64
     box_x_m: types.float64
     box_y_m: types.float64
+    heading_deg: types.float64
+    collided: bool
     team_size: types.uint32
+    pushing_agents: types.uint32
 
 
 KINDS = {"BoxState": BoxState, "PushChoice": PushChoice, "RotationEvent": RotationEvent}

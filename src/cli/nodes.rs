@@ -113,7 +113,8 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
     let status = &summary.status;
     println!(
         "box_world: {} episodes ({} at the goal), {} steps; absent agent-steps {}, dropped \
-         choices: late {}, future {}, duplicate {}, invalid region {}, unknown agent {} ({})",
+         choices: late {}, future {}, duplicate {}, invalid region {}, unknown agent {}; {:.1} \
+         steps/s ({})",
         summary.episodes,
         summary.successes,
         status.steps_total,
@@ -123,6 +124,7 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         status.duplicate_choices,
         status.invalid_region_choices,
         status.unknown_agent_choices,
+        status.steps_total as f64 / summary.stepping_secs.max(1e-9),
         match summary.stop {
             WorldStop::EpisodesDone => "episodes done",
             WorldStop::Stopped => "stopped by signal",

@@ -276,7 +276,7 @@ pub async fn run<F: Future<Output = ()>>(
     let mut pending: Option<Pending> = None;
     let mut last_mode = options.mode;
     let mut stop = std::pin::pin!(stop);
-    let mut stream = std::pin::pin!(states.async_stream());
+    let mut stream = Box::pin(states.async_stream());
     let result: Result<(), AgentNodeError> = loop {
         let sample = tokio::select! {
             biased;
@@ -378,7 +378,9 @@ pub async fn run<F: Future<Output = ()>>(
     };
     summary.transitions = agent.transitions();
     summary.gradient_steps = agent.gradient_steps();
+    // Entities before the participant, or RustDDS complains about orphaned writers.
     drop(stream);
+    drop((states, decisions, choices));
     ros.shutdown().await;
     result.map(|()| summary)
 }

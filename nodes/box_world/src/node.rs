@@ -78,6 +78,8 @@ pub struct WorldRunSummary {
     pub stop: WorldStop,
     /// Whether the whole team was discovered before the first step.
     pub team_seen_at_start: bool,
+    /// Time from the first state published to the last step, seconds.
+    pub stepping_secs: f64,
 }
 
 /// Why the node failed.
@@ -255,8 +257,8 @@ pub async fn run<F: Future<Output = ()>>(
         .map_err(|err| NodeError::dds(format!("creating the service {RESET_SERVICE}"), err))?;
 
     let mut stop = std::pin::pin!(stop);
-    let mut choice_stream = std::pin::pin!(choices.async_stream());
-    let mut reset_stream = std::pin::pin!(reset_server.receive_request_stream());
+    let mut choice_stream = Box::pin(choices.async_stream());
+    let mut reset_stream = Box::pin(reset_server.receive_request_stream());
 
     // Wait for the team: every agent's choice publisher discovered, and as many state
     // readers matched, or the startup timeout.
@@ -282,6 +284,8 @@ pub async fn run<F: Future<Output = ()>>(
         }
         tokio::select! {
             () = &mut stop => {
+                drop((choice_stream, reset_stream));
+                drop((state_pub, rotation_pub, diagnostics_pub, choices, reset_server));
                 ros.shutdown().await;
                 return Ok(WorldRunSummary {
                     episodes: 0,
@@ -289,6 +293,7 @@ pub async fn run<F: Future<Output = ()>>(
                     status: Lockstep::new(team_size).status(Vec::new()),
                     stop: WorldStop::Stopped,
                     team_seen_at_start: false,
+                    stepping_secs: 0.0,
                 });
             }
             () = tokio::time::sleep(Duration::from_millis(20)) => {}
@@ -311,6 +316,7 @@ pub async fn run<F: Future<Output = ()>>(
     };
     let (mut episode, mut successes, mut resets_in_world) = (0u32, 0u64, 0u64);
     let mut world_seed = options.seed;
+    let stepping_started = tokio::time::Instant::now();
     let result: Result<WorldStop, WorldNodeError> = 'episodes: loop {
         if options
             .episodes
@@ -443,11 +449,20 @@ pub async fn run<F: Future<Output = ()>>(
         }
         episode = episode.saturating_add(1);
     };
+    let stepping_secs = stepping_started.elapsed().as_secs_f64();
     let status = lockstep.status(Vec::new());
     // The last diagnostics and the final state must reach the readers before we leave.
     tokio::time::sleep(Duration::from_millis(100)).await;
+    // Entities before the participant, or RustDDS complains about orphaned writers.
     drop(reset_stream);
     drop(choice_stream);
+    drop((
+        state_pub,
+        rotation_pub,
+        diagnostics_pub,
+        choices,
+        reset_server,
+    ));
     ros.shutdown().await;
     let stop = result?;
     Ok(WorldRunSummary {
@@ -456,5 +471,6 @@ pub async fn run<F: Future<Output = ()>>(
         status,
         stop,
         team_seen_at_start,
+        stepping_secs,
     })
 }
