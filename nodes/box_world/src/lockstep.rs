@@ -3,9 +3,9 @@
 //!
 //! For step `k` of episode `e` the world holds at most one choice per agent id
 //! `0..team_size`. A choice is dropped, counted by kind and never applied when its agent id
-//! is not in the team, when it answers an earlier `(episode, step)` (late) or a later one
-//! (future: no state for it has been published), when its region is not 1..6, or when the
-//! agent already chose for this step (duplicate). When the step closes, by all choices
+//! is not in the team, when its region is not 1..6, when it answers an earlier
+//! `(episode, step)` (late) or a later one (future: no state for it has been published), or
+//! when the agent already chose for this step (duplicate); the first that applies names it. When the step closes, by all choices
 //! arriving or by the timeout, an agent without a choice is absent: it does not push.
 
 use boxpush_msgs::{LockstepStatus, PushChoice};
@@ -106,8 +106,12 @@ impl Lockstep {
 
     /// Offers one received choice for the current step.
     pub fn offer(&mut self, choice: &PushChoice) -> Verdict {
+        // Malformed before untimely: a bad id or region is reported as such whenever it
+        // arrives.
         let why = if choice.agent_id as usize >= self.team_size {
             Some(Rejection::UnknownAgent)
+        } else if Region::from_index(choice.region).is_none() {
+            Some(Rejection::InvalidRegion)
         } else {
             match (choice.episode, choice.step).cmp(&(self.episode, self.step)) {
                 std::cmp::Ordering::Less => Some(Rejection::Late),
@@ -115,17 +119,14 @@ impl Lockstep {
                 std::cmp::Ordering::Equal => None,
             }
         };
-        let why = why.or_else(|| match Region::from_index(choice.region) {
-            None => Some(Rejection::InvalidRegion),
-            Some(region) => {
-                let slot = &mut self.choices[choice.agent_id as usize];
-                if slot.is_some() {
-                    Some(Rejection::Duplicate)
-                } else {
-                    *slot = Some(region);
-                    self.received += 1;
-                    None
-                }
+        let why = why.or_else(|| {
+            let slot = &mut self.choices[choice.agent_id as usize];
+            if slot.is_some() {
+                Some(Rejection::Duplicate)
+            } else {
+                *slot = Region::from_index(choice.region);
+                self.received += 1;
+                None
             }
         });
         match why {
@@ -232,6 +233,7 @@ mod tests {
             (choice(0, 2, 5, 0), Rejection::InvalidRegion),
             (choice(0, 2, 5, 7), Rejection::InvalidRegion),
             (choice(0, 2, 5, 255), Rejection::InvalidRegion),
+            (choice(0, 9, 9, 0), Rejection::InvalidRegion),
         ];
         for (i, (bad, why)) in cases.iter().enumerate() {
             let verdict = lockstep.offer(bad);
@@ -269,10 +271,10 @@ mod tests {
                 status.invalid_region_choices,
                 status.duplicate_choices
             ),
-            (2, 2, 2, 3, 1)
+            (2, 2, 2, 4, 1)
         );
         assert_eq!((status.steps_total, status.absent_total), (1, 2));
-        assert_eq!(lockstep.rejected_total(), 10);
+        assert_eq!(lockstep.rejected_total(), 11);
     }
 
     #[test]
