@@ -2,6 +2,7 @@
 //! are its `--help`; raw arguments are checked by clap, then each command
 //! resolves its config file and paths before doing any work.
 
+mod analyze;
 mod bag;
 mod bench;
 mod entropy;
@@ -9,6 +10,7 @@ mod eval;
 mod field;
 mod launch;
 mod nodes;
+mod param;
 mod record;
 mod train;
 
@@ -38,9 +40,12 @@ enum Command {
     Eval(eval::EvalArgs),
     Baseline(eval::BaselineArgs),
     Record(record::RecordArgs),
+    Analyze(analyze::AnalyzeArgs),
     World(nodes::WorldArgs),
     Agent(nodes::AgentArgs),
     Launch(launch::LaunchArgs),
+    #[command(subcommand)]
+    Param(param::ParamCommand),
 }
 
 /// An error and how the process should exit because of it.
@@ -97,20 +102,25 @@ pub fn run() -> Result<(), Failure> {
         Command::Eval(args) => eval::run(args),
         Command::Baseline(args) => eval::run_baseline(args),
         Command::Record(args) => record::run(args),
+        Command::Analyze(args) => analyze::run(args),
         Command::World(args) => nodes::run_world(args),
         Command::Agent(args) => nodes::run_agent(args),
         Command::Launch(args) => launch::run(args),
+        Command::Param(command) => param::run(command),
     }
 }
 
 /// Logs to stderr and, when given, to `file` too: `RUST_LOG` filters, else info with
-/// RustDDS and ros2-client at warn (they log every socket and match at info).
+/// RustDDS and ros2-client at warn (they log every socket and match at info), and without
+/// ros2-client's warning that ROS_DISTRO is unset (no ROS 2 install is needed).
 fn init_tracing(file: Option<std::fs::File>) {
     use tracing_subscriber::layer::SubscriberExt as _;
     use tracing_subscriber::util::SubscriberInitExt as _;
     let filter = || {
         tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-            tracing_subscriber::EnvFilter::new("info,rustdds=warn,ros2_client=warn")
+            tracing_subscriber::EnvFilter::new(
+                "info,rustdds=warn,ros2_client=warn,ros2_client::distributions=error",
+            )
         })
     };
     let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);

@@ -275,8 +275,8 @@ pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
     let mut line = String::new();
     let _ = write!(
         line,
-        "agent_{}: {} choices, {} stale states skipped",
-        args.id, summary.choices, summary.skipped_states
+        "agent_{}: {} choices ({} explored), {} stale states skipped",
+        args.id, summary.choices, summary.explored, summary.skipped_states
     );
     if summary.transitions > 0 {
         let _ = write!(

@@ -153,10 +153,10 @@ mod tests {
             let state: [f32; 9] =
                 std::array::from_fn(|_| rand::Rng::random_range(&mut rng, -1.0..1.0));
             let team_actions = team.greedy_actions(&state);
-            for index in 0..5 {
+            for (index, &team_action) in team_actions.iter().enumerate() {
                 let lone = LoneAgent::from_params(&config, &team.agent_params(index), 0, index);
                 let (_, greedy) = lone.q_values(&state);
-                assert_eq!(i64::from(greedy), team_actions[index]);
+                assert_eq!(i64::from(greedy), team_action);
                 assert_eq!(lone.network().agent_params(0), team.agent_params(index));
             }
         }

@@ -89,6 +89,8 @@ pub struct AgentNodeOptions {
 pub struct AgentRunSummary {
     /// Choices published.
     pub choices: u64,
+    /// Of them, drawn at random (exploration).
+    pub explored: u64,
     /// States skipped because a newer one was already waiting.
     pub skipped_states: u64,
     /// Transitions learned from.
@@ -135,7 +137,6 @@ fn apply_setting(
 }
 
 fn node_options(options: &AgentNodeOptions, settings: &Arc<Mutex<Settings>>) -> NodeOptions {
-    let initial = settings.lock().map(|s| s.clone()).ok();
     let check = Arc::clone(settings);
     let apply = Arc::clone(settings);
     // The values declared here pass through the validator and set action once, at
@@ -176,7 +177,6 @@ fn node_options(options: &AgentNodeOptions, settings: &Arc<Mutex<Settings>>) -> 
     for (name, value) in &declared {
         node_options = node_options.declare_parameter(name, value.clone());
     }
-    drop(initial);
     node_options
         .parameter_validator(Box::new(move |name, value| {
             if read_only_check.iter().any(|(n, v)| n == name && v == value) {
@@ -269,6 +269,7 @@ pub async fn run<F: Future<Output = ()>>(
 
     let mut summary = AgentRunSummary {
         choices: 0,
+        explored: 0,
         skipped_states: 0,
         transitions: 0,
         gradient_steps: 0,
@@ -288,10 +289,11 @@ pub async fn run<F: Future<Output = ()>>(
             tracing::debug!("an undecodable state");
             continue;
         };
-        // Fallen behind: answer only the newest state.
+        // Several states waiting: the episode's last state arrives with the next episode's
+        // first, or the agent fell behind. Learn from each in order, answer only the newest.
+        let mut waiting = vec![state];
         while let Ok(Some((newer, _))) = states.take() {
-            summary.skipped_states += 1;
-            state = newer;
+            waiting.push(newer);
         }
         let settings = settings.lock().map(|s| s.clone()).unwrap_or(Settings {
             mode: Mode::Greedy,
@@ -302,26 +304,32 @@ pub async fn run<F: Future<Output = ()>>(
             ros_log!(log, Info, "mode is now {}", settings.mode.as_str());
             last_mode = settings.mode;
         }
-        let observation = to_f32(&state.state);
-        if settings.mode == Mode::Train {
-            if let Some(p) = pending.take() {
-                if p.episode == state.episode && p.step + 1 == state.step {
-                    agent.learn(
-                        (
-                            &p.state,
-                            p.action,
-                            state.reward as f32,
-                            &observation,
-                            state.success,
-                        ),
-                        u64::from(state.episode),
-                        options.planned_episodes,
-                    );
+        let newest = waiting.len() - 1;
+        summary.skipped_states += waiting[..newest].iter().filter(|s| !s.done).count() as u64;
+        for older in &waiting {
+            if settings.mode == Mode::Train {
+                if let Some(p) = pending.take() {
+                    if p.episode == older.episode && p.step + 1 == older.step {
+                        agent.learn(
+                            (
+                                &p.state,
+                                p.action,
+                                older.reward as f32,
+                                &to_f32(&older.state),
+                                older.success,
+                            ),
+                            u64::from(older.episode),
+                            options.planned_episodes,
+                        );
+                    }
                 }
             }
-        } else {
+        }
+        if settings.mode != Mode::Train {
             pending = None;
         }
+        state = waiting.swap_remove(newest);
+        let observation = to_f32(&state.state);
         if state.done {
             continue;
         }
@@ -349,7 +357,10 @@ pub async fn run<F: Future<Output = ()>>(
             region,
         };
         match topic::publish(&choices, PUSH_CHOICE_TOPIC, choice).await {
-            Ok(true) => summary.choices += 1,
+            Ok(true) => {
+                summary.choices += 1;
+                summary.explored += u64::from(decision.explored);
+            }
             Ok(false) => tracing::warn!("DDS did not take a choice in time; dropped it"),
             Err(err) => break Err(err.into()),
         }
@@ -381,6 +392,7 @@ pub async fn run<F: Future<Output = ()>>(
     // Entities before the participant, or RustDDS complains about orphaned writers.
     drop(stream);
     drop((states, decisions, choices));
+    drop(log);
     ros.shutdown().await;
     result.map(|()| summary)
 }

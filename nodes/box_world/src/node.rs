@@ -285,7 +285,7 @@ pub async fn run<F: Future<Output = ()>>(
         tokio::select! {
             () = &mut stop => {
                 drop((choice_stream, reset_stream));
-                drop((state_pub, rotation_pub, diagnostics_pub, choices, reset_server));
+                drop((state_pub, rotation_pub, diagnostics_pub, choices, reset_server, log));
                 ros.shutdown().await;
                 return Ok(WorldRunSummary {
                     episodes: 0,
@@ -462,6 +462,7 @@ pub async fn run<F: Future<Output = ()>>(
         diagnostics_pub,
         choices,
         reset_server,
+        log,
     ));
     ros.shutdown().await;
     let stop = result?;

@@ -74,9 +74,16 @@ impl RosNode {
     }
 
     /// Stops the spinner (waiting at most 2 s), then leaves the domain.
-    pub async fn shutdown(mut self) {
-        self.node.stop_spinner();
-        if let Some(spinner) = self.spinner.take() {
+    pub async fn shutdown(self) {
+        let RosNode {
+            node,
+            spinner,
+            context,
+        } = self;
+        // Dropping the node is what stops its spinner (a second, explicit stop would find
+        // the spinner gone and log an error).
+        drop(node);
+        if let Some(spinner) = spinner {
             let abort = spinner.abort_handle();
             match tokio::time::timeout(SPINNER_STOP_TIMEOUT, spinner).await {
                 Ok(Ok(Ok(()))) => {}
@@ -91,6 +98,7 @@ impl RosNode {
                 }
             }
         }
+        drop(context);
     }
 }
 

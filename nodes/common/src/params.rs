@@ -108,6 +108,17 @@ fn to_yaml(value: &ParameterValue) -> Result<Value, String> {
     })
 }
 
+/// A parameter value typed on a command line, read as YAML the way `ros2 param set` reads
+/// it: `true` is a boolean, `3` an integer, `0.5` a double, `[1, 2]` an integer array, and
+/// anything else a string.
+pub fn parse_value(text: &str) -> Result<ParameterValue, String> {
+    let value: Value = serde_yaml_ng::from_str(text).unwrap_or(Value::String(text.to_owned()));
+    match value {
+        Value::Null => Ok(ParameterValue::String(text.to_owned())),
+        other => to_parameter(&other),
+    }
+}
+
 /// Declares every leaf of `section` on `options`, named `prefix` + dotted name.
 pub fn declare<T: Serialize>(
     mut options: NodeOptions,
@@ -198,6 +209,22 @@ mod tests {
                 ),
             ]
         );
+    }
+
+    #[test]
+    fn command_line_values_read_as_ros2_param_set_reads_them() {
+        assert_eq!(parse_value("true"), Ok(ParameterValue::Boolean(true)));
+        assert_eq!(parse_value("3"), Ok(ParameterValue::Integer(3)));
+        assert_eq!(parse_value("0.5"), Ok(ParameterValue::Double(0.5)));
+        assert_eq!(
+            parse_value("train"),
+            Ok(ParameterValue::String("train".into()))
+        );
+        assert_eq!(
+            parse_value("[1, 2]"),
+            Ok(ParameterValue::IntegerArray(vec![1, 2]))
+        );
+        assert!(parse_value("{a: 1}").is_err());
     }
 
     #[test]

@@ -1,0 +1,187 @@
+//! `boxpush param get` and `boxpush param set`: read and change a running node's parameters
+//! over the ROS 2 parameter services (`rcl_interfaces/srv/GetParameters` and
+//! `SetParameters`, the ones `ros2 param` calls), for machines without a ROS 2 install.
+
+use std::time::Duration;
+
+use anyhow::{anyhow, Context as _};
+use boxpush_node::ros2_client::rcl_interfaces::{
+    GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+};
+use boxpush_node::ros2_client::{
+    qos::History, Message, Name, Parameter, ParameterValue, QosProfile, ServiceMapping,
+    ServiceTypeName,
+};
+use boxpush_node::{parse_domain_id, RosNode};
+use clap::{Args, Subcommand};
+
+use super::nodes::resolve_domain;
+use super::Failure;
+
+/// How long to wait for the node's service and its answer.
+const CALL_TIMEOUT: Duration = Duration::from_secs(15);
+
+/// Read or change a running node's parameters, as `ros2 param get/set` does.
+#[derive(Debug, Subcommand)]
+pub enum ParamCommand {
+    /// Print a parameter's value, e.g. `boxpush param get /team/agent_3 epsilon`.
+    Get(GetArgs),
+    /// Set a parameter, e.g. `boxpush param set /team/agent_3 epsilon 0.2`. The node checks
+    /// the value; a refusal is printed with its reason and exits 1.
+    Set(SetArgs),
+}
+
+/// `param get`.
+#[derive(Debug, Args)]
+pub struct GetArgs {
+    /// The node's fully qualified name, e.g. /box_world or /team/agent_3.
+    node: String,
+    /// The parameter, e.g. epsilon or push.unit_rotation_deg.
+    name: String,
+    /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
+    #[arg(long, value_parser = parse_domain_id)]
+    domain_id: Option<u16>,
+}
+
+/// `param set`.
+#[derive(Debug, Args)]
+pub struct SetArgs {
+    /// The node's fully qualified name, e.g. /box_world or /team/agent_3.
+    node: String,
+    /// The parameter, e.g. epsilon or lockstep.choice_timeout_ms.
+    name: String,
+    /// The value, read as YAML like `ros2 param set` does: true, 3, 0.5, [1, 2], text.
+    #[arg(allow_hyphen_values = true)]
+    value: String,
+    /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
+    #[arg(long, value_parser = parse_domain_id)]
+    domain_id: Option<u16>,
+}
+
+fn service_qos() -> QosProfile {
+    QosProfile::publisher_default().history(History::KeepLast { depth: 1 })
+}
+
+async fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    ros: &mut RosNode,
+    node_name: &str,
+    service: &str,
+    type_name: &str,
+    request: Req,
+) -> anyhow::Result<Resp> {
+    let name = Name::new(node_name, service)
+        .map_err(|err| anyhow!("{node_name} is not a ROS 2 node name: {err}"))?;
+    let client = ros
+        .node_mut()
+        .create_client::<Req, Resp>(
+            ServiceMapping::Enhanced,
+            &name,
+            &ServiceTypeName::new("rcl_interfaces", type_name),
+            service_qos(),
+            service_qos(),
+        )
+        .map_err(|err| anyhow!("creating a client of {node_name}/{service}: {err}"))?;
+    let answer = tokio::time::timeout(CALL_TIMEOUT, async {
+        client.wait_for_service(ros.node()).await;
+        client.async_call_service(request).await
+    })
+    .await
+    .map_err(|_| {
+        anyhow!(
+            "no answer from {node_name}/{service} within {CALL_TIMEOUT:?}: is the node running \
+             on this ROS domain?"
+        )
+    })?;
+    answer.map_err(|err| anyhow!("calling {node_name}/{service}: {err:?}"))
+}
+
+fn run_async<T>(
+    domain_id: u16,
+    work: impl AsyncFnOnce(&mut RosNode) -> anyhow::Result<T>,
+) -> Result<T, Failure> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async {
+        let name = format!("param_client_{}", std::process::id());
+        let mut ros = RosNode::start(domain_id, "/boxpush", &name, Default::default())
+            .map_err(anyhow::Error::from)?;
+        let result = work(&mut ros).await;
+        ros.shutdown().await;
+        result.map_err(Failure::from)
+    })
+}
+
+pub fn run(command: ParamCommand) -> Result<(), Failure> {
+    match command {
+        ParamCommand::Get(args) => {
+            let domain = resolve_domain(args.domain_id)?;
+            let node = args.node.clone();
+            let response: GetParametersResponse = run_async(domain, async |ros| {
+                call(
+                    ros,
+                    &node,
+                    "get_parameters",
+                    "GetParameters",
+                    GetParametersRequest {
+                        names: vec![args.name.clone()],
+                    },
+                )
+                .await
+            })?;
+            match response.values.into_iter().next().map(ParameterValue::from) {
+                Some(ParameterValue::NotSet) | None => Err(Failure::from(anyhow!(
+                    "{} has no parameter {}",
+                    args.node,
+                    args.name
+                ))),
+                Some(value) => {
+                    println!("{}", show(&value));
+                    Ok(())
+                }
+            }
+        }
+        ParamCommand::Set(args) => {
+            let value = boxpush_node::params::parse_value(&args.value)
+                .map_err(|reason| Failure::bad_input(anyhow!("{:?}: {reason}", args.value)))?;
+            let domain = resolve_domain(args.domain_id)?;
+            let node = args.node.clone();
+            let request = SetParametersRequest {
+                parameter: vec![Parameter {
+                    name: args.name.clone(),
+                    value,
+                }
+                .into()],
+            };
+            let response: SetParametersResponse = run_async(domain, async |ros| {
+                call(ros, &node, "set_parameters", "SetParameters", request).await
+            })?;
+            match response.results.into_iter().next() {
+                Some(result) if result.successful => {
+                    println!("Set parameter successful");
+                    Ok(())
+                }
+                Some(result) => Err(Failure::from(anyhow!(
+                    "{} refused {} = {}: {}",
+                    args.node,
+                    args.name,
+                    args.value,
+                    result.reason
+                ))),
+                None => Err(Failure::from(anyhow!("{} sent an empty answer", args.node))),
+            }
+        }
+    }
+}
+
+/// A value as `ros2 param get` prints it.
+fn show(value: &ParameterValue) -> String {
+    match value {
+        ParameterValue::Boolean(b) => format!("Boolean value is: {b}"),
+        ParameterValue::Integer(i) => format!("Integer value is: {i}"),
+        ParameterValue::Double(d) => format!("Double value is: {d:?}"),
+        ParameterValue::String(s) => format!("String value is: {s}"),
+        other => format!("{other:?}"),
+    }
+}
