@@ -1,0 +1,472 @@
+//! `boxpush analyze`: the analyst's analysis of a recorded run. Reads the
+//! world's rotation events and states from a bag in log-time order into the
+//! same `ActionMaps` the live analyst node fills, runs the same `analyse`
+//! and writes the same files with `write_analysis`; this module only opens
+//! the bag, decodes, and prints.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, Context};
+use boxpush_analyst::{
+    action_map_file_name, analyse, write_analysis, ActionMaps, AnalysisReport, AnalysisSource,
+    EventError, FieldDrawing,
+};
+use boxpush_box_world::box_corners_world;
+use boxpush_config::TaskConfig;
+use boxpush_msgs::{from_cdr, BoxState, RotationEvent, ROTATION_TOPIC, STATE_TOPIC};
+use boxpush_recorder::{recover, BagError, BagMessage, BagReader, ProjectType, ReadOptions};
+use clap::Args;
+
+use super::{load_config, resolve_config, Failure};
+
+/// Action maps, the rotation threshold and effective entropy from a bag.
+///
+/// Reads /box_world/rotation (RotationEvent) and /box_world/state
+/// (BoxState) from a bag directory (MCAP or sqlite3 storage, as `boxpush
+/// record`, `ros2 bag record` or Python rosbags write them) or a bare .mcap
+/// or .db3 file, builds one action map per rotation magnitude, reads the
+/// threshold off the counts inside the config's effective learning region
+/// (analyst.action_map), and computes the effective entropy per team size
+/// under it. Writes action_map_NNu.png, action_map_counts.csv, entropy.csv
+/// and report.json (every number, with the EntropyReport message's fields)
+/// to --out-dir, and prints the counts, the threshold and the optimum.
+///
+/// A damaged or foreign bag is refused (exit status 2, naming the file and
+/// the byte offset or topic) unless --partial is given.
+#[derive(Debug, Args)]
+pub struct AnalyzeArgs {
+    /// The bag directory, .mcap file or .db3 file.
+    bag: PathBuf,
+    /// Task config (ROS 2 parameter file) the run used [default:
+    /// config/strong.yaml]: the unit rotation, the field, the learning
+    /// region, the threshold rule and the entropy table's settings.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Where to write the results [default: runs/analyze/<bag name>].
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// Give partial results instead of failing: skip topics of unknown
+    /// types, messages that do not decode and damaged events, analyse what
+    /// was read before a damaged part of the file, and read a file that is
+    /// cut short from its complete chunks. report.json then says what was
+    /// left out.
+    #[arg(long)]
+    partial: bool,
+}
+
+/// What reading the bag found besides the maps.
+#[derive(Debug, Default)]
+struct ReadStats {
+    messages: u64,
+    rotations: u64,
+    states: u64,
+    skipped: u64,
+    first_skipped: Option<String>,
+    stopped_early: Option<String>,
+}
+
+/// The bag's name for the default output folder: a directory's name, a
+/// file's name without its extension.
+fn bag_name(bag: &Path) -> String {
+    let name = if bag.is_dir() {
+        bag.file_name()
+    } else {
+        bag.file_stem()
+    };
+    name.map(|n| n.to_string_lossy().into_owned())
+        .filter(|n| !n.is_empty() && n != "." && n != "..")
+        .unwrap_or_else(|| "bag".to_owned())
+}
+
+/// A bag error as a CLI failure: a bad, foreign or damaged bag is the
+/// user's input (exit status 2).
+fn bag_failure(err: BagError) -> Failure {
+    if err.is_bad_input() {
+        Failure::bad_input(err)
+    } else {
+        Failure::from(anyhow::Error::from(err))
+    }
+}
+
+/// An error with its causes on one line.
+fn chain(err: impl Into<anyhow::Error>) -> String {
+    format!("{:#}", err.into())
+}
+
+pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
+    let config_path = resolve_config(args.config);
+    let config = load_config(&config_path)?;
+    let world = config.world();
+    let mut maps = ActionMaps::new(
+        world.push.unit_rotation_deg,
+        config.action_map(),
+        world.field.width_m,
+        world.field.height_m,
+    )
+    .map_err(|e| {
+        Failure::bad_input(anyhow!(
+            "{}: analyst.action_map: {e}",
+            config_path.display()
+        ))
+    })?;
+
+    let options = if args.partial {
+        ReadOptions::partial()
+    } else {
+        ReadOptions::default()
+    };
+    // `_recovered` holds the temporary copy a damaged bag is read from.
+    let (reader, _recovered, recovery_note) = open_bag(&args.bag, options, args.partial)?;
+    check_topics(&reader, &config, &config_path)?;
+    reserve_for_bag(&mut maps, &reader);
+
+    let started = Instant::now();
+    let stats = read_into(&reader, &mut maps, args.partial)?;
+    let read_s = started.elapsed().as_secs_f64();
+
+    let report = analyse(&maps, config.entropy())
+        .map_err(|e| Failure::bad_input(anyhow!("{}: {e}", args.bag.display())))?;
+
+    let out_dir = args.out_dir.unwrap_or_else(|| {
+        PathBuf::from("runs")
+            .join("analyze")
+            .join(bag_name(&args.bag))
+    });
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let skipped = stats
+        .first_skipped
+        .as_ref()
+        .map(|first| format!("{} messages skipped; the first: {first}", stats.skipped));
+    let notes: Vec<String> = [recovery_note, stats.stopped_early.clone(), skipped]
+        .into_iter()
+        .flatten()
+        .collect();
+    let partial = (!notes.is_empty()).then(|| notes.join("; "));
+    let source = AnalysisSource {
+        description: args.bag.display().to_string(),
+        partial,
+        skipped_messages: stats.skipped,
+    };
+    let written = write_analysis(&out_dir, &report, &maps, &field_drawing(&config), &source)
+        .context("writing the analysis")?;
+    print_summary(
+        &args.bag,
+        &stats,
+        read_s,
+        &maps,
+        &report,
+        &out_dir,
+        written.paths.len(),
+    );
+    if let Some(reason) = &source.partial {
+        eprintln!("boxpush: warning: partial results (--partial): {reason}");
+    }
+    Ok(())
+}
+
+/// Opens the bag. With --partial, a file that cannot even be opened because
+/// it is cut short or damaged (a recorder killed mid-write, a torn copy) is
+/// first rewritten from its readable chunks by `boxpush bag recover`'s
+/// library into a temporary bag, which is then analysed; the note says what
+/// was lost.
+fn open_bag(
+    bag: &Path,
+    options: ReadOptions,
+    partial: bool,
+) -> Result<(BagReader, Option<tempfile::TempDir>, Option<String>), Failure> {
+    let err = match BagReader::open_with(bag, options) {
+        Ok(reader) => return Ok((reader, None, None)),
+        Err(err) => err,
+    };
+    let damaged = matches!(
+        err,
+        BagError::Truncated { .. } | BagError::Corrupt { .. } | BagError::Unfinished { .. }
+    );
+    if !(partial && damaged) {
+        return Err(bag_failure(err));
+    }
+    let temp = tempfile::tempdir().context("creating a folder for the recovered bag")?;
+    let recovered = temp.path().join("recovered");
+    // If even recovery fails, the original error says best what is wrong.
+    let Ok(report) = recover(bag, &recovered) else {
+        return Err(bag_failure(err));
+    };
+    let reader = BagReader::open_with(&recovered, options).map_err(bag_failure)?;
+    let lost = report.lost();
+    let lost_note = if lost.counted > 0 {
+        format!(", {} messages lost", lost.counted)
+    } else {
+        String::new()
+    };
+    let note = format!(
+        "{}; analysed the {} messages of its complete chunks{lost_note}",
+        chain(err),
+        report.messages_recovered(),
+    );
+    Ok((reader, Some(temp), Some(note)))
+}
+
+/// The bag must have the rotation topic, and the state topic when only
+/// successful episodes count; anything else would give an empty or
+/// meaningless analysis.
+fn check_topics(
+    reader: &BagReader,
+    config: &TaskConfig,
+    config_path: &Path,
+) -> Result<(), Failure> {
+    let info = reader.info();
+    let has = |topic: &str, kind: ProjectType| {
+        info.topics
+            .iter()
+            .any(|t| t.name == topic && t.project_type == Some(kind))
+    };
+    let found = || {
+        let names: Vec<&str> = info.topics.iter().map(|t| t.name.as_str()).collect();
+        if names.is_empty() {
+            "no topics".to_owned()
+        } else {
+            names.join(", ")
+        }
+    };
+    if !has(ROTATION_TOPIC, ProjectType::RotationEvent) {
+        return Err(Failure::bad_input(anyhow!(
+            "{}: no {ROTATION_TOPIC} topic of type {} to analyse (found {}); record the world's \
+             rotation events",
+            info.path.display(),
+            ProjectType::RotationEvent.type_name(),
+            found()
+        )));
+    }
+    if config.action_map().successful_episodes_only && !has(STATE_TOPIC, ProjectType::BoxState) {
+        return Err(Failure::bad_input(anyhow!(
+            "{}: no {STATE_TOPIC} topic of type {} (found {}), which says which episodes \
+             succeeded; analyst.action_map.successful_episodes_only is true in {}",
+            info.path.display(),
+            ProjectType::BoxState.type_name(),
+            found(),
+            config_path.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Makes room for the bag's rotation events up front, so the read loop
+/// does not reallocate. The count comes from the file and a damaged one may
+/// claim anything, so it is capped by what the files could hold (a
+/// RotationEvent takes well over 32 bytes on disk).
+fn reserve_for_bag(maps: &mut ActionMaps, reader: &BagReader) {
+    let info = reader.info();
+    let claimed = info
+        .topics
+        .iter()
+        .filter(|t| t.name == ROTATION_TOPIC)
+        .map(|t| t.message_count)
+        .sum::<u64>();
+    let file_bytes: u64 = info
+        .files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    let events = claimed.min(file_bytes / 32);
+    maps.reserve(usize::try_from(events).unwrap_or(0));
+}
+
+/// Where a message is, for errors: file, topic, log time and its place in
+/// the bag.
+fn locate(message: &BagMessage, index: u64) -> String {
+    format!(
+        "{}: topic {}: message {index} (log time {} ns)",
+        message.file.display(),
+        message.topic,
+        message.log_time_ns
+    )
+}
+
+/// The read loop: every message in log-time order, the rotation events and
+/// states decoded straight from their CDR and fed to `maps`; other topics
+/// are passed over without decoding.
+fn read_into(
+    reader: &BagReader,
+    maps: &mut ActionMaps,
+    partial: bool,
+) -> Result<ReadStats, Failure> {
+    let mut stats = ReadStats::default();
+    for item in reader.messages() {
+        let message = match item {
+            Ok(message) => message,
+            Err(err) if partial => {
+                stats.stopped_early = Some(format!(
+                    "stopped after {} messages: {}",
+                    stats.messages,
+                    chain(err)
+                ));
+                break;
+            }
+            Err(err) => return Err(bag_failure(err)),
+        };
+        let index = stats.messages;
+        stats.messages += 1;
+        // Only the project's own topics: a RotationEvent recorded under
+        // another name is someone else's data.
+        let problem = match message.project_type {
+            Some(ProjectType::RotationEvent) if &*message.topic == ROTATION_TOPIC => {
+                stats.rotations += 1;
+                match from_cdr::<RotationEvent>(&message.data) {
+                    Ok(event) => match maps.add_rotation(&event) {
+                        // Counted by the maps and reported; a repeat is not
+                        // damage.
+                        Ok(()) | Err(EventError::Duplicate { .. }) => None,
+                        Err(err) => Some(err.to_string()),
+                    },
+                    Err(err) => Some(format!("does not decode: {err}")),
+                }
+            }
+            Some(ProjectType::BoxState) if &*message.topic == STATE_TOPIC => {
+                stats.states += 1;
+                match from_cdr::<BoxState>(&message.data) {
+                    Ok(state) => {
+                        maps.add_state(&state);
+                        None
+                    }
+                    Err(err) => Some(format!("does not decode: {err}")),
+                }
+            }
+            _ => None,
+        };
+        if let Some(problem) = problem {
+            let at = format!("{}: {problem}", locate(&message, index));
+            if !partial {
+                return Err(Failure::bad_input(anyhow!(
+                    "{at} (--partial skips such messages)"
+                )));
+            }
+            stats.skipped += 1;
+            stats.first_skipped.get_or_insert(at);
+        }
+    }
+    Ok(stats)
+}
+
+/// The config's field, as the action maps draw it.
+fn field_drawing(config: &TaskConfig) -> FieldDrawing {
+    let world = config.world();
+    let body = &world.box_;
+    FieldDrawing {
+        title: None,
+        width_m: world.field.width_m,
+        height_m: world.field.height_m,
+        disc_centre_m: (world.obstacle.centre_x_m, world.obstacle.centre_y_m),
+        disc_radius_m: world.obstacle.radius_m,
+        finish_x_m: world.goal.finish_x_m,
+        goal_m: (world.goal.x_m, world.goal.y_m),
+        box_corners_m: box_corners_world(
+            body,
+            body.start_x_m,
+            body.start_y_m,
+            body.start_heading_deg,
+        )
+        .map(|p| (p.x, p.y)),
+        extra_polygons: Vec::new(),
+    }
+}
+
+fn print_summary(
+    bag: &Path,
+    stats: &ReadStats,
+    read_s: f64,
+    maps: &ActionMaps,
+    report: &AnalysisReport,
+    out_dir: &Path,
+    files: usize,
+) {
+    let rate = if read_s > 0.0 {
+        format!(", {:.0} messages/s", stats.messages as f64 / read_s)
+    } else {
+        String::new()
+    };
+    println!(
+        "bag:        {} ({} messages read in {read_s:.2} s{rate})",
+        bag.display(),
+        stats.messages
+    );
+    println!(
+        "read:       {} rotation events, {} states; {} episodes ended, {} successful",
+        stats.rotations, stats.states, report.episodes_ended, report.episodes_succeeded
+    );
+    let counts = &report.counts;
+    let only = if maps.params().successful_episodes_only {
+        " (successful episodes only)"
+    } else {
+        ""
+    };
+    println!(
+        "counted:    {} events of {} episodes{only}; {} left out, {} with no turn",
+        counts.events_counted,
+        counts.episodes_counted,
+        counts.events_excluded,
+        counts.zero_rotation_events
+    );
+    if report.rejected.duplicate > 0 {
+        println!(
+            "dropped:    {} repeated rotation events (same episode and step)",
+            report.rejected.duplicate
+        );
+    }
+    println!("magnitude   degrees   inside  outside  collided");
+    let threshold = &report.threshold;
+    for row in &counts.rows {
+        let mark = if row.magnitude_units == threshold.first_beyond_units {
+            "  <- first below the limit"
+        } else {
+            ""
+        };
+        println!(
+            "{:>9} {:>9} {:>8} {:>8} {:>9}{mark}",
+            row.magnitude_units,
+            row.degrees,
+            row.inside,
+            row.outside,
+            row.collided_inside + row.collided_outside
+        );
+    }
+    println!(
+        "threshold:  {} deg ({} units): {} units has {} applied rotations inside the learning \
+         region, below min_count_inside = {}",
+        threshold.threshold_deg,
+        threshold.threshold_units,
+        threshold.first_beyond_units,
+        threshold.first_beyond_inside,
+        threshold.min_count_inside
+    );
+    if !threshold.above_limit_beyond_units.is_empty() {
+        println!(
+            "note:       magnitudes {:?} reach the limit again beyond the threshold (too few \
+             episodes, or a region off the bottleneck?)",
+            threshold.above_limit_beyond_units
+        );
+    }
+    let optimal = &report.optimal;
+    match &optimal.runner_up {
+        Some(r) => println!(
+            "optimum:    team size {} (EE {:.4} bits; n = {} is {:.4} bits lower)",
+            optimal.team_size, optimal.effective_entropy_bits, r.team_size, r.gap_bits
+        ),
+        None => println!(
+            "optimum:    team size {} (EE {:.4} bits)",
+            optimal.team_size, optimal.effective_entropy_bits
+        ),
+    }
+    let maps_written = counts.largest_applied_units;
+    let last = if maps_written > 1 {
+        format!(" .. {}", action_map_file_name(maps_written))
+    } else {
+        String::new()
+    };
+    println!(
+        "wrote:      {} ({files} files: {}{last}, action_map_counts.csv, entropy.csv, report.json)",
+        out_dir.display(),
+        action_map_file_name(1)
+    );
+}
