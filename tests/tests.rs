@@ -1,6 +1,9 @@
 //! The one integration-test binary of the `boxpush` program. Each module
 //! drives the real `boxpush` executable as a user would.
 //!
+//! - `analyze_cli`: `boxpush analyze` numbers against an independent count,
+//!   for bags from boxpush_recorder and Python rosbags (MCAP, sqlite3); a
+//!   changed world or learning region changes the counts; bad bags refused.
 //! - `bag_cli`: `boxpush bag info` and `boxpush bag recover` output, and
 //!   refusals of files that are not bags.
 //! - `config_errors`: bad task configs are refused with file, key and reason,
@@ -17,6 +20,7 @@
 
 mod util;
 
+mod analyze_cli;
 mod bag_cli;
 mod config_errors;
 mod entropy_cli;
