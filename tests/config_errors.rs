@@ -108,3 +108,33 @@ fn missing_file() {
     );
     assert!(!dir.path().join("runs").exists());
 }
+
+#[test]
+fn learning_region_outside_the_field() {
+    assert_refused(
+        "rectangle_m: [8.0, 12.0, 0.0, 5.0]",
+        "rectangle_m: [8.0, 30.0, 0.0, 5.0]",
+        "analyst.ros__parameters.action_map.learning_region.lower_gap_approach.rectangle_m",
+        "reaches outside the 24 x 10 m field",
+    );
+}
+
+#[test]
+fn degenerate_learning_region_polygon() {
+    assert_refused(
+        "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
+        "polygon_m: [8.0, 5.0, 10.0, 7.0, 12.0, 9.0]",
+        "analyst.ros__parameters.action_map.learning_region.upper_gap_approach.polygon_m",
+        "is degenerate: its corners enclose no area",
+    );
+}
+
+#[test]
+fn zero_count_limit() {
+    assert_refused(
+        "min_count_inside: 10",
+        "min_count_inside: 0",
+        "analyst.ros__parameters.action_map.min_count_inside",
+        "must be at least 1, got 0",
+    );
+}
