@@ -11,10 +11,9 @@
 //! No test waits unboundedly: every child process is waited for at most [`WAIT`] and is
 //! killed by its guard when the test fails.
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use boxpush_msgs::{
     to_cdr, BoxState, PushChoice, RosMessage, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC,
@@ -24,129 +23,12 @@ use boxpush_recorder::node::recorded_topics;
 use boxpush_recorder::{BagError, BagMessage, BagMetadata, BagReader, BoxpushMessage};
 use serde_json::{json, Value};
 
-use crate::util::{root, text};
+use crate::util::{python, root, text, Running};
 
 /// The longest any child process may take.
 const WAIT: Duration = Duration::from_secs(30);
 /// Messages per topic in the signal tests.
 const N: u32 = 200;
-
-/// A child process that is killed when the test lets go of it; its output goes to files (no
-/// pipe to fill up and block it).
-struct Running {
-    name: &'static str,
-    child: Child,
-    stdout: PathBuf,
-    stderr: PathBuf,
-}
-
-impl Running {
-    fn spawn(name: &'static str, mut command: Command, logs: &Path) -> Self {
-        let stdout = logs.join(format!("{name}.stdout"));
-        let stderr = logs.join(format!("{name}.stderr"));
-        let child = command
-            .stdin(Stdio::null())
-            .stdout(File::create(&stdout).expect("stdout file"))
-            .stderr(File::create(&stderr).expect("stderr file"))
-            .spawn()
-            .unwrap_or_else(|err| panic!("cannot start {name}: {err}"));
-        Self {
-            name,
-            child,
-            stdout,
-            stderr,
-        }
-    }
-
-    fn stdout(&self) -> String {
-        std::fs::read_to_string(&self.stdout).unwrap_or_default()
-    }
-
-    fn stderr(&self) -> String {
-        std::fs::read_to_string(&self.stderr).unwrap_or_default()
-    }
-
-    fn logs(&self) -> String {
-        format!(
-            "{} stdout:\n{}\n{} stderr:\n{}",
-            self.name,
-            self.stdout(),
-            self.name,
-            self.stderr()
-        )
-    }
-
-    /// Waits at most `limit` for the process to exit; fails the test (and kills it) if it
-    /// does not.
-    fn wait(&mut self, limit: Duration) -> ExitStatus {
-        let start = Instant::now();
-        loop {
-            if let Some(status) = self.child.try_wait().expect("try_wait") {
-                return status;
-            }
-            if start.elapsed() > limit {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                panic!(
-                    "{} did not exit within {limit:?}\n{}",
-                    self.name,
-                    self.logs()
-                );
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// Waits until the process's stdout has a line for which `found` holds.
-    fn wait_for_line(&mut self, limit: Duration, found: impl Fn(&str) -> bool) {
-        let start = Instant::now();
-        while !self.stdout().lines().any(&found) {
-            if let Some(status) = self.child.try_wait().expect("try_wait") {
-                panic!("{} exited ({status}) early\n{}", self.name, self.logs());
-            }
-            assert!(
-                start.elapsed() < limit,
-                "{} did not print the line awaited within {limit:?}\n{}",
-                self.name,
-                self.logs()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// Sends `signal` (e.g. "INT") with kill(1).
-    fn signal(&self, signal: &str) {
-        let status = Command::new("kill")
-            .arg(format!("-{signal}"))
-            .arg(self.child.id().to_string())
-            .status()
-            .expect("kill(1) runs");
-        assert!(status.success(), "kill -{signal} {}", self.child.id());
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
-}
-
-fn python() -> PathBuf {
-    let python = match std::env::var_os("BOXPUSH_PYTHON") {
-        Some(path) => PathBuf::from(path),
-        None => root().join(".venv/bin/python"),
-    };
-    assert!(
-        python.exists(),
-        "no Python at {}: source scripts/env.sh (it installs the venv with cyclonedds and \
-         rosbags), or point BOXPUSH_PYTHON at a python with cyclonedds==11.0.1",
-        python.display()
-    );
-    python
-}
 
 /// Starts `boxpush record --domain-id <domain> --out <bag>` with `extra` arguments.
 fn start_recorder(dir: &Path, domain: u16, bag: &Path, extra: &[&str]) -> Running {

@@ -10,6 +10,10 @@
 //!   and nothing is written.
 //! - `entropy_cli`: `boxpush entropy` tables, files and argument errors.
 //! - `field_cli`: the field drawing.
+//! - `launch_cli`: the ROS 2 node set as processes (`boxpush launch`, `agent`,
+//!   `param`): bit-identical to the evaluator, Ctrl-C, a crashed agent, hostile
+//!   choices from Cyclone DDS, an agent started by hand, the live analyst against
+//!   `boxpush analyze` of the recorded bag. Uses ROS domains 80 to 86.
 //! - `record_cli`: `boxpush record` recording what Eclipse Cyclone DDS (from
 //!   Python) publishes; SIGINT, SIGTERM, SIGKILL and recovery, the bag read
 //!   back with our reader and Python rosbags. Uses ROS domains 61 to 65.
@@ -26,5 +30,6 @@ mod config_errors;
 mod entropy_cli;
 mod eval_cli;
 mod field_cli;
+mod launch_cli;
 mod record_cli;
 mod train_cli;

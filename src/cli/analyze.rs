@@ -350,7 +350,7 @@ fn read_into(
 }
 
 /// The config's field, as the action maps draw it.
-fn field_drawing(config: &TaskConfig) -> FieldDrawing {
+pub(super) fn field_drawing(config: &TaskConfig) -> FieldDrawing {
     let world = config.world();
     let body = &world.box_;
     FieldDrawing {

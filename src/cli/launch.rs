@@ -17,8 +17,9 @@ use tokio::process::{Child, Command};
 use super::nodes::{resolve_domain, ModeArg};
 use super::{load_config, resolve_config, Failure};
 
-/// How long stopped nodes get to finish (bags, logs) before they are killed.
-const STOP_GRACE: Duration = Duration::from_secs(10);
+/// How long stopped nodes get to finish (bags, logs, the analyst's last report) before
+/// they are killed.
+const STOP_GRACE: Duration = Duration::from_secs(30);
 
 /// Run the world, N agent processes and the analyst as separate ROS 2 nodes.
 ///
@@ -61,6 +62,9 @@ pub struct LaunchArgs {
     /// Leave out the analyst node.
     #[arg(long)]
     no_analyst: bool,
+    /// Episodes between two of the analyst's reports.
+    #[arg(long, default_value_t = 10)]
+    episodes_per_report: u64,
     /// Do not start agent ID; print its command to run by hand. Repeatable.
     #[arg(long, value_name = "ID")]
     manual_agent: Vec<u32>,
@@ -90,6 +94,7 @@ fn spawn(name: &str, args: &[String], logs: &Path) -> Result<NodeProcess, Failur
         .with_context(|| format!("opening {} twice", log.display()))?;
     let child = Command::new(exe)
         .args(args)
+        .arg("--exit-with-parent")
         .stdin(Stdio::null())
         .stdout(file)
         .stderr(err)
@@ -256,22 +261,27 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
         let mut nodes: Vec<NodeProcess> = Vec::new();
         let started = (|| -> Result<(), Failure> {
             if args.record {
-                let mut v = vec![
+                let v = vec![
                     "record".to_owned(),
                     "--out".to_owned(),
                     out.join("bag").display().to_string(),
                     "--domain-id".to_owned(),
                     domain_id.to_string(),
                 ];
-                v.shrink_to_fit();
                 nodes.push(spawn("recorder", &v, &logs)?);
             }
             if !args.no_analyst {
-                let mut v = vec!["analyst".to_owned()];
-                v.extend(common(&[
+                let v = vec![
+                    "analyst".to_owned(),
+                    "--config".to_owned(),
+                    config_arg.clone(),
+                    "--domain-id".to_owned(),
+                    domain_id.to_string(),
+                    "--episodes-per-report".to_owned(),
+                    args.episodes_per_report.to_string(),
                     "--out-dir".to_owned(),
                     out.join("analyst").display().to_string(),
-                ]));
+                ];
                 nodes.push(spawn("analyst", &v, &logs)?);
             }
             for id in 0..team {

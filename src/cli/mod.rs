@@ -43,6 +43,7 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     World(nodes::WorldArgs),
     Agent(nodes::AgentArgs),
+    Analyst(nodes::AnalystArgs),
     Launch(launch::LaunchArgs),
     #[command(subcommand)]
     Param(param::ParamCommand),
@@ -105,23 +106,26 @@ pub fn run() -> Result<(), Failure> {
         Command::Analyze(args) => analyze::run(args),
         Command::World(args) => nodes::run_world(args),
         Command::Agent(args) => nodes::run_agent(args),
+        Command::Analyst(args) => nodes::run_analyst(args),
         Command::Launch(args) => launch::run(args),
         Command::Param(command) => param::run(command),
     }
 }
 
 /// Logs to stderr and, when given, to `file` too: `RUST_LOG` filters, else info with
-/// RustDDS and ros2-client at warn (they log every socket and match at info), and without
-/// ros2-client's warning that ROS_DISTRO is unset (no ROS 2 install is needed).
+/// RustDDS and ros2-client at warn (they log every socket and match at info) except the
+/// nodes' own rosout messages, and without ros2-client's warning that ROS_DISTRO is unset
+/// (no ROS 2 install is needed).
 fn init_tracing(file: Option<std::fs::File>) {
     use tracing_subscriber::layer::SubscriberExt as _;
     use tracing_subscriber::util::SubscriberInitExt as _;
-    let filter = || {
-        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-            tracing_subscriber::EnvFilter::new(
-                "info,rustdds=warn,ros2_client=warn,ros2_client::distributions=error",
-            )
-        })
+    // An empty RUST_LOG means "not set", not "log nothing".
+    let filter = || match std::env::var("RUST_LOG") {
+        Ok(spec) if !spec.trim().is_empty() => tracing_subscriber::EnvFilter::new(spec),
+        _ => tracing_subscriber::EnvFilter::new(
+            "info,rustdds=warn,ros2_client=warn,ros2_client::rosout=info,\
+             ros2_client::distributions=error",
+        ),
     };
     let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
     let file = file.map(|file| {

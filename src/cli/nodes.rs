@@ -13,7 +13,7 @@ use boxpush_agent::{LoneAgent, StepRecord};
 use boxpush_analyst::write_bytes_atomically;
 use boxpush_box_world::node::{WorldNodeOptions, WorldStop};
 use boxpush_msgs::RotationEvent;
-use boxpush_node::{domain_id_from_env, parse_domain_id, ShutdownSignals};
+use boxpush_node::{domain_id_from_env, parse_domain_id, ShutdownSignal, ShutdownSignals};
 use clap::{Args, ValueEnum};
 
 use super::eval::{log_step, STEP_LOG_HEADER};
@@ -27,8 +27,53 @@ pub fn resolve_domain(given: Option<u16>) -> Result<u16, Failure> {
     }
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime, Failure> {
-    tokio::runtime::Builder::new_current_thread()
+/// Why a node was told to stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop {
+    /// SIGINT or SIGTERM.
+    Signal(ShutdownSignal),
+    /// The process that started this one (pid) is gone.
+    ParentGone(u32),
+}
+
+impl std::fmt::Display for Stop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Stop::Signal(signal) => write!(f, "{signal}"),
+            Stop::ParentGone(pid) => write!(f, "the parent process {pid} is gone"),
+        }
+    }
+}
+
+/// Completes at SIGINT or SIGTERM, or, with `exit_with_parent`, once the process that
+/// started this one is gone (this one was re-parented): a node that `boxpush launch`
+/// started must not outlive it, even when launch itself is killed with SIGKILL.
+pub async fn stopped(mut signals: ShutdownSignals, exit_with_parent: bool) -> Stop {
+    let parent = std::os::unix::process::parent_id();
+    loop {
+        tokio::select! {
+            signal = signals.recv() => return Stop::Signal(signal),
+            () = tokio::time::sleep(std::time::Duration::from_millis(250)), if exit_with_parent => {
+                if std::os::unix::process::parent_id() != parent {
+                    return Stop::ParentGone(parent);
+                }
+            }
+        }
+    }
+}
+
+/// One thread for an agent (ten of them share the machine); two for the world and the
+/// analyst, so their spinners (parameter services, discovery) answer while the main loop
+/// is busy.
+fn runtime(threads: usize) -> Result<tokio::runtime::Runtime, Failure> {
+    let mut builder = if threads <= 1 {
+        tokio::runtime::Builder::new_current_thread()
+    } else {
+        let mut b = tokio::runtime::Builder::new_multi_thread();
+        b.worker_threads(threads);
+        b
+    };
+    builder
         .enable_all()
         .build()
         .context("starting the async runtime")
@@ -63,6 +108,9 @@ pub struct WorldArgs {
     /// Write every step (the format of `boxpush eval --step-log`) to this CSV at the end.
     #[arg(long)]
     step_log: Option<PathBuf>,
+    /// Stop when the process that started this one goes away (set by `boxpush launch`).
+    #[arg(long, hide = true)]
+    exit_with_parent: bool,
 }
 
 pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
@@ -100,11 +148,11 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
             },
         )
     };
-    let summary = runtime()?.block_on(async {
-        let mut signals = ShutdownSignals::install()?;
+    let summary = runtime(2)?.block_on(async {
+        let signals = ShutdownSignals::install()?;
         let stop = async move {
-            let signal = signals.recv().await;
-            tracing::info!("{signal}: stopping box_world");
+            let why = stopped(signals, args.exit_with_parent).await;
+            tracing::info!("{why}: stopping box_world");
         };
         boxpush_box_world::node::run(options, stop, &mut on_step)
             .await
@@ -191,6 +239,9 @@ pub struct AgentArgs {
     /// Where the agent writes its log [default: runs/agents/agent_<id>.log].
     #[arg(long)]
     log_file: Option<PathBuf>,
+    /// Stop when the process that started this one goes away (set by `boxpush launch`).
+    #[arg(long, hide = true)]
+    exit_with_parent: bool,
 }
 
 impl AgentArgs {
@@ -262,11 +313,12 @@ pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
         publish_decisions: args.publish_decisions,
         domain_id: resolve_domain(args.domain_id)?,
     };
-    let summary = runtime()?.block_on(async {
-        let mut signals = ShutdownSignals::install()?;
+    let summary = runtime(1)?.block_on(async {
+        let signals = ShutdownSignals::install()?;
+        let exit_with_parent = args.exit_with_parent;
         let stop = async move {
-            let signal = signals.recv().await;
-            tracing::info!("{signal}: stopping");
+            let why = stopped(signals, exit_with_parent).await;
+            tracing::info!("{why}: stopping");
         };
         boxpush_agent::node::run(options, agent, stop)
             .await
@@ -302,4 +354,112 @@ pub fn log_file_of(path: &Path) -> Result<std::fs::File, Failure> {
         .open(path)
         .with_context(|| format!("opening the log file {}", path.display()))
         .map_err(Failure::from)
+}
+
+/// Run the analyst node: action maps and the effective-entropy report, live.
+///
+/// Subscribes to /box_world/rotation and /box_world/state, feeds every message to the
+/// same analysis `boxpush analyze` runs on a bag, and after every --episodes-per-report
+/// episodes publishes the report (threshold from the data, effective entropy per team
+/// size, the predicted optimal team size) on /analyst/entropy_report. On SIGINT or SIGTERM
+/// it writes the analysis of everything it received to --out-dir: action maps, counts,
+/// entropy table and report.json, as `boxpush analyze` does.
+#[derive(Debug, Args)]
+pub struct AnalystArgs {
+    /// Task config [default: config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Episodes between two published reports.
+    #[arg(long, default_value_t = 10)]
+    episodes_per_report: u64,
+    /// Where the final analysis goes [default: runs/analyst/<config stem>].
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
+    #[arg(long, value_parser = parse_domain_id)]
+    domain_id: Option<u16>,
+    /// Stop when the process that started this one goes away (set by `boxpush launch`).
+    #[arg(long, hide = true)]
+    exit_with_parent: bool,
+}
+
+pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
+    let config_path = resolve_config(args.config);
+    let config = load_config(&config_path)?;
+    let world = config.world();
+    let maps = boxpush_analyst::ActionMaps::new(
+        world.push.unit_rotation_deg,
+        config.action_map(),
+        world.field.width_m,
+        world.field.height_m,
+    )
+    .map_err(|e| {
+        Failure::bad_input(anyhow!(
+            "{}: analyst.action_map: {e}",
+            config_path.display()
+        ))
+    })?;
+    if args.episodes_per_report == 0 {
+        return Err(Failure::bad_input(anyhow!(
+            "--episodes-per-report must be at least 1"
+        )));
+    }
+    let out_dir = args
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| super::default_out_dir("analyst", &config_path));
+    let options = boxpush_analyst::node::AnalystNodeOptions {
+        episodes_per_report: args.episodes_per_report,
+        entropy: config.entropy().clone(),
+        domain_id: resolve_domain(args.domain_id)?,
+    };
+    let summary = runtime(2)?.block_on(async {
+        let signals = ShutdownSignals::install()?;
+        let exit_with_parent = args.exit_with_parent;
+        let stop = async move {
+            let why = stopped(signals, exit_with_parent).await;
+            tracing::info!("{why}: stopping the analyst");
+        };
+        boxpush_analyst::node::run(options, maps, stop)
+            .await
+            .map_err(anyhow::Error::from)
+    })?;
+    let received = format!(
+        "analyst: {} rotation events and {} states received ({} refused), {} episodes ended, \
+         {} reports published",
+        summary.maps.events().len(),
+        summary.maps.states(),
+        summary.refused_events,
+        summary.maps.episodes_ended(),
+        summary.reports_published
+    );
+    println!("{received}");
+    match &summary.report {
+        Ok(report) => {
+            std::fs::create_dir_all(&out_dir)
+                .with_context(|| format!("creating {}", out_dir.display()))?;
+            let source = boxpush_analyst::AnalysisSource {
+                description: format!("live on {}", boxpush_msgs::ROTATION_TOPIC),
+                partial: None,
+                skipped_messages: 0,
+            };
+            boxpush_analyst::write_analysis(
+                &out_dir,
+                report,
+                &summary.maps,
+                &super::analyze::field_drawing(&config),
+                &source,
+            )
+            .context("writing the analysis")?;
+            println!(
+                "analyst: threshold {} deg, optimal team size {}; wrote {}",
+                report.message.threshold_deg,
+                report.message.optimal_team_size,
+                out_dir.display()
+            );
+        }
+        // Not a failure of the node: a short or unsuccessful run gives no threshold.
+        Err(why) => println!("analyst: no analysis written: {why}"),
+    }
+    Ok(())
 }

@@ -6,8 +6,9 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context as _;
+use boxpush_node::{ShutdownSignal, ShutdownSignals};
 use boxpush_recorder::node::{
-    domain_id_from_env, parse_domain_id, record, RecordSummary, RecorderOptions, ShutdownSignals,
+    domain_id_from_env, parse_domain_id, record, RecordSummary, RecorderOptions, StopReason,
 };
 use clap::Args;
 
@@ -40,6 +41,9 @@ pub struct RecordArgs {
     /// Stop on its own after recording this many messages.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     max_messages: Option<u64>,
+    /// Stop when the process that started this one goes away (set by `boxpush launch`).
+    #[arg(long, hide = true)]
+    exit_with_parent: bool,
 }
 
 fn parse_duration_secs(text: &str) -> Result<Duration, String> {
@@ -77,8 +81,17 @@ pub fn run(args: RecordArgs) -> Result<(), Failure> {
         .build()
         .context("starting the async runtime")?;
     let summary = runtime.block_on(async {
-        let signals = ShutdownSignals::install()?;
-        record(options, signals.recv()).await
+        let signals = ShutdownSignals::install().map_err(|err| {
+            boxpush_recorder::node::RecorderError::Signals(std::io::Error::other(err.to_string()))
+        })?;
+        let stop = async move {
+            match super::nodes::stopped(signals, args.exit_with_parent).await {
+                super::nodes::Stop::Signal(ShutdownSignal::Interrupt) => StopReason::Interrupt,
+                super::nodes::Stop::Signal(ShutdownSignal::Terminate) => StopReason::Terminate,
+                super::nodes::Stop::ParentGone(_) => StopReason::Requested,
+            }
+        };
+        record(options, stop).await
     });
     let summary = summary.map_err(|err| {
         let bad_input = err.is_bad_input();

@@ -13,6 +13,8 @@
 //!   entropy table, optimum and the `EntropyReport` message) and
 //!   [`write_analysis`] (maps, counts, tables, report.json): the one
 //!   analysis the live node and `boxpush analyze` share.
+//! - [`node`]: the analyst ROS 2 node, which feeds [`ActionMaps`] live and
+//!   publishes [`analyse`]'s report after every batch of episodes.
 //! - [`entropy`]: distributions, entropies, [`EntropyTable`] and the optimum.
 //! - [`params`]: [`EntropyParams`] and [`ActionMapParams`], the analyst's
 //!   section of a task config.
@@ -23,6 +25,7 @@
 pub mod action_map;
 pub mod analysis;
 pub mod entropy;
+pub mod node;
 pub mod params;
 pub mod plot;
 pub mod report;

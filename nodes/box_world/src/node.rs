@@ -266,7 +266,8 @@ pub async fn run<F: Future<Output = ()>>(
     let started = tokio::time::Instant::now();
     let team_seen_at_start = loop {
         let writers = ros.node().publisher_count(PUSH_CHOICE_TOPIC);
-        let readers = state_pub.get_subscription_count(ros.node());
+        // By topic name: a GUID lookup errors until the spinner has seen our own writer.
+        let readers = ros.node().subscription_count(STATE_TOPIC);
         if writers >= team_size && readers >= team_size {
             // Discovery runs both ways: give the agents a moment to match our state writer.
             tokio::time::sleep(Duration::from_millis(200)).await;
@@ -446,6 +447,9 @@ pub async fn run<F: Future<Output = ()>>(
                 successes += u64::from(outcome.success);
                 break;
             }
+            // Let the spinner (parameter and reset services) in even when every choice is
+            // always already waiting.
+            tokio::task::yield_now().await;
         }
         episode = episode.saturating_add(1);
     };

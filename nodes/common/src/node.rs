@@ -34,14 +34,15 @@ impl RosNode {
     ) -> Result<Self, NodeError> {
         let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
             .map_err(|err| NodeError::dds(format!("joining DDS domain {domain_id}"), err))?;
+        let full_name = format!("{}/{name}", namespace.trim_end_matches('/'));
         let node_name = NodeName::new(namespace, name)
-            .map_err(|err| NodeError::dds(format!("naming the node {namespace}/{name}"), err))?;
+            .map_err(|err| NodeError::dds(format!("naming the node {full_name}"), err))?;
         let mut node = context
             .new_node(
                 node_name,
                 options.enable_rosout(true).start_parameter_services(true),
             )
-            .map_err(|err| NodeError::dds(format!("creating the node {namespace}/{name}"), err))?;
+            .map_err(|err| NodeError::dds(format!("creating the node {full_name}"), err))?;
         let spinner = node
             .spinner()
             .map_err(|err| NodeError::dds("creating the node's spinner", err))?;

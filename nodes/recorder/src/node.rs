@@ -5,7 +5,7 @@
 //!
 //! - **Domain:** the [`Context`] is built with the domain id given in [`RecorderOptions`]
 //!   (ros2-client's `Context::new()` would always use 0 and ignores `ROS_DOMAIN_ID`);
-//!   [`domain_id_from_env`] reads `ROS_DOMAIN_ID` the way rcl does.
+//!   [`domain_id_from_env`] reads `ROS_DOMAIN_ID` the way rcl does (`boxpush_node`'s rule).
 //! - **QoS:** one reader per topic, with the QoS that [`subscription_qos`] builds field by
 //!   field from the intents in `boxpush_msgs::topics`. Every reader is reliable, and a
 //!   reliable reader does not match a best-effort writer: a foreign best-effort publisher on a
@@ -22,8 +22,8 @@
 //! - **Crash safety:** the bag is flushed every [`RecorderOptions::flush_interval`] (1 s by
 //!   default), so a SIGKILL loses at most the chunk then open, which `boxpush bag recover`
 //!   reports.
-//! - **Stopping:** on the `stop` future (e.g. [`ShutdownSignals::recv`] for SIGINT and
-//!   SIGTERM), after [`RecorderOptions::duration`], or at [`RecorderOptions::max_messages`]:
+//! - **Stopping:** on the `stop` future (e.g. SIGINT or SIGTERM through
+//!   `boxpush_node::ShutdownSignals`), after [`RecorderOptions::duration`], or at [`RecorderOptions::max_messages`]:
 //!   the samples the readers already hold are drained into the bag (not past the message
 //!   limit), the bag is finished (metadata.yaml and the MCAP footer), then the readers, the
 //!   spinner, the node and the context are dropped in that order so that DDS announces the
@@ -44,6 +44,8 @@ use ros2_client::{
     QosProfile as RosQos, ReadError, ReadResult, Subscription,
 };
 
+pub use boxpush_node::{parse_domain_id, MAX_DOMAIN_ID};
+
 use crate::error::BagError;
 use crate::metadata::QosProfile;
 use crate::writer::{BagSummary, BagWriter, WriterOptions};
@@ -58,9 +60,6 @@ pub const DEFAULT_FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// team size of at most 20, 1000, 1), so the reader's cache never overwrites a sample while
 /// the recorder is busy flushing the bag.
 pub const READER_DEPTH: usize = 1000;
-/// The largest DDS domain id: RTPS port numbers (7400 + 250 × domain + offsets) must fit in
-/// 16 bits.
-pub const MAX_DOMAIN_ID: u16 = 232;
 /// The `custom_data` key of metadata.yaml under which the recorder notes its domain id.
 pub const DOMAIN_ID_KEY: &str = "boxpush.domain_id";
 
@@ -118,29 +117,15 @@ impl RecorderError {
     }
 }
 
-/// Parses a domain id: an integer from 0 to [`MAX_DOMAIN_ID`].
-pub fn parse_domain_id(text: &str) -> Result<u16, String> {
-    let refuse = || format!("{text:?} is not an integer from 0 to {MAX_DOMAIN_ID}");
-    let id: u16 = text.trim().parse().map_err(|_| refuse())?;
-    if id > MAX_DOMAIN_ID {
-        return Err(refuse());
-    }
-    Ok(id)
-}
-
-/// The domain id from the environment, as rcl reads it: `ROS_DOMAIN_ID` if set and not
-/// empty, else 0.
+/// The domain id from the environment, as rcl reads it (see
+/// [`boxpush_node::domain_id_from_env`]).
 pub fn domain_id_from_env() -> Result<u16, RecorderError> {
-    match std::env::var("ROS_DOMAIN_ID") {
-        Ok(value) if value.trim().is_empty() => Ok(0),
-        Ok(value) => parse_domain_id(&value)
-            .map_err(|reason| RecorderError::InvalidDomainId { value, reason }),
-        Err(std::env::VarError::NotPresent) => Ok(0),
-        Err(std::env::VarError::NotUnicode(value)) => Err(RecorderError::InvalidDomainId {
-            value: value.to_string_lossy().into_owned(),
-            reason: "not UTF-8".to_owned(),
-        }),
-    }
+    boxpush_node::domain_id_from_env().map_err(|err| match err {
+        boxpush_node::NodeError::InvalidDomainId { value, reason } => {
+            RecorderError::InvalidDomainId { value, reason }
+        }
+        other => RecorderError::dds("reading ROS_DOMAIN_ID", other),
+    })
 }
 
 /// What to record, where, and when to stop.
@@ -201,35 +186,6 @@ impl std::fmt::Display for StopReason {
             StopReason::ReadersClosed => "every reader closed",
             StopReason::Requested => "stop requested",
         })
-    }
-}
-
-/// SIGINT and SIGTERM handlers, installed before the recording starts so that an early
-/// signal still stops it cleanly.
-#[derive(Debug)]
-pub struct ShutdownSignals {
-    interrupt: tokio::signal::unix::Signal,
-    terminate: tokio::signal::unix::Signal,
-}
-
-impl ShutdownSignals {
-    /// Installs the handlers (the default action, dying, is replaced). Must be called from
-    /// inside a tokio runtime.
-    pub fn install() -> Result<Self, RecorderError> {
-        use tokio::signal::unix::{signal, SignalKind};
-        Ok(Self {
-            interrupt: signal(SignalKind::interrupt()).map_err(RecorderError::Signals)?,
-            terminate: signal(SignalKind::terminate()).map_err(RecorderError::Signals)?,
-        })
-    }
-
-    /// Completes at the first SIGINT or SIGTERM.
-    pub async fn recv(mut self) -> StopReason {
-        tokio::select! {
-            Some(()) = self.interrupt.recv() => StopReason::Interrupt,
-            Some(()) = self.terminate.recv() => StopReason::Terminate,
-            else => std::future::pending().await,
-        }
     }
 }
 

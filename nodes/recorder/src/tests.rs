@@ -59,7 +59,7 @@ fn rotation(i: u32) -> RotationEvent {
         box_x_m: 1e-300,
         box_y_m: f64::from(i),
         heading_deg: f64::from(i % 360),
-        collided: i % 3 == 0,
+        collided: i.is_multiple_of(3),
         team_size: 4,
         pushing_agents: 4 - i % 2,
     }

@@ -1,0 +1,188 @@
+//! The analyst ROS 2 node, `/analyst`: builds the action maps live from `/box_world/rotation`
+//! and `/box_world/state` and, after every batch of episodes, publishes the effective-entropy
+//! report on `/analyst/entropy_report` (transient-local, so a late subscriber gets the
+//! latest).
+//!
+//! It runs the very code `boxpush analyze` runs on a bag: every message goes into one
+//! [`ActionMaps`] and each report is [`analyse`] of it, so a run recorded while the analyst
+//! listened gives the same numbers offline (tested). The analysis of a batch runs on a
+//! blocking thread while the node keeps reading, so a long Monte Carlo estimate never makes
+//! it drop events. Until the data give a threshold (the first episodes may have no
+//! successful run), it says why on rosout once and publishes nothing.
+
+use std::future::Future;
+
+use boxpush_msgs::{
+    BoxState, EntropyReport, RotationEvent, ENTROPY_REPORT_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+};
+use boxpush_node::ros2_client::{NodeOptions, ParameterValue};
+use boxpush_node::{ros_log, topic, NodeError, RosNode};
+use futures::StreamExt;
+
+use crate::{analyse, ActionMaps, AnalysisReport, EntropyParams};
+
+/// The node's name (no namespace: `/analyst`).
+pub const NODE_NAME: &str = "analyst";
+
+/// How the node is run.
+#[derive(Debug, Clone)]
+pub struct AnalystNodeOptions {
+    /// Episodes between two reports.
+    pub episodes_per_report: u64,
+    /// The entropy settings (the config's `analyst.entropy`).
+    pub entropy: EntropyParams,
+    /// The DDS domain.
+    pub domain_id: u16,
+}
+
+/// What a run of the node did.
+#[derive(Debug, Clone)]
+pub struct AnalystRunSummary {
+    /// Everything received.
+    pub maps: ActionMaps,
+    /// The analysis of everything received, if the data gave a threshold.
+    pub report: Result<AnalysisReport, String>,
+    /// Reports published while running.
+    pub reports_published: u64,
+    /// Rotation events the maps refused (damaged or repeated).
+    pub refused_events: u64,
+}
+
+/// Why the node failed.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalystNodeError {
+    /// DDS set-up or publishing failed.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+}
+
+/// Runs the node until `stop` completes, feeding `maps` (empty, configured by the caller).
+/// Must run inside a tokio runtime with time enabled.
+pub async fn run<F: Future<Output = ()>>(
+    options: AnalystNodeOptions,
+    mut maps: ActionMaps,
+    stop: F,
+) -> Result<AnalystRunSummary, AnalystNodeError> {
+    let batch = options.episodes_per_report.max(1);
+    let declared = ParameterValue::Integer(i64::try_from(batch).unwrap_or(i64::MAX));
+    let allowed = declared.clone();
+    let mut ros = RosNode::start(
+        options.domain_id,
+        "/",
+        NODE_NAME,
+        NodeOptions::new()
+            .declare_parameter("episodes_per_report", declared)
+            .parameter_validator(Box::new(move |name, value| {
+                // The declared value passes once, at creation.
+                if *value == allowed {
+                    return Ok(());
+                }
+                Err(format!(
+                    "{name} is read-only: restart the analyst to change it"
+                ))
+            })),
+    )?;
+    let log = ros.node().logging_handle();
+    let node = ros.node_mut();
+    let rotations = topic::subscription::<RotationEvent>(node, ROTATION_TOPIC)?;
+    let states = topic::subscription::<BoxState>(node, STATE_TOPIC)?;
+    let reports = topic::publisher::<EntropyReport>(node, ENTROPY_REPORT_TOPIC)?;
+    ros_log!(
+        log,
+        Info,
+        "analyst: a report every {batch} episodes on {ENTROPY_REPORT_TOPIC}"
+    );
+
+    let mut stop = std::pin::pin!(stop);
+    let mut rotation_stream = Box::pin(rotations.async_stream());
+    let mut state_stream = Box::pin(states.async_stream());
+    let mut next_report_at = batch;
+    let mut pending: Option<tokio::task::JoinHandle<Result<AnalysisReport, String>>> = None;
+    let (mut published, mut refused, mut said_why) = (0u64, 0u64, false);
+    let entropy = options.entropy.clone();
+    loop {
+        tokio::select! {
+            biased;
+            () = &mut stop => break,
+            rotation = rotation_stream.next() => match rotation {
+                Some(Ok((event, _))) => {
+                    if maps.add_rotation(&event).is_err() {
+                        refused += 1;
+                    }
+                }
+                Some(Err(err)) => tracing::debug!("an undecodable rotation event: {err}"),
+                None => break,
+            },
+            state = state_stream.next() => match state {
+                Some(Ok((state, _))) => maps.add_state(&state),
+                Some(Err(err)) => tracing::debug!("an undecodable state: {err}"),
+                None => break,
+            },
+            done = async { pending.as_mut().expect("guarded").await }, if pending.is_some() => {
+                pending = None;
+                match done {
+                    Ok(Ok(report)) => {
+                        let message = report.message.clone();
+                        if topic::publish(&reports, ENTROPY_REPORT_TOPIC, message).await? {
+                            published += 1;
+                            ros_log!(
+                                log,
+                                Info,
+                                "report {published}: {} episodes, threshold {} deg, optimal team size {}",
+                                report.episodes_analysed,
+                                report.message.threshold_deg,
+                                report.message.optimal_team_size
+                            );
+                        }
+                    }
+                    Ok(Err(why)) if !said_why => {
+                        said_why = true;
+                        ros_log!(log, Warn, "no report yet: {why}");
+                    }
+                    Ok(Err(_)) => {}
+                    Err(err) => ros_log!(log, Error, "the analysis task failed: {err}"),
+                }
+            }
+        }
+        if pending.is_none() && maps.episodes_ended() >= next_report_at {
+            next_report_at = (maps.episodes_ended() / batch + 1) * batch;
+            let snapshot = maps.clone();
+            let entropy = entropy.clone();
+            pending = Some(tokio::task::spawn_blocking(move || {
+                analyse(&snapshot, &entropy).map_err(|err| err.to_string())
+            }));
+        }
+    }
+    // What the readers already hold arrived before the stop.
+    while let Ok(Some((event, _))) = rotations.take() {
+        if maps.add_rotation(&event).is_err() {
+            refused += 1;
+        }
+    }
+    while let Ok(Some((state, _))) = states.take() {
+        maps.add_state(&state);
+    }
+    if let Some(task) = pending.take() {
+        task.abort();
+    }
+    let final_maps = maps.clone();
+    let report = tokio::task::spawn_blocking(move || {
+        analyse(&final_maps, &entropy).map_err(|err| err.to_string())
+    })
+    .await
+    .unwrap_or_else(|err| Err(format!("the analysis task failed: {err}")));
+    if let Ok(report) = &report {
+        if topic::publish(&reports, ENTROPY_REPORT_TOPIC, report.message.clone()).await? {
+            published += 1;
+        }
+    }
+    drop((rotation_stream, state_stream));
+    drop((rotations, states, reports, log));
+    ros.shutdown().await;
+    Ok(AnalystRunSummary {
+        maps,
+        report,
+        reports_published: published,
+        refused_events: refused,
+    })
+}

@@ -1,0 +1,560 @@
+//! The ROS 2 node set as separate processes over real DDS: `boxpush launch` (world, one
+//! process per agent), `boxpush agent` started by hand, `boxpush param` against running
+//! nodes, and a hostile Eclipse Cyclone DDS publisher (tests/cyclone_publish.py) on the
+//! team's topic. The in-process evaluator (`boxpush eval`) is the reference: for the same
+//! weights and seed the node set must give the same trajectories, bit for bit.
+//!
+//! ROS domain ids taken here: 80 (equivalence), 81 (Ctrl-C), 82 (a crashed agent), 83
+//! (hostile choices), 84 (an agent started by hand), 85 (parameters), 86 (live and offline
+//! analysis).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+use crate::util::{boxpush, config, python, root, text, Running};
+
+/// The longest any child process may take.
+const WAIT: Duration = Duration::from_secs(60);
+
+/// Trains a small team for a few episodes (about a second) and returns its run folder.
+fn trained_team(dir: &Path, team: u32) -> PathBuf {
+    let out = dir.join("train");
+    let output = boxpush(
+        dir,
+        &[
+            "train",
+            "--config",
+            config("strong.yaml").to_str().expect("utf-8 path"),
+            "--team",
+            &team.to_string(),
+            "--seeds",
+            "0",
+            "--episodes",
+            "10",
+            "--eval-runs",
+            "1",
+            "--out-dir",
+            out.to_str().expect("utf-8 path"),
+        ],
+    );
+    assert!(output.status.success(), "train: {}", text(&output.stderr));
+    let run = out.join(format!("strong__team{team}__seed0"));
+    assert!(
+        run.join("agent_0.safetensors").exists(),
+        "{}",
+        run.display()
+    );
+    run
+}
+
+/// `boxpush eval --step-log`: the in-process reference trajectory.
+fn evaluated_steps(dir: &Path, weights: &Path, runs: u32, seed: u64) -> String {
+    let log = dir.join(format!("eval_{runs}_{seed}.csv"));
+    let output = boxpush(
+        dir,
+        &[
+            "eval",
+            "--weights",
+            weights.to_str().expect("utf-8 path"),
+            "--runs",
+            &runs.to_string(),
+            "--seed",
+            &seed.to_string(),
+            "--step-log",
+            log.to_str().expect("utf-8 path"),
+        ],
+    );
+    assert!(output.status.success(), "eval: {}", text(&output.stderr));
+    std::fs::read_to_string(log).expect("eval step log")
+}
+
+/// Starts `boxpush launch` greedily on `weights` with `extra` arguments; outputs in
+/// `dir/launch`.
+fn launch(
+    dir: &Path,
+    weights: &Path,
+    episodes: u64,
+    seed: u64,
+    domain: u16,
+    extra: &[&str],
+) -> Running {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
+    command
+        .args(["launch", "--no-analyst", "--weights"])
+        .arg(weights)
+        .args(["--episodes", &episodes.to_string()])
+        .args(["--seed", &seed.to_string()])
+        .args(["--domain-id", &domain.to_string()])
+        .arg("--out")
+        .arg(dir.join("launch"))
+        .args(extra)
+        .current_dir(dir)
+        // The nodes' default log filter: the assertions read their rosout messages.
+        .env_remove("RUST_LOG");
+    Running::spawn("launch", command, dir)
+}
+
+fn node_log(dir: &Path, node: &str) -> String {
+    std::fs::read_to_string(dir.join("launch/logs").join(format!("{node}.log"))).unwrap_or_default()
+}
+
+/// The world's last summary line.
+fn world_summary(dir: &Path) -> String {
+    node_log(dir, "world")
+        .lines()
+        .rev()
+        .find(|line| line.starts_with("box_world: "))
+        .unwrap_or_else(|| panic!("no summary in the world's log:\n{}", node_log(dir, "world")))
+        .to_owned()
+}
+
+/// The number after `label` in the world's summary, e.g. "absent agent-steps ".
+fn count_after(summary: &str, label: &str) -> u64 {
+    let rest = &summary[summary
+        .find(label)
+        .unwrap_or_else(|| panic!("`{label}` not in {summary}"))
+        + label.len()..];
+    rest.split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no number after `{label}` in {summary}"))
+}
+
+/// Waits until the world has started stepping (its start-up line is in its log).
+fn wait_until_stepping(dir: &Path, launch: &mut Running) {
+    let start = Instant::now();
+    while !node_log(dir, "world").contains("box_world: team of") {
+        if let Some(status) = launch.child.try_wait().expect("try_wait") {
+            panic!("launch exited ({status}) early\n{}", launch.logs());
+        }
+        assert!(
+            start.elapsed() < WAIT,
+            "the world never started\n{}\nworld log:\n{}",
+            launch.logs(),
+            node_log(dir, "world")
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+}
+
+#[test]
+fn the_node_set_and_the_evaluator_give_bit_identical_trajectories() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = trained_team(d, 4);
+    let (episodes, seed) = (4, 11);
+    let expected = evaluated_steps(d, &weights, episodes, seed);
+    let mut run = launch(d, &weights, u64::from(episodes), seed, 80, &[]);
+    let status = run.wait(WAIT);
+    assert!(status.success(), "launch failed\n{}", run.logs());
+    assert!(
+        run.stdout().contains("all 5 nodes stopped cleanly"),
+        "{}",
+        run.logs()
+    );
+    let summary = world_summary(d);
+    assert_eq!(count_after(&summary, "absent agent-steps "), 0, "{summary}");
+    let got = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
+    assert!(expected.lines().count() > 4 * 10, "{expected}");
+    assert_eq!(
+        got, expected,
+        "the node set's trajectory differs from the evaluator's"
+    );
+    // Each agent process wrote its own log file.
+    for id in 0..4 {
+        let log = std::fs::read_to_string(d.join(format!("launch/logs/agent_{id}.node.log")))
+            .unwrap_or_default();
+        assert!(
+            log.contains(&format!("/team/agent_{id} ready")),
+            "agent_{id}: {log}"
+        );
+    }
+}
+
+#[test]
+fn ctrl_c_stops_every_node_cleanly() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = trained_team(d, 3);
+    let mut run = launch(d, &weights, 0, 0, 81, &[]);
+    wait_until_stepping(d, &mut run);
+    run.signal("INT");
+    let status = run.wait(WAIT);
+    assert!(status.success(), "launch after SIGINT\n{}", run.logs());
+    assert!(
+        run.stdout().contains("all 4 nodes stopped cleanly"),
+        "{}",
+        run.logs()
+    );
+    let summary = world_summary(d);
+    assert!(summary.contains("stopped by signal"), "{summary}");
+    assert!(count_after(&summary, "at the goal), ") > 0, "{summary}");
+    for id in 0..3 {
+        let log = node_log(d, &format!("agent_{id}"));
+        let line = log
+            .lines()
+            .find(|l| l.starts_with(&format!("agent_{id}: ")))
+            .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"));
+        assert!(count_after(line, ": ") > 0, "{line}\nworld: {summary}");
+    }
+    // The world wrote its step log on the way out.
+    let steps = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
+    assert!(steps.lines().count() > 10, "{steps}");
+}
+
+/// The pid of the `boxpush agent --id <id>` process on `domain`, from /proc.
+fn agent_pid(id: u32, domain: u16) -> Option<u32> {
+    let wanted = ["agent", "--id", &id.to_string()];
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let has = |seq: &[&str]| {
+            args.windows(seq.len())
+                .any(|w| w.iter().zip(seq).all(|(a, b)| a == b))
+        };
+        if has(&wanted) && has(&["--domain-id", &domain.to_string()]) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+#[test]
+fn a_crashed_agent_makes_launch_fail_naming_it() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = trained_team(d, 3);
+    let mut run = launch(d, &weights, 0, 0, 82, &[]);
+    wait_until_stepping(d, &mut run);
+    let pid = agent_pid(1, 82).expect("agent 1 is running");
+    let killed = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status();
+    assert!(killed.expect("kill(1)").success());
+    let status = run.wait(WAIT);
+    assert_eq!(status.code(), Some(1), "launch must fail\n{}", run.logs());
+    let stderr = run.stderr();
+    assert!(
+        stderr.contains("agent_1 stopped unexpectedly (signal 9)"),
+        "{stderr}"
+    );
+    assert!(
+        agent_pid(0, 82).is_none() && agent_pid(2, 82).is_none(),
+        "the others were stopped"
+    );
+}
+
+fn choice(agent_id: u64, episode: u64, step: u64, region: u64) -> Value {
+    json!({"topic": "/team/push_choice", "kind": "PushChoice",
+           "value": {"agent_id": agent_id, "episode": episode, "step": step, "region": region}})
+}
+
+#[test]
+fn bad_choices_are_counted_logged_once_and_never_applied() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = trained_team(d, 3);
+    let (episodes, seed) = (12, 3);
+    let expected = evaluated_steps(d, &weights, episodes, seed);
+
+    // A foreign DDS participant sprays the team's topic with choices the world must drop:
+    // ids outside the team, regions outside 1..6 (also for the right agent and step) and
+    // steps of episodes that have not happened.
+    let mut messages = Vec::new();
+    for k in 0..150u64 {
+        messages.push(choice(3, 0, k, 1));
+        messages.push(choice(1_000_000, k % 3, k, 2));
+        messages.push(choice(k % 3, k % 4, k, 0));
+        messages.push(choice(k % 3, k % 4, k, 7 + k % 200));
+        messages.push(choice(k % 3, 4_000_000_000, k, 3));
+        messages.push(
+            json!({"topic": "/team/push_choice", "kind": "Truncated", "value": {"episode": k}}),
+        );
+    }
+    let plan = d.join("hostile.json");
+    let body = json!({"domain_id": 83, "match_timeout_s": 30, "ack_timeout_s": 10,
+                      "interval_s": 0.002, "messages": messages});
+    std::fs::write(&plan, body.to_string()).expect("plan");
+    let mut publisher = Command::new(python());
+    publisher
+        .arg(root().join("tests/cyclone_publish.py"))
+        .arg(&plan)
+        .current_dir(d);
+    let mut hostile = Running::spawn("hostile", publisher, d);
+
+    let mut run = launch(d, &weights, u64::from(episodes), seed, 83, &[]);
+    let status = run.wait(WAIT);
+    assert!(status.success(), "launch failed\n{}", run.logs());
+    let hostile_status = hostile.wait(WAIT);
+    assert!(hostile_status.success(), "{}", hostile.logs());
+
+    let got = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
+    assert_eq!(got, expected, "a bad choice changed the trajectory");
+    let summary = world_summary(d);
+    assert_eq!(count_after(&summary, "absent agent-steps "), 0, "{summary}");
+    let unknown = count_after(&summary, "unknown agent ");
+    let invalid = count_after(&summary, "invalid region ");
+    let future = count_after(&summary, "future ");
+    assert!(unknown > 0 && invalid > 0 && future > 0, "{summary}");
+    assert!(
+        unknown <= 300 && invalid <= 300 && future <= 150,
+        "{summary}"
+    );
+    // Logged once per kind, then only counted.
+    let world_log = node_log(d, "world");
+    for kind in [
+        "has an agent id outside the team",
+        "has a region outside 1..6",
+        "answers a step or episode not yet published",
+    ] {
+        assert_eq!(world_log.matches(kind).count(), 1, "{kind}:\n{world_log}");
+    }
+}
+
+#[test]
+fn an_agent_started_by_hand_joins_the_launched_team() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = trained_team(d, 3);
+    let (episodes, seed) = (2, 5);
+    let expected = evaluated_steps(d, &weights, episodes, seed);
+    let mut run = launch(
+        d,
+        &weights,
+        u64::from(episodes),
+        seed,
+        84,
+        &["--manual-agent", "2"],
+    );
+    // Launch prints the command that starts agent 2.
+    let start = Instant::now();
+    let command_line = loop {
+        if let Some(line) = run
+            .stderr()
+            .lines()
+            .find(|l| l.contains(" agent --id 2 "))
+            .map(str::to_owned)
+        {
+            break line;
+        }
+        assert!(start.elapsed() < WAIT, "no command printed\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // Started by hand, a second later, as a user at a debugger would.
+    std::thread::sleep(Duration::from_secs(1));
+    let words: Vec<&str> = command_line.split_whitespace().collect();
+    let mut by_hand = Command::new(words[0]);
+    by_hand.args(&words[1..]).current_dir(d);
+    let mut agent = Running::spawn("agent_2_by_hand", by_hand, d);
+    let status = run.wait(WAIT);
+    assert!(status.success(), "launch failed\n{}", run.logs());
+    let got = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
+    assert_eq!(got, expected);
+    agent.signal("INT");
+    assert!(agent.wait(WAIT).success(), "{}", agent.logs());
+    assert!(agent.stdout().contains("agent_2: "), "{}", agent.logs());
+}
+
+fn param(dir: &Path, args: &[&str]) -> std::process::Output {
+    let mut all = vec!["param"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--domain-id", "85"]);
+    boxpush(dir, &all)
+}
+
+#[test]
+fn parameters_are_declared_and_set_while_the_nodes_run() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = trained_team(d, 3);
+    let mut run = launch(d, &weights, 0, 0, 85, &[]);
+    wait_until_stepping(d, &mut run);
+
+    // The config's values, declared.
+    let got = param(d, &["get", "/box_world", "push.unit_rotation_deg"]);
+    assert_eq!(
+        text(&got.stdout).trim(),
+        "Double value is: 5.0",
+        "{}",
+        text(&got.stderr)
+    );
+    let got = param(d, &["get", "/team/agent_1", "mode"]);
+    assert_eq!(
+        text(&got.stdout).trim(),
+        "String value is: greedy",
+        "{}",
+        text(&got.stderr)
+    );
+    // Checked as the config file is.
+    for (node, name, value, reason) in [
+        (
+            "/box_world",
+            "obstacle.radius_m",
+            "-1.0",
+            "obstacle.radius_m",
+        ),
+        ("/box_world", "team_size", "4", "read-only"),
+        ("/team/agent_1", "mode", "bogus", "mode must be"),
+        ("/team/agent_1", "epsilon", "1.5", "epsilon must be"),
+    ] {
+        let out = param(d, &["set", node, name, value]);
+        assert_eq!(out.status.code(), Some(1), "{node} {name}={value}");
+        assert!(text(&out.stderr).contains(reason), "{}", text(&out.stderr));
+    }
+    // Accepted, and acted on: agent 1 explores from now on.
+    let out = param(d, &["set", "/team/agent_1", "epsilon", "1.0"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = param(
+        d,
+        &["set", "/box_world", "lockstep.choice_timeout_ms", "800"],
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let got = param(d, &["get", "/box_world", "lockstep.choice_timeout_ms"]);
+    assert_eq!(text(&got.stdout).trim(), "Integer value is: 800");
+    std::thread::sleep(Duration::from_millis(500));
+    run.signal("INT");
+    assert!(run.wait(WAIT).success(), "{}", run.logs());
+    let explored = |id: u32| {
+        let log = node_log(d, &format!("agent_{id}"));
+        let line = log
+            .lines()
+            .find(|l| l.starts_with(&format!("agent_{id}: ")))
+            .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"))
+            .to_owned();
+        count_after(&line, "choices (")
+    };
+    assert!(explored(1) > 0, "agent 1 did not explore after epsilon = 1");
+    assert_eq!(explored(0), 0);
+    assert_eq!(explored(2), 0);
+}
+
+#[test]
+fn the_live_analyst_and_the_offline_analysis_of_the_bag_agree() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    // Count every episode and the whole field, so an untrained team's runs give a
+    // threshold; the point here is that live and offline see the same numbers.
+    let original = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    let mut loose = original.clone();
+    for (from, to) in [
+        (
+            "successful_episodes_only: true",
+            "successful_episodes_only: false",
+        ),
+        (
+            "rectangle_m: [8.0, 12.0, 0.0, 5.0]",
+            "rectangle_m: [0.0, 24.0, 0.0, 5.0]",
+        ),
+        (
+            "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
+            "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
+        ),
+        ("min_count_inside: 10 ", "min_count_inside: 2 "),
+        // A debug build's Monte Carlo at 200,000 draws per size takes seconds per report.
+        ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
+    ] {
+        assert!(loose.contains(from), "`{from}` is not in strong.yaml");
+        loose = loose.replacen(from, to, 1);
+    }
+    let config_path = d.join("loose.yaml");
+    std::fs::write(&config_path, loose).expect("config");
+    let out = d.join("train");
+    let trained = boxpush(
+        d,
+        &[
+            "train",
+            "--config",
+            config_path.to_str().expect("utf-8"),
+            "--team",
+            "3",
+            "--seeds",
+            "0",
+            "--episodes",
+            "10",
+            "--eval-runs",
+            "1",
+            "--out-dir",
+            out.to_str().expect("utf-8"),
+        ],
+    );
+    assert!(trained.status.success(), "{}", text(&trained.stderr));
+    let weights = out.join("loose__team3__seed0");
+
+    let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
+    command
+        .args([
+            "launch",
+            "--record",
+            "--episodes-per-report",
+            "3",
+            "--weights",
+        ])
+        .arg(&weights)
+        .args([
+            "--episodes",
+            "6",
+            "--seed",
+            "5",
+            "--domain-id",
+            "86",
+            "--out",
+        ])
+        .arg(d.join("launch"))
+        .current_dir(d)
+        .env_remove("RUST_LOG");
+    let mut run = Running::spawn("launch", command, d);
+    assert!(run.wait(WAIT).success(), "{}", run.logs());
+    assert!(
+        run.stdout().contains("all 6 nodes stopped cleanly"),
+        "{}",
+        run.logs()
+    );
+    let analyst_log = node_log(d, "analyst");
+    assert!(analyst_log.contains("900 rotation events"), "{analyst_log}");
+
+    let offline = d.join("offline");
+    let analyzed = boxpush(
+        d,
+        &[
+            "analyze",
+            d.join("launch/bag").to_str().expect("utf-8"),
+            "--config",
+            weights.join("config.yaml").to_str().expect("utf-8"),
+            "--out-dir",
+            offline.to_str().expect("utf-8"),
+        ],
+    );
+    assert!(analyzed.status.success(), "{}", text(&analyzed.stderr));
+    let read = |path: PathBuf| -> Value {
+        serde_json::from_str(
+            &std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+        )
+        .expect("report.json parses")
+    };
+    let mut live = read(d.join("launch/analyst/report.json"));
+    let mut bag = read(offline.join("report.json"));
+    assert_eq!(live["episodes_ended"], json!(6));
+    for report in [&mut live, &mut bag] {
+        report.as_object_mut().expect("an object").remove("source");
+    }
+    assert_eq!(live, bag, "the live analyst and `boxpush analyze` disagree");
+    for name in ["action_map_counts.csv", "entropy.csv"] {
+        assert_eq!(
+            std::fs::read(d.join("launch/analyst").join(name)).expect("live file"),
+            std::fs::read(offline.join(name)).expect("offline file"),
+            "{name}"
+        );
+    }
+}
