@@ -6,7 +6,7 @@
 //!
 //! ROS domain ids taken here: 80 (equivalence), 81 (Ctrl-C), 82 (a crashed agent), 83
 //! (hostile choices), 84 (an agent started by hand), 85 (parameters), 86 (live and offline
-//! analysis).
+//! analysis), 87 (an agent's decisions), 88 (absent, dead, stalled and restarted agents).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -557,4 +557,147 @@ fn the_live_analyst_and_the_offline_analysis_of_the_bag_agree() {
             "{name}"
         );
     }
+}
+
+#[test]
+fn one_agent_publishes_its_decisions_for_a_foreign_subscriber() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = trained_team(d, 3);
+    let out = d.join("decisions.jsonl");
+    let mut watch = Command::new(python());
+    watch
+        .arg(root().join("tests/cyclone_watch_decisions.py"))
+        .args(["87", "1"])
+        .arg(&out)
+        .arg("25")
+        .current_dir(d);
+    let mut watcher = Running::spawn("watcher", watch, d);
+    watcher.wait_for_line(WAIT, |l| l == "subscribed");
+    // The world waits for the team; the watcher is already matched by then.
+    let mut run = launch(d, &weights, 2, 4, 87, &["--publish-decisions", "1"]);
+    assert!(run.wait(WAIT).success(), "{}", run.logs());
+    let steps = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
+    let step_count = steps.lines().count() - 1;
+    // The watcher stops 2 s after the last decision.
+    assert!(watcher.wait(WAIT).success(), "{}", watcher.logs());
+    let decisions: Vec<Value> = std::fs::read_to_string(&out)
+        .expect("decisions file")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    assert_eq!(
+        decisions.len(),
+        step_count,
+        "one decision per step of agent 1"
+    );
+    for d in &decisions {
+        assert_eq!(d["agent_id"], json!(1));
+        assert_eq!(d["explored"], json!(false));
+        let q: Vec<f64> = d["q_values"]
+            .as_array()
+            .expect("q_values")
+            .iter()
+            .map(|v| v.as_f64().expect("a number"))
+            .collect();
+        let best = (0..6).fold(0, |b, i| if q[i] > q[b] { i } else { b });
+        assert_eq!(
+            d["region"],
+            json!(best + 1),
+            "greedy: the region is the argmax, {d}"
+        );
+    }
+}
+
+/// Waits until `log()` contains `needle`.
+fn wait_for_log(what: &str, log: impl Fn() -> String, needle: &str) {
+    let start = Instant::now();
+    while !log().contains(needle) {
+        assert!(
+            start.elapsed() < WAIT,
+            "{what} never logged `{needle}`:\n{}",
+            log()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn agents_that_never_start_die_stall_or_restart_never_deadlock_the_world() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let original = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    let mut quick = original.clone();
+    for (from, to) in [
+        ("choice_timeout_ms: 1000", "choice_timeout_ms: 100"),
+        ("startup_timeout_s: 30.0", "startup_timeout_s: 2.0"),
+    ] {
+        assert!(quick.contains(from), "`{from}` is not in strong.yaml");
+        quick = quick.replacen(from, to, 1);
+    }
+    let config_path = d.join("quick.yaml");
+    std::fs::write(&config_path, quick).expect("config");
+    let weights = trained_team(d, 3);
+    let node = |name: &'static str, args: &[&str]| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
+        command
+            .args(args)
+            .arg("--config")
+            .arg(&config_path)
+            .args(["--team", "3", "--domain-id", "88"])
+            .current_dir(d)
+            .env_remove("RUST_LOG");
+        Running::spawn(name, command, d)
+    };
+    let weights_arg = weights.to_str().expect("utf-8");
+    let agent = |id: &'static str| {
+        node(
+            if id == "0" { "agent_0" } else { "agent_1" },
+            &["agent", "--id", id, "--weights", weights_arg],
+        )
+    };
+    let mut world = node("world", &["world", "--episodes", "0"]);
+    let mut agent_0 = agent("0");
+    let mut agent_1 = agent("1");
+    let world_log = || world_stderr(d);
+
+    // Agent 2 never starts: the world starts without it and counts it absent.
+    wait_for_log("the world", world_log, "only 2 of 3 agents discovered");
+    wait_for_log("the world", world_log, "agent 2 sent no choice");
+    // Agent 1 dies...
+    let killed = Command::new("kill")
+        .args(["-KILL", &agent_1.child.id().to_string()])
+        .status();
+    assert!(killed.expect("kill(1)").success());
+    let _ = agent_1.child.wait();
+    wait_for_log("the world", world_log, "agent 1 sent no choice");
+    // ...and a new agent 1 rejoins.
+    agent_1 = agent("1");
+    wait_for_log("the world", world_log, "agent 1 is back");
+    // Agent 0 stalls for longer than the timeout, then goes on.
+    agent_0.signal("STOP");
+    wait_for_log("the world", world_log, "agent 0 sent no choice");
+    agent_0.signal("CONT");
+    wait_for_log("the world", world_log, "agent 0 is back");
+
+    world.signal("INT");
+    assert!(world.wait(WAIT).success(), "{}", world.logs());
+    let summary = world
+        .stdout()
+        .lines()
+        .find(|l| l.starts_with("box_world: "))
+        .map(str::to_owned)
+        .unwrap_or_else(|| panic!("no summary\n{}", world.logs()));
+    assert!(
+        count_after(&summary, "absent agent-steps ") > 0,
+        "{summary}"
+    );
+    for mut a in [agent_0, agent_1] {
+        a.signal("INT");
+        assert!(a.wait(WAIT).success(), "{}", a.logs());
+    }
+}
+
+fn world_stderr(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("world.stderr")).unwrap_or_default()
 }

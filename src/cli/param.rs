@@ -18,8 +18,11 @@ use clap::{Args, Subcommand};
 use super::nodes::resolve_domain;
 use super::Failure;
 
-/// How long to wait for the node's service and its answer.
-const CALL_TIMEOUT: Duration = Duration::from_secs(15);
+/// How long to wait for the node's service to appear.
+const CALL_TIMEOUT: Duration = Duration::from_secs(3);
+/// How long one request waits for its answer, and how many are sent.
+const ATTEMPT_TIMEOUT: Duration = Duration::from_secs(2);
+const CALL_ATTEMPTS: u32 = 5;
 
 /// Read or change a running node's parameters, as `ros2 param get/set` does.
 #[derive(Debug, Subcommand)]
@@ -81,18 +84,26 @@ async fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
             service_qos(),
         )
         .map_err(|err| anyhow!("creating a client of {node_name}/{service}: {err}"))?;
-    let answer = tokio::time::timeout(CALL_TIMEOUT, async {
-        client.wait_for_service(ros.node()).await;
-        client.async_call_service(request).await
-    })
-    .await
-    .map_err(|_| {
-        anyhow!(
-            "no answer from {node_name}/{service} within {CALL_TIMEOUT:?}: is the node running \
-             on this ROS domain?"
-        )
-    })?;
-    answer.map_err(|err| anyhow!("calling {node_name}/{service}: {err:?}"))
+    // ros2-client's match events can be missed under load, so the wait is bounded and the
+    // requests below go out either way.
+    let _appeared = tokio::time::timeout(CALL_TIMEOUT, client.wait_for_service(ros.node())).await;
+    // The service is seen once its request reader is; its reply writer may not have matched
+    // our reply reader yet, and a reply sent before that is lost. So ask again, a few times
+    // (getting and setting a parameter are idempotent).
+    let mut last_error = String::from("no answer");
+    for _attempt in 0..CALL_ATTEMPTS {
+        match tokio::time::timeout(ATTEMPT_TIMEOUT, client.async_call_service(request.clone()))
+            .await
+        {
+            Ok(Ok(response)) => return Ok(response),
+            Ok(Err(err)) => last_error = format!("{err:?}"),
+            Err(_) => last_error = format!("no answer within {ATTEMPT_TIMEOUT:?}"),
+        }
+    }
+    Err(anyhow!(
+        "calling {node_name}/{service} failed {CALL_ATTEMPTS} times (the last: {last_error}): is \
+         the node running on this ROS domain?"
+    ))
 }
 
 fn run_async<T>(

@@ -137,6 +137,13 @@ fn apply_setting(
 }
 
 fn node_options(options: &AgentNodeOptions, settings: &Arc<Mutex<Settings>>) -> NodeOptions {
+    // Declared with the values in force, so a rebuilt node (after SIGCONT) keeps what
+    // `ros2 param set` changed.
+    let now = settings.lock().map(|s| s.clone()).unwrap_or(Settings {
+        mode: options.mode,
+        epsilon: options.epsilon,
+        publish_decisions: options.publish_decisions,
+    });
     let check = Arc::clone(settings);
     let apply = Arc::clone(settings);
     // The values declared here pass through the validator and set action once, at
@@ -163,12 +170,12 @@ fn node_options(options: &AgentNodeOptions, settings: &Arc<Mutex<Settings>>) -> 
         ),
         (
             "mode".into(),
-            ParameterValue::String(options.mode.as_str().into()),
+            ParameterValue::String(now.mode.as_str().into()),
         ),
-        ("epsilon".into(), ParameterValue::Double(options.epsilon)),
+        ("epsilon".into(), ParameterValue::Double(now.epsilon)),
         (
             "publish_decisions".into(),
-            ParameterValue::Boolean(options.publish_decisions),
+            ParameterValue::Boolean(now.publish_decisions),
         ),
     ];
     let read_only: Vec<(String, ParameterValue)> = declared[..4].to_vec();
@@ -238,35 +245,6 @@ pub async fn run<F: Future<Output = ()>>(
         epsilon: options.epsilon,
         publish_decisions: options.publish_decisions,
     }));
-    let mut ros = RosNode::start(
-        options.domain_id,
-        TEAM_NAMESPACE,
-        &agent_node_name(options.id),
-        node_options(&options, &settings),
-    )?;
-    let log = ros.node().logging_handle();
-    let node = ros.node_mut();
-    // The state subscription first: once box_world sees our choice publisher, it can
-    // count on our state reader too (docs/lockstep.md, start-up).
-    let states = topic::subscription::<BoxState>(node, STATE_TOPIC)?;
-    let decision_topic = agent_decision_topic(options.id);
-    let decisions = topic::publisher::<AgentDecision>(node, &decision_topic)?;
-    let choices = topic::publisher::<PushChoice>(node, PUSH_CHOICE_TOPIC)?;
-    ros_log!(
-        log,
-        Info,
-        "{} ready: mode {}, epsilon {}, weights {}",
-        ros.fully_qualified_name(),
-        options.mode.as_str(),
-        options.epsilon,
-        options
-            .weights_path
-            .as_ref()
-            .map_or("none (fresh network)".to_owned(), |p| p
-                .display()
-                .to_string())
-    );
-
     let mut summary = AgentRunSummary {
         choices: 0,
         explored: 0,
@@ -277,122 +255,197 @@ pub async fn run<F: Future<Output = ()>>(
     let mut pending: Option<Pending> = None;
     let mut last_mode = options.mode;
     let mut stop = std::pin::pin!(stop);
-    let mut stream = Box::pin(states.async_stream());
-    let result: Result<(), AgentNodeError> = loop {
-        let sample = tokio::select! {
-            biased;
-            () = &mut stop => break Ok(()),
-            sample = stream.next() => sample,
+    // RustDDS's event loop ends when its poll is interrupted, which Linux does after a
+    // SIGSTOP and SIGCONT (signal(7): epoll_wait fails with EINTR). So on SIGCONT the
+    // agent builds a new participant and rejoins at the next step, as a restarted agent
+    // would.
+    let mut resumed =
+        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::from_raw(libc_sigcont()))
+            .map_err(NodeError::Signals)?;
+    let result: Result<(), AgentNodeError> = 'session: loop {
+        let mut ros = match RosNode::start(
+            options.domain_id,
+            TEAM_NAMESPACE,
+            &agent_node_name(options.id),
+            node_options(&options, &settings),
+        ) {
+            Ok(ros) => ros,
+            Err(err) => break 'session Err(err.into()),
         };
-        let Some(sample) = sample else { break Ok(()) };
-        let Ok((mut state, _)) = sample else {
-            tracing::debug!("an undecodable state");
-            continue;
+        let log = ros.node().logging_handle();
+        let node = ros.node_mut();
+        // The state subscription first: once box_world sees our choice publisher, it can
+        // count on our state reader too (docs/lockstep.md, start-up).
+        let states = match topic::subscription::<BoxState>(node, STATE_TOPIC) {
+            Ok(x) => x,
+            Err(err) => break 'session Err(err.into()),
         };
-        // Several states waiting: the episode's last state arrives with the next episode's
-        // first, or the agent fell behind. Learn from each in order, answer only the newest.
-        let mut waiting = vec![state];
-        while let Ok(Some((newer, _))) = states.take() {
-            waiting.push(newer);
-        }
-        let settings = settings.lock().map(|s| s.clone()).unwrap_or(Settings {
-            mode: Mode::Greedy,
-            epsilon: 0.0,
-            publish_decisions: false,
-        });
-        if settings.mode != last_mode {
-            ros_log!(log, Info, "mode is now {}", settings.mode.as_str());
-            last_mode = settings.mode;
-        }
-        let newest = waiting.len() - 1;
-        summary.skipped_states += waiting[..newest].iter().filter(|s| !s.done).count() as u64;
-        for older in &waiting {
-            if settings.mode == Mode::Train {
-                if let Some(p) = pending.take() {
-                    if p.episode == older.episode && p.step + 1 == older.step {
-                        agent.learn(
-                            (
-                                &p.state,
-                                p.action,
-                                older.reward as f32,
-                                &to_f32(&older.state),
-                                older.success,
-                            ),
-                            u64::from(older.episode),
-                            options.planned_episodes,
-                        );
+        let decision_topic = agent_decision_topic(options.id);
+        let decisions = match topic::publisher::<AgentDecision>(node, &decision_topic) {
+            Ok(x) => x,
+            Err(err) => break 'session Err(err.into()),
+        };
+        let choices = match topic::publisher::<PushChoice>(node, PUSH_CHOICE_TOPIC) {
+            Ok(x) => x,
+            Err(err) => break 'session Err(err.into()),
+        };
+        ros_log!(
+            log,
+            Info,
+            "{} ready: mode {}, epsilon {}, weights {}",
+            ros.fully_qualified_name(),
+            options.mode.as_str(),
+            options.epsilon,
+            options
+                .weights_path
+                .as_ref()
+                .map_or("none (fresh network)".to_owned(), |p| p
+                    .display()
+                    .to_string())
+        );
+
+        let mut stream = Box::pin(states.async_stream());
+        let outcome: Result<bool, AgentNodeError> = loop {
+            let sample = tokio::select! {
+                biased;
+                () = &mut stop => break Ok(false),
+                Some(()) = resumed.recv() => break Ok(true),
+                sample = stream.next() => sample,
+            };
+            let Some(sample) = sample else {
+                break Ok(false);
+            };
+            let Ok((mut state, _)) = sample else {
+                tracing::debug!("an undecodable state");
+                continue;
+            };
+            // Several states waiting: the episode's last state arrives with the next episode's
+            // first, or the agent fell behind. Learn from each in order, answer only the newest.
+            let mut waiting = vec![state];
+            while let Ok(Some((newer, _))) = states.take() {
+                waiting.push(newer);
+            }
+            let settings = settings.lock().map(|s| s.clone()).unwrap_or(Settings {
+                mode: Mode::Greedy,
+                epsilon: 0.0,
+                publish_decisions: false,
+            });
+            if settings.mode != last_mode {
+                ros_log!(log, Info, "mode is now {}", settings.mode.as_str());
+                last_mode = settings.mode;
+            }
+            let newest = waiting.len() - 1;
+            summary.skipped_states += waiting[..newest].iter().filter(|s| !s.done).count() as u64;
+            for older in &waiting {
+                if settings.mode == Mode::Train {
+                    if let Some(p) = pending.take() {
+                        if p.episode == older.episode && p.step + 1 == older.step {
+                            agent.learn(
+                                (
+                                    &p.state,
+                                    p.action,
+                                    older.reward as f32,
+                                    &to_f32(&older.state),
+                                    older.success,
+                                ),
+                                u64::from(older.episode),
+                                options.planned_episodes,
+                            );
+                        }
                     }
                 }
             }
-        }
-        if settings.mode != Mode::Train {
-            pending = None;
-        }
-        state = waiting.swap_remove(newest);
-        let observation = to_f32(&state.state);
-        if state.done {
-            continue;
-        }
-        let rate = match (settings.mode, settings.epsilon) {
-            (_, e) if e >= 0.0 => e,
-            (Mode::Train, _) => epsilon(&options.dqn, u64::from(state.episode)),
-            (Mode::Greedy, _) => 0.0,
-        };
-        let decision = if settings.mode == Mode::Greedy && rate == 0.0 {
-            // Greedy draws nothing, so a greedy agent's stream stays where training left it.
-            let (q_values, action) = agent.q_values(&observation);
-            crate::Decision {
-                q_values,
-                action,
-                explored: false,
+            if settings.mode != Mode::Train {
+                pending = None;
             }
-        } else {
-            agent.decide(&observation, rate)
-        };
-        let region = decision.action + 1;
-        let choice = PushChoice {
-            agent_id: options.id,
-            episode: state.episode,
-            step: state.step,
-            region,
-        };
-        match topic::publish(&choices, PUSH_CHOICE_TOPIC, choice).await {
-            Ok(true) => {
-                summary.choices += 1;
-                summary.explored += u64::from(decision.explored);
+            state = waiting.swap_remove(newest);
+            let observation = to_f32(&state.state);
+            if state.done {
+                continue;
             }
-            Ok(false) => tracing::warn!("DDS did not take a choice in time; dropped it"),
-            Err(err) => break Err(err.into()),
-        }
-        if settings.publish_decisions {
-            let message = AgentDecision {
+            let rate = match (settings.mode, settings.epsilon) {
+                (_, e) if e >= 0.0 => e,
+                (Mode::Train, _) => epsilon(&options.dqn, u64::from(state.episode)),
+                (Mode::Greedy, _) => 0.0,
+            };
+            let decision = if settings.mode == Mode::Greedy && rate == 0.0 {
+                // Greedy draws nothing, so a greedy agent's stream stays where training left it.
+                let (q_values, action) = agent.q_values(&observation);
+                crate::Decision {
+                    q_values,
+                    action,
+                    explored: false,
+                }
+            } else {
+                agent.decide(&observation, rate)
+            };
+            let region = decision.action + 1;
+            let choice = PushChoice {
                 agent_id: options.id,
                 episode: state.episode,
                 step: state.step,
-                q_values: decision.q_values.map(f64::from),
                 region,
-                explored: decision.explored,
-                epsilon: rate,
             };
-            if let Err(err) = topic::publish(&decisions, &decision_topic, message).await {
-                break Err(err.into());
+            match topic::publish(&choices, PUSH_CHOICE_TOPIC, choice).await {
+                Ok(true) => {
+                    summary.choices += 1;
+                    summary.explored += u64::from(decision.explored);
+                }
+                Ok(false) => tracing::warn!("DDS did not take a choice in time; dropped it"),
+                Err(err) => break Err(err.into()),
             }
-        }
-        if settings.mode == Mode::Train {
-            pending = Some(Pending {
-                episode: state.episode,
-                step: state.step,
-                state: observation,
-                action: decision.action,
-            });
+            if settings.publish_decisions {
+                let message = AgentDecision {
+                    agent_id: options.id,
+                    episode: state.episode,
+                    step: state.step,
+                    q_values: decision.q_values.map(f64::from),
+                    region,
+                    explored: decision.explored,
+                    epsilon: rate,
+                };
+                if let Err(err) = topic::publish(&decisions, &decision_topic, message).await {
+                    break Err(err.into());
+                }
+            }
+            if settings.mode == Mode::Train {
+                pending = Some(Pending {
+                    episode: state.episode,
+                    step: state.step,
+                    state: observation,
+                    action: decision.action,
+                });
+            }
+        };
+        // Entities before the participant, or RustDDS complains about orphaned writers.
+        drop(stream);
+        drop((states, decisions, choices));
+        drop(log);
+        ros.shutdown().await;
+        match outcome {
+            Ok(true) => tracing::warn!(
+                "resumed after a stop (SIGCONT): rebuilding the DDS participant; rejoining at \
+                 the next step"
+            ),
+            Ok(false) => break Ok(()),
+            Err(err) => break Err(err),
         }
     };
     summary.transitions = agent.transitions();
     summary.gradient_steps = agent.gradient_steps();
-    // Entities before the participant, or RustDDS complains about orphaned writers.
-    drop(stream);
-    drop((states, decisions, choices));
-    drop(log);
-    ros.shutdown().await;
     result.map(|()| summary)
+}
+
+/// SIGCONT's number (18 on every Linux architecture boxpush runs on, 19 on the BSDs and
+/// macOS).
+fn libc_sigcont() -> i32 {
+    if cfg!(any(
+        target_os = "macos",
+        target_os = "freebsd",
+        target_os = "openbsd"
+    )) {
+        19
+    } else {
+        18
+    }
 }
