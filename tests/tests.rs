@@ -14,9 +14,20 @@
 //!   `param`): bit-identical to the evaluator, Ctrl-C, a crashed agent, hostile
 //!   choices from Cyclone DDS, an agent started by hand, the live analyst against
 //!   `boxpush analyze` of the recorded bag. Uses ROS domains 80 to 86.
+//! - `launch_scripts`: `launch_scripts/launch.sh` run to the end, with a killed
+//!   agent and with SIGTERM; `boxpush.launch.py` compiled, described without ROS
+//!   and its commands run as a team. ROS domains 73 to 76.
+//! - `netns`: the world and the agents in two network namespaces joined by a
+//!   veth pair (two hosts), a greedy episode over DDS equal to the evaluator's;
+//!   and no discovery with multicast off on the link. Needs root. ROS domains 71, 72.
+//! - `node_procs`: helpers for the node-process tests (a child-process guard,
+//!   greedy weights, step logs).
 //! - `record_cli`: `boxpush record` recording what Eclipse Cyclone DDS (from
 //!   Python) publishes; SIGINT, SIGTERM, SIGKILL and recovery, the bag read
 //!   back with our reader and Python rosbags. Uses ROS domains 61 to 65.
+//! - `ros_interop`: a Python Eclipse Cyclone DDS peer decodes `/box_world/state`
+//!   and finds every node of a launched team in `ros_discovery_info`, as
+//!   `ros2 node list` would. ROS domain 70.
 //! - `train_cli`: `boxpush train` files, reproducibility, kill and resume,
 //!   refusals.
 //! - `eval_cli`: `boxpush eval` and `boxpush baseline`, the agent files as
@@ -31,5 +42,9 @@ mod entropy_cli;
 mod eval_cli;
 mod field_cli;
 mod launch_cli;
+mod launch_scripts;
+mod netns;
+mod node_procs;
 mod record_cli;
+mod ros_interop;
 mod train_cli;

@@ -14,11 +14,18 @@ use rand_chacha::ChaCha8Rng;
 
 use super::{load_config, resolve_config, Failure};
 
+mod lockstep;
+pub use lockstep::{ExchangeArgs, LockstepBenchArgs};
+
 /// Benchmarks.
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     World(WorldBenchArgs),
     Update(UpdateBenchArgs),
+    Lockstep(LockstepBenchArgs),
+    /// One side of the bare exchange that `bench lockstep` measures against.
+    #[command(hide = true)]
+    Exchange(ExchangeArgs),
 }
 
 /// Box-world steps per second on one core, agents choosing regions
@@ -75,6 +82,8 @@ pub fn run(command: BenchCommand) -> Result<(), Failure> {
     match command {
         BenchCommand::World(args) => world(args),
         BenchCommand::Update(args) => update(args),
+        BenchCommand::Lockstep(args) => lockstep::run(args),
+        BenchCommand::Exchange(args) => lockstep::exchange(args),
     }
 }
 
