@@ -657,7 +657,7 @@ fn agents_that_never_start_die_stall_or_restart_never_deadlock_the_world() {
         )
     };
     let mut world = node("world", &["world", "--episodes", "0"]);
-    let mut agent_0 = agent("0");
+    let agent_0 = agent("0");
     let mut agent_1 = agent("1");
     let world_log = || world_stderr(d);
 

@@ -18,6 +18,7 @@ use boxpush_box_world::{random_regions, BoxWorld, Region, WorldParams};
 
 use crate::error::AgentError;
 use crate::network::TeamQNetwork;
+use crate::policy::GreedyPolicy;
 use crate::rng::stream_rng;
 
 /// z for a two-sided 95 % interval.
@@ -130,6 +131,11 @@ pub fn evaluate_greedy(
     on_step: &mut dyn FnMut(&StepRecord),
 ) -> Result<Score, AgentError> {
     let mut state = [0.0f32; 9];
+    // The agents' greedy forward pass in plain Rust, as the agent nodes run it, so the
+    // node set and this evaluator act identically (see `policy`).
+    let policies: Vec<GreedyPolicy> = (0..team.team_size())
+        .map(|agent| GreedyPolicy::of_team_member(team, agent))
+        .collect();
     evaluate(
         world_params,
         team.team_size(),
@@ -140,9 +146,8 @@ pub fn evaluate_greedy(
             for (s, &o) in state.iter_mut().zip(observation) {
                 *s = o as f32;
             }
-            let actions = team.greedy_actions(&state);
-            for (r, &a) in regions.iter_mut().zip(&actions) {
-                *r = Region::ALL[a as usize];
+            for (r, policy) in regions.iter_mut().zip(&policies) {
+                *r = Region::ALL[usize::from(policy.act(&state).0)];
             }
         },
     )

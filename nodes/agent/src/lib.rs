@@ -16,6 +16,8 @@
 //! - [`trainer`]: training one seed in E worlds side by side.
 //! - [`evaluate`]: greedy score, random baseline, Wilson interval.
 //! - [`lone`]: one agent alone, as its ROS 2 node runs it; [`node`]: that node.
+//! - [`policy`]: a greedy agent's forward pass in plain Rust, which the evaluator
+//!   and the agent nodes share.
 //! - [`weights`], [`checkpoint`]: the files. [`rng`]: the seed streams.
 //!
 //! What it must not do, outside [`node`]: talk to ROS, read configs (it gets parameters
@@ -35,6 +37,7 @@ pub mod learner;
 pub mod lone;
 pub mod network;
 pub mod node;
+pub mod policy;
 pub mod replay;
 pub mod rng;
 pub mod trainer;
@@ -50,6 +53,7 @@ pub use evaluate::{evaluate_greedy, evaluate_random, Score, StepRecord, Z_95};
 pub use learner::TeamLearner;
 pub use lone::{Decision, LoneAgent};
 pub use network::{layer_specs, LayerSpec, QNetwork, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
+pub use policy::GreedyPolicy;
 pub use replay::TeamReplay;
 pub use trainer::{train_run, write_episodes_csv, RunOutcome, RunSpec, EPISODES_CSV};
 pub use weights::{agent_file_name, load_team, save_team};

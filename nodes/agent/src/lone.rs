@@ -15,6 +15,7 @@ use tch::Tensor;
 use crate::epsilon::epsilon_greedy;
 use crate::learner::{learning_rate, TeamLearner};
 use crate::network::{AgentParams, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
+use crate::policy::GreedyPolicy;
 use crate::replay::TeamReplay;
 use crate::rng::agent_rng;
 use crate::DqnConfig;
@@ -34,6 +35,9 @@ pub struct Decision {
 #[derive(Debug)]
 pub struct LoneAgent {
     config: DqnConfig,
+    /// The greedy forward pass of the network as it is, rebuilt after learning changed it.
+    policy: GreedyPolicy,
+    policy_stale: bool,
     learner: TeamLearner,
     replay: TeamReplay,
     rng: [ChaCha8Rng; 1],
@@ -61,6 +65,8 @@ impl LoneAgent {
     fn with_network(config: &DqnConfig, online: TeamQNetwork, rng: [ChaCha8Rng; 1]) -> Self {
         Self {
             config: config.clone(),
+            policy: GreedyPolicy::of_team_member(&online, 0),
+            policy_stale: false,
             learner: TeamLearner::new(config, online),
             replay: TeamReplay::new(config.replay_capacity, 1),
             rng,
@@ -83,6 +89,22 @@ impl LoneAgent {
             }
             (out, greedy as u8)
         })
+    }
+
+    /// The greedy decision in `state` from the plain-Rust forward pass that
+    /// [`crate::evaluate_greedy`] also runs, so a greedy agent node acts exactly as the
+    /// in-process evaluator does. Draws nothing from the agent's stream.
+    pub fn greedy(&mut self, state: &[f32; STATE_DIM as usize]) -> Decision {
+        if self.policy_stale {
+            self.policy = GreedyPolicy::of_team_member(self.learner.online(), 0);
+            self.policy_stale = false;
+        }
+        let (action, q_values) = self.policy.act(state);
+        Decision {
+            q_values,
+            action,
+            explored: false,
+        }
     }
 
     /// The action in `state` under exploration rate `epsilon` (0 = greedy; the coin is
@@ -118,6 +140,7 @@ impl LoneAgent {
             self.steps_owed -= every;
             if self.replay.len() >= self.config.learning_starts {
                 let _loss = self.learner.update(&self.replay, &mut self.rng);
+                self.policy_stale = true;
             }
         }
     }

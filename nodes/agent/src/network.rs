@@ -210,6 +210,11 @@ impl TeamQNetwork {
         self.team_size as usize
     }
 
+    /// True when the networks have a value head besides the advantage head.
+    pub fn is_dueling(&self) -> bool {
+        self.dueling
+    }
+
     /// The layers of every agent's network.
     pub fn specs(&self) -> &[LayerSpec] {
         &self.specs

@@ -369,13 +369,9 @@ pub async fn run<F: Future<Output = ()>>(
                 (Mode::Greedy, _) => 0.0,
             };
             let decision = if settings.mode == Mode::Greedy && rate == 0.0 {
-                // Greedy draws nothing, so a greedy agent's stream stays where training left it.
-                let (q_values, action) = agent.q_values(&observation);
-                crate::Decision {
-                    q_values,
-                    action,
-                    explored: false,
-                }
+                // The evaluator's forward pass; it draws nothing, so a greedy agent's stream
+                // stays where training left it.
+                agent.greedy(&observation)
             } else {
                 agent.decide(&observation, rate)
             };

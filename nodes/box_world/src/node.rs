@@ -408,6 +408,17 @@ pub async fn run<F: Future<Output = ()>>(
                 pushing_agents: (team_size - absent.len()) as u32,
             };
             on_step(&event);
+            // The next state first: the agents decide while the world does its bookkeeping.
+            // Their choices wait in the reader until the next step's collection begins.
+            observation = outcome.observation;
+            let pushed_step = step;
+            step += 1;
+            send(
+                &state_pub,
+                STATE_TOPIC,
+                state_message(episode, step, &observation, &world, Some(&outcome)),
+            )
+            .await?;
             send(&rotation_pub, ROTATION_TOPIC, event).await?;
             for id in 0..team_size {
                 let now_absent = absent.contains(&(id as u32));
@@ -417,15 +428,15 @@ pub async fn run<F: Future<Output = ()>>(
                         ros_log!(
                             log,
                             Warn,
-                            "agent {id} sent no choice for episode {episode} step {step} within \
-                             {} ms: counted as not pushing until it answers again",
+                            "agent {id} sent no choice for episode {episode} step {pushed_step} \
+                             within {} ms: counted as not pushing until it answers again",
                             timeout.as_millis()
                         );
                     } else {
                         ros_log!(
                             log,
                             Info,
-                            "agent {id} is back at episode {episode} step {step}"
+                            "agent {id} is back at episode {episode} step {pushed_step}"
                         );
                     }
                 }
@@ -435,14 +446,6 @@ pub async fn run<F: Future<Output = ()>>(
             if report {
                 send(&diagnostics_pub, DIAGNOSTICS_TOPIC, lockstep.status(absent)).await?;
             }
-            observation = outcome.observation;
-            step += 1;
-            send(
-                &state_pub,
-                STATE_TOPIC,
-                state_message(episode, step, &observation, &world, Some(&outcome)),
-            )
-            .await?;
             if outcome.done {
                 successes += u64::from(outcome.success);
                 break;
