@@ -32,10 +32,11 @@
 //! Everything is kept as plain lists and sets and only summarised when asked
 //! ([`ActionMaps::counts`]), so the result does not depend on how the two
 //! topics' messages interleave. Feeding a message does no allocation beyond
-//! the amortised growth of two lists ([`ActionMaps::reserve`] avoids even
-//! that when the number of events is known, as it is for a bag).
+//! the amortised growth of the event list ([`ActionMaps::reserve`] avoids even
+//! that when the number of events is known, as it is for a bag) and a few
+//! bytes for each new episode.
 
-use std::collections::{BTreeMap, BTreeSet, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
 use boxpush_msgs::{BoxState, RotationEvent};
@@ -529,6 +530,10 @@ impl Hasher for StepKeyHasher {
         }
     }
 
+    fn write_u32(&mut self, n: u32) {
+        self.write_u64(u64::from(n));
+    }
+
     fn write_u64(&mut self, n: u64) {
         let mut z = n.wrapping_add(0x9E37_79B9_7F4A_7C15);
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -542,6 +547,55 @@ impl Hasher for StepKeyHasher {
 }
 
 type StepKeys = HashSet<u64, BuildHasherDefault<StepKeyHasher>>;
+
+/// Steps below this are kept as one bit each per episode (the world's episodes have
+/// `episode.max_steps` = 150 steps); later steps go to a set of (episode, step) keys.
+const DENSE_STEPS: u32 = 256;
+const DENSE_WORDS: usize = (DENSE_STEPS / 64) as usize;
+
+/// The (episode, step) pairs that have an event. Events come in runs of one episode, so the
+/// common case is a bit test in the last episode's bitset: no hashing, and a few cache lines
+/// for all the data instead of a set of a million keys.
+#[derive(Debug, Clone, Default)]
+struct SeenSteps {
+    /// Episode → its bitset in `dense`.
+    slots: HashMap<u32, usize, BuildHasherDefault<StepKeyHasher>>,
+    dense: Vec<[u64; DENSE_WORDS]>,
+    /// The episode looked up last, and its slot.
+    last: Option<(u32, usize)>,
+    /// Steps from `DENSE_STEPS` on.
+    sparse: StepKeys,
+}
+
+impl SeenSteps {
+    /// Marks (episode, step) seen; `false` if it already was (and then nothing changes).
+    fn insert(&mut self, episode: u32, step: u32) -> bool {
+        if step >= DENSE_STEPS {
+            return self
+                .sparse
+                .insert((u64::from(episode) << 32) | u64::from(step));
+        }
+        let slot = match self.last {
+            Some((last, slot)) if last == episode => slot,
+            _ => {
+                let fresh = self.dense.len();
+                let slot = *self.slots.entry(episode).or_insert(fresh);
+                if slot == fresh {
+                    self.dense.push([0; DENSE_WORDS]);
+                }
+                self.last = Some((episode, slot));
+                slot
+            }
+        };
+        let (word, bit) = ((step / 64) as usize, 1u64 << (step % 64));
+        let Some(words) = self.dense.get_mut(slot) else {
+            return false; // unreachable: every slot has its bitset
+        };
+        let fresh = words[word] & bit == 0;
+        words[word] |= bit;
+        fresh
+    }
+}
 
 /// Counts for one rotation magnitude.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -600,7 +654,7 @@ pub struct ActionMaps {
     params: ActionMapParams,
     region: LearningRegion,
     events: Vec<MapEvent>,
-    seen_steps: StepKeys,
+    seen_steps: SeenSteps,
     /// Episodes with at least one taken rotation event.
     rotation_episodes: BTreeSet<u32>,
     /// The last episode added to `rotation_episodes`: events come in runs of
@@ -635,7 +689,7 @@ impl ActionMaps {
             params: params.clone(),
             region,
             events: Vec::new(),
-            seen_steps: StepKeys::default(),
+            seen_steps: SeenSteps::default(),
             rotation_episodes: BTreeSet::new(),
             last_rotation_episode: None,
             ended: BTreeMap::new(),
@@ -648,7 +702,6 @@ impl ActionMaps {
     /// allocates nothing.
     pub fn reserve(&mut self, events: usize) {
         self.events.reserve(events);
-        self.seen_steps.reserve(events);
     }
 
     /// Takes one rotation event. An `Err` says why it was not taken (it is
@@ -689,10 +742,7 @@ impl ActionMaps {
                 unit_deg,
             });
         }
-        if !self
-            .seen_steps
-            .insert((u64::from(episode) << 32) | u64::from(step))
-        {
+        if !self.seen_steps.insert(episode, step) {
             self.rejected.duplicate += 1;
             return Err(EventError::Duplicate { episode, step });
         }

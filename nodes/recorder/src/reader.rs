@@ -436,6 +436,12 @@ impl BagReader {
         Messages {
             reader: self,
             streams: None,
+            names: self
+                .info
+                .topics
+                .iter()
+                .map(|t| (Arc::from(t.name.as_str()), Arc::from(t.type_name.as_str())))
+                .collect(),
             done: false,
         }
     }
@@ -712,6 +718,43 @@ pub(crate) fn read_block_bytes(src: &mut Source, path: &Path, block: &Block) -> 
     }
 }
 
+/// [`read_block_bytes`] into a buffer kept between blocks. A zstd chunk (what `boxpush
+/// record` and rosbag2 write) is decompressed in one call into room for exactly the size its
+/// header claims, with the CRC checked, instead of through the stream decoder into a growing
+/// buffer; anything else, and any chunk that does not check out this way, goes through
+/// [`decompress_chunk`], so errors read the same.
+fn read_block_into(
+    src: &mut Source,
+    path: &Path,
+    block: &Block,
+    zstd: &mut Option<zstd::bulk::Decompressor<'static>>,
+    out: &mut Vec<u8>,
+) -> Result<()> {
+    let compressed = src.read_at(block.data_offset, block.data_len)?;
+    let Some(header) = &block.chunk else {
+        *out = compressed;
+        return Ok(());
+    };
+    if header.compression == "zstd" && header.uncompressed_size <= mcap_format::MAX_CHUNK_BYTES {
+        if zstd.is_none() {
+            *zstd = zstd::bulk::Decompressor::new().ok();
+        }
+        if let (Some(decompressor), Ok(size)) = (zstd, usize::try_from(header.uncompressed_size)) {
+            out.clear();
+            out.reserve(size);
+            let whole =
+                matches!(decompressor.decompress_to_buffer(&compressed, out), Ok(n) if n == size);
+            if whole
+                && (header.uncompressed_crc == 0 || crc32fast::hash(out) == header.uncompressed_crc)
+            {
+                return Ok(());
+            }
+        }
+    }
+    *out = decompress_chunk(path, block.offset, header, &compressed)?;
+    Ok(())
+}
+
 /// A message read from storage, before its topic is attached.
 struct RawMessage {
     topic: TopicIndex,
@@ -720,7 +763,22 @@ struct RawMessage {
     data: Vec<u8>,
 }
 
+/// A message of a block, checked, with where its payload lies in the block's bytes.
+#[derive(Debug, Clone, Copy)]
+struct BlockEntry {
+    topic: TopicIndex,
+    log_time: u64,
+    publish_time: u64,
+    start: usize,
+    end: usize,
+}
+
 /// Log-time-ordered messages of one MCAP file.
+///
+/// A block whose messages are in log-time order and that no other block overlaps in time
+/// (what a recorder writes: chunks one after the other) is served straight from its bytes,
+/// in order (a run); otherwise the open blocks' messages are merged through a heap. Both
+/// give the same order: log time, then block (in start-time order), then place in the block.
 struct McapStream<'a> {
     file: &'a McapFile,
     src: Option<Source>,
@@ -729,6 +787,13 @@ struct McapStream<'a> {
     /// Messages of opened blocks: block sequence number → messages and how many are left.
     open: HashMap<usize, (Vec<Option<RawMessage>>, usize)>,
     heap: BinaryHeap<Reverse<(u64, usize, usize)>>,
+    /// The block being served as a run: its bytes, its messages and the next to give.
+    run_bytes: Vec<u8>,
+    run: Vec<BlockEntry>,
+    run_next: usize,
+    /// Bytes of a block being opened (kept to reuse the allocation).
+    scratch: Vec<u8>,
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
 }
 
 impl<'a> McapStream<'a> {
@@ -741,18 +806,34 @@ impl<'a> McapStream<'a> {
             pending: pending.into(),
             open: HashMap::new(),
             heap: BinaryHeap::new(),
+            run_bytes: Vec::new(),
+            run: Vec::new(),
+            run_next: 0,
+            scratch: Vec::new(),
+            zstd: None,
         }
     }
 
-    fn open_block(&mut self, seq: usize, block: &Block) -> Result<()> {
+    /// Reads, decompresses and checks every message record of a block into `entries`
+    /// (cleared first); returns whether they are in log-time order.
+    fn read_block(
+        &mut self,
+        block: &Block,
+        bytes: &mut Vec<u8>,
+        entries: &mut Vec<BlockEntry>,
+    ) -> Result<bool> {
         let path = &*self.file.path;
         let src = match &mut self.src {
             Some(src) => src,
             None => self.src.insert(Source::open(path)?),
         };
-        let bytes = read_block_bytes(src, path, block)?;
-        let mut messages = Vec::new();
-        for record in InnerRecords::new(&bytes) {
+        read_block_into(src, path, block, &mut self.zstd, bytes)?;
+        entries.clear();
+        let mut sorted = true;
+        let mut last_time = 0;
+        // Payloads are kept as ranges of `bytes`: each is a subslice of it.
+        let base = bytes.as_ptr() as usize;
+        for record in InnerRecords::new(bytes) {
             let record = record.map_err(|at| {
                 BagError::corrupt(
                     path,
@@ -793,15 +874,62 @@ impl<'a> McapStream<'a> {
                     ),
                 ));
             };
-            let index = messages.len();
-            self.heap.push(Reverse((message.log_time, seq, index)));
-            messages.push(Some(RawMessage {
+            sorted &= message.log_time >= last_time;
+            last_time = message.log_time;
+            let start = message.data.as_ptr() as usize - base;
+            entries.push(BlockEntry {
                 topic,
                 log_time: message.log_time,
                 publish_time: message.publish_time,
-                data: message.data.to_vec(),
-            }));
+                start,
+                end: start + message.data.len(),
+            });
         }
+        Ok(sorted)
+    }
+
+    fn open_block(&mut self, seq: usize, block: &Block) -> Result<()> {
+        let mut bytes = std::mem::take(&mut self.scratch);
+        let mut entries = std::mem::take(&mut self.run);
+        let sorted = self.read_block(block, &mut bytes, &mut entries);
+        let sorted = match sorted {
+            Ok(sorted) => sorted,
+            Err(err) => {
+                self.scratch = bytes;
+                self.run = entries;
+                return Err(err);
+            }
+        };
+        // Nothing else open, and the next block starts after this one ends: serve it as a
+        // run (the run before it is over, or this block would not be due yet).
+        let alone = self.heap.is_empty()
+            && self
+                .pending
+                .front()
+                .is_none_or(|(_, next)| next.start_time > block.end_time);
+        if sorted && alone {
+            self.scratch = std::mem::replace(&mut self.run_bytes, bytes);
+            self.run = entries;
+            self.run_next = 0;
+            return Ok(());
+        }
+        let messages: Vec<Option<RawMessage>> = entries
+            .iter()
+            .enumerate()
+            .map(|(index, e)| {
+                self.heap.push(Reverse((e.log_time, seq, index)));
+                Some(RawMessage {
+                    topic: e.topic,
+                    log_time: e.log_time,
+                    publish_time: e.publish_time,
+                    data: bytes[e.start..e.end].to_vec(),
+                })
+            })
+            .collect();
+        entries.clear();
+        self.run = entries;
+        self.run_next = 0;
+        self.scratch = bytes;
         let count = messages.len();
         if count > 0 {
             self.open.insert(seq, (messages, count));
@@ -811,6 +939,15 @@ impl<'a> McapStream<'a> {
 
     fn next(&mut self) -> Option<Result<RawMessage>> {
         loop {
+            if let Some(e) = self.run.get(self.run_next) {
+                self.run_next += 1;
+                return Some(Ok(RawMessage {
+                    topic: e.topic,
+                    log_time: e.log_time,
+                    publish_time: e.publish_time,
+                    data: self.run_bytes[e.start..e.end].to_vec(),
+                }));
+            }
             let next_block_due = match (self.pending.front(), self.heap.peek()) {
                 (Some(_), None) => true,
                 (Some((_, block)), Some(Reverse((time, _, _)))) => block.start_time <= *time,
@@ -876,6 +1013,8 @@ pub struct Messages<'a> {
     reader: &'a BagReader,
     /// Each file's stream with its next message, once started.
     streams: Option<Vec<(Stream<'a>, Option<RawMessage>)>>,
+    /// Each topic's name and type, shared by its messages.
+    names: Vec<(Arc<str>, Arc<str>)>,
     done: bool,
 }
 
@@ -923,9 +1062,10 @@ impl Iterator for Messages<'_> {
             None => {}
         }
         let topic = &reader.info.topics[message.topic];
+        let (name, type_name) = &self.names[message.topic];
         Some(Ok(BagMessage {
-            topic: Arc::from(topic.name.as_str()),
-            type_name: Arc::from(topic.type_name.as_str()),
+            topic: name.clone(),
+            type_name: type_name.clone(),
             log_time_ns: message.log_time,
             publish_time_ns: message.publish_time,
             data: message.data,
@@ -979,6 +1119,102 @@ impl Iterator for Decoded<'_> {
                     self.messages.done = true;
                     return Some(Err(err));
                 }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+// In a test a panic is the failure report, so unwrapping is the point.
+#[allow(clippy::unwrap_used)]
+mod order_tests {
+    use boxpush_msgs::{RotationEvent, ROTATION_TOPIC};
+
+    use super::*;
+    use crate::writer::{BagWriter, ChunkCompression, WriterOptions};
+
+    /// Writes one event per log time (event `i` has episode `i`) in chunks of a few
+    /// messages, so that chunks overlap wherever the times go back, and reads them back as
+    /// (log time, episode) in the reader's order.
+    fn read_back(times: &[u64], compression: ChunkCompression) -> Vec<(u64, u32)> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bag");
+        let options = WriterOptions {
+            compression,
+            chunk_size_bytes: 400,
+            ..WriterOptions::default()
+        };
+        let mut writer = BagWriter::create(&path, options).unwrap();
+        for (i, &t) in times.iter().enumerate() {
+            let event = RotationEvent {
+                episode: i as u32,
+                rotation_deg: 5.0,
+                team_size: 1,
+                pushing_agents: 1,
+                ..RotationEvent::default()
+            };
+            writer.write(ROTATION_TOPIC, t, &event).unwrap();
+        }
+        writer.finish().unwrap();
+        let reader = BagReader::open(&path).unwrap();
+        assert!(
+            reader.files.iter().any(|f| match f {
+                StorageFile::Mcap(m) => m.blocks.len() > 3,
+                StorageFile::Sqlite(_) => false,
+            }),
+            "the bag should have several chunks"
+        );
+        reader
+            .messages()
+            .map(|m| {
+                let m = m.unwrap();
+                let Ok(BoxpushMessage::RotationEvent(e)) = m.decode() else {
+                    panic!("not a rotation event");
+                };
+                (m.log_time_ns, e.episode)
+            })
+            .collect()
+    }
+
+    /// Log-time order, ties in the order written.
+    fn expected(times: &[u64]) -> Vec<(u64, u32)> {
+        let mut want: Vec<(u64, u32)> = times
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| (t, i as u32))
+            .collect();
+        want.sort_by_key(|&(t, _)| t);
+        want
+    }
+
+    #[test]
+    fn chunks_in_order_overlapping_or_tied_all_read_in_log_time_order() {
+        let n = 300u64;
+        let cases: Vec<(&str, Vec<u64>)> = vec![
+            ("increasing", (0..n).map(|i| 1000 + 10 * i).collect()),
+            ("ties across chunks", (0..n).map(|i| 1000 + i / 7).collect()),
+            (
+                "going back",
+                (0..n).map(|i| 1000 + (i * 7919) % 257).collect(),
+            ),
+            (
+                "in order, then back, then in order",
+                (0..n)
+                    .map(|i| if i < 150 { 5000 + i } else { 4000 + 3 * i })
+                    .collect(),
+            ),
+            (
+                "each chunk backwards, chunks apart",
+                (0..n).map(|i| 1000 + 100 * (i / 3) + (2 - i % 3)).collect(),
+            ),
+        ];
+        for compression in [ChunkCompression::Zstd, ChunkCompression::None] {
+            for (name, times) in &cases {
+                assert_eq!(
+                    read_back(times, compression),
+                    expected(times),
+                    "{name}, {compression:?}"
+                );
             }
         }
     }
