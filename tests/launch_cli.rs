@@ -14,41 +14,11 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
-use crate::util::{boxpush, config, python, root, text, Running};
+use crate::node_procs::{greedy_weights, python, Running};
+use crate::util::{boxpush, config, root, text};
 
 /// The longest any child process may take.
 const WAIT: Duration = Duration::from_secs(60);
-
-/// Trains a small team for a few episodes (about a second) and returns its run folder.
-fn trained_team(dir: &Path, team: u32) -> PathBuf {
-    let out = dir.join("train");
-    let output = boxpush(
-        dir,
-        &[
-            "train",
-            "--config",
-            config("strong.yaml").to_str().expect("utf-8 path"),
-            "--team",
-            &team.to_string(),
-            "--seeds",
-            "0",
-            "--episodes",
-            "10",
-            "--eval-runs",
-            "1",
-            "--out-dir",
-            out.to_str().expect("utf-8 path"),
-        ],
-    );
-    assert!(output.status.success(), "train: {}", text(&output.stderr));
-    let run = out.join(format!("strong__team{team}__seed0"));
-    assert!(
-        run.join("agent_0.safetensors").exists(),
-        "{}",
-        run.display()
-    );
-    run
-}
 
 /// `boxpush eval --step-log`: the in-process reference trajectory.
 fn evaluated_steps(dir: &Path, weights: &Path, runs: u32, seed: u64) -> String {
@@ -145,7 +115,7 @@ fn wait_until_stepping(dir: &Path, launch: &mut Running) {
 fn the_node_set_and_the_evaluator_give_bit_identical_trajectories() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let weights = trained_team(d, 4);
+    let weights = greedy_weights(d, 4);
     let (episodes, seed) = (4, 11);
     let expected = evaluated_steps(d, &weights, episodes, seed);
     let mut run = launch(d, &weights, u64::from(episodes), seed, 80, &[]);
@@ -179,7 +149,7 @@ fn the_node_set_and_the_evaluator_give_bit_identical_trajectories() {
 fn ctrl_c_stops_every_node_cleanly() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let weights = trained_team(d, 3);
+    let weights = greedy_weights(d, 3);
     let mut run = launch(d, &weights, 0, 0, 81, &[]);
     wait_until_stepping(d, &mut run);
     run.signal("INT");
@@ -235,7 +205,7 @@ fn agent_pid(id: u32, domain: u16) -> Option<u32> {
 fn a_crashed_agent_makes_launch_fail_naming_it() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let weights = trained_team(d, 3);
+    let weights = greedy_weights(d, 3);
     let mut run = launch(d, &weights, 0, 0, 82, &[]);
     wait_until_stepping(d, &mut run);
     let pid = agent_pid(1, 82).expect("agent 1 is running");
@@ -265,7 +235,7 @@ fn choice(agent_id: u64, episode: u64, step: u64, region: u64) -> Value {
 fn bad_choices_are_counted_logged_once_and_never_applied() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let weights = trained_team(d, 3);
+    let weights = greedy_weights(d, 3);
     let (episodes, seed) = (12, 3);
     let expected = evaluated_steps(d, &weights, episodes, seed);
 
@@ -327,7 +297,7 @@ fn bad_choices_are_counted_logged_once_and_never_applied() {
 fn an_agent_started_by_hand_joins_the_launched_team() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let weights = trained_team(d, 3);
+    let weights = greedy_weights(d, 3);
     let (episodes, seed) = (2, 5);
     let expected = evaluated_steps(d, &weights, episodes, seed);
     let mut run = launch(
@@ -378,7 +348,7 @@ fn param(dir: &Path, args: &[&str]) -> std::process::Output {
 fn parameters_are_declared_and_set_while_the_nodes_run() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let weights = trained_team(d, 3);
+    let weights = greedy_weights(d, 3);
     let mut run = launch(d, &weights, 0, 0, 85, &[]);
     wait_until_stepping(d, &mut run);
 
@@ -563,7 +533,7 @@ fn the_live_analyst_and_the_offline_analysis_of_the_bag_agree() {
 fn one_agent_publishes_its_decisions_for_a_foreign_subscriber() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let weights = trained_team(d, 3);
+    let weights = greedy_weights(d, 3);
     let out = d.join("decisions.jsonl");
     let mut watch = Command::new(python());
     watch
@@ -637,7 +607,7 @@ fn agents_that_never_start_die_stall_or_restart_never_deadlock_the_world() {
     }
     let config_path = d.join("quick.yaml");
     std::fs::write(&config_path, quick).expect("config");
-    let weights = trained_team(d, 3);
+    let weights = greedy_weights(d, 3);
     let node = |name: &'static str, args: &[&str]| {
         let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
         command

@@ -1,5 +1,5 @@
-//! Helpers for the tests that run ROS 2 nodes as processes (`ros_interop`, `netns`,
-//! `launch_scripts`): a guard that stops a child process when a test lets go of it, greedy
+//! Helpers for the tests that run ROS 2 nodes and other programs as processes
+//! (`launch_cli`, `record_cli`, `ros_interop`, `netns`, `launch_scripts`): a guard that stops a child process when a test lets go of it, greedy
 //! weights for a small team, and the venv's Python.
 
 use std::fs::File;

@@ -23,7 +23,8 @@ use boxpush_recorder::node::recorded_topics;
 use boxpush_recorder::{BagError, BagMessage, BagMetadata, BagReader, BoxpushMessage};
 use serde_json::{json, Value};
 
-use crate::util::{python, root, text, Running};
+use crate::node_procs::{python, Running};
+use crate::util::{root, text};
 
 /// The longest any child process may take.
 const WAIT: Duration = Duration::from_secs(30);
