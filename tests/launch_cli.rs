@@ -6,7 +6,8 @@
 //!
 //! ROS domain ids taken here: 80 (equivalence), 81 (Ctrl-C), 82 (a crashed agent), 83
 //! (hostile choices), 84 (an agent started by hand), 85 (parameters), 86 (live and offline
-//! analysis), 87 (an agent's decisions), 88 (absent, dead, stalled and restarted agents).
+//! analysis), 87 (an agent's decisions), 88 (absent, dead, stalled and restarted agents),
+//! 89 (train mode), 79 (the reset service).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -670,4 +671,85 @@ fn agents_that_never_start_die_stall_or_restart_never_deadlock_the_world() {
 
 fn world_stderr(dir: &Path) -> String {
     std::fs::read_to_string(dir.join("world.stderr")).unwrap_or_default()
+}
+
+#[test]
+fn agents_in_train_mode_learn_online_from_the_stream() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
+    command
+        .args(["launch", "--no-analyst", "--mode", "train", "--team", "2"])
+        .arg("--config")
+        .arg(config("strong.yaml"))
+        .args([
+            "--episodes",
+            "5",
+            "--seed",
+            "1",
+            "--domain-id",
+            "89",
+            "--out",
+        ])
+        .arg(d.join("launch"))
+        .current_dir(d)
+        .env_remove("RUST_LOG");
+    let mut run = Running::spawn("launch", command, d);
+    assert!(run.wait(WAIT).success(), "{}", run.logs());
+    let summary = world_summary(d);
+    assert_eq!(count_after(&summary, "absent agent-steps "), 0, "{summary}");
+    for id in 0..2 {
+        let log = node_log(d, &format!("agent_{id}"));
+        let line = log
+            .lines()
+            .find(|l| l.starts_with(&format!("agent_{id}: ")))
+            .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"))
+            .to_owned();
+        // 5 episodes of 150 steps: a transition per step, gradient steps once the memory
+        // holds learning_starts (500), and exploration at epsilon near 1.
+        assert_eq!(count_after(&line, "skipped, "), 750, "{line}");
+        assert!(count_after(&line, "learned, ") > 200, "{line}");
+        assert!(count_after(&line, "choices (") > 500, "{line}");
+    }
+}
+
+#[test]
+fn the_reset_service_reseeds_the_world_and_starts_an_episode() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = greedy_weights(d, 3);
+    let mut run = launch(d, &weights, 0, 0, 79, &[]);
+    wait_until_stepping(d, &mut run);
+    let reset = boxpush(d, &["reset", "--seed", "7", "--domain-id", "79"]);
+    assert!(reset.status.success(), "{}", text(&reset.stderr));
+    let said = text(&reset.stdout);
+    let episode: u32 = said
+        .trim()
+        .strip_prefix("reset with seed 7: episode ")
+        .and_then(|rest| rest.strip_suffix(" started"))
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("unexpected answer: {said}"));
+    // Let the new episode run to its end, then stop.
+    let start = Instant::now();
+    while !node_log(d, "world").contains(&format!("reset with seed 7: episode {episode} starts")) {
+        assert!(start.elapsed() < WAIT, "{}", node_log(d, "world"));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    run.signal("INT");
+    assert!(run.wait(WAIT).success(), "{}", run.logs());
+    // The episode after the reset is the evaluator's first run from seed 7.
+    let expected: Vec<String> = evaluated_steps(d, &weights, 1, 7)
+        .lines()
+        .skip(1)
+        .map(|l| l.split_once(',').expect("a row").1.to_owned())
+        .collect();
+    let got: Vec<String> = std::fs::read_to_string(d.join("launch/steps.csv"))
+        .expect("steps.csv")
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').next() == Some(&episode.to_string()))
+        .map(|l| l.split_once(',').expect("a row").1.to_owned())
+        .collect();
+    assert_eq!(got, expected, "episode {episode} after the reset");
 }

@@ -13,7 +13,9 @@
 //! - `launch_cli`: the ROS 2 node set as processes (`boxpush launch`, `agent`,
 //!   `param`): bit-identical to the evaluator, Ctrl-C, a crashed agent, hostile
 //!   choices from Cyclone DDS, an agent started by hand, the live analyst against
-//!   `boxpush analyze` of the recorded bag. Uses ROS domains 80 to 86.
+//!   `boxpush analyze` of the recorded bag, an agent's decisions, absent, dead,
+//!   stalled and restarted agents, train mode, the reset service. Uses ROS
+//!   domains 79 to 89.
 //! - `launch_scripts`: `launch_scripts/launch.sh` run to the end, with a killed
 //!   agent and with SIGTERM; `boxpush.launch.py` compiled, described without ROS
 //!   and its commands run as a team. ROS domains 73 to 76.

@@ -47,6 +47,8 @@ enum Command {
     Launch(launch::LaunchArgs),
     #[command(subcommand)]
     Param(param::ParamCommand),
+    /// Start a new episode from a seed: calls the box_world node's /box_world/reset service.
+    Reset(param::ResetArgs),
 }
 
 /// An error and how the process should exit because of it.
@@ -109,6 +111,7 @@ pub fn run() -> Result<(), Failure> {
         Command::Analyst(args) => nodes::run_analyst(args),
         Command::Launch(args) => launch::run(args),
         Command::Param(command) => param::run(command),
+        Command::Reset(args) => param::run_reset(args),
     }
 }
 

@@ -74,16 +74,45 @@ async fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
 ) -> anyhow::Result<Resp> {
     let name = Name::new(node_name, service)
         .map_err(|err| anyhow!("{node_name} is not a ROS 2 node name: {err}"))?;
+    let full = format!("{node_name}/{service}");
+    call_named(
+        ros,
+        &name,
+        &full,
+        ServiceTypeName::new("rcl_interfaces", type_name),
+        request,
+    )
+    .await
+}
+
+/// Calls the service `service` (a full name, e.g. /box_world/reset) of type `type_name`.
+async fn call_typed<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    ros: &mut RosNode,
+    service: &str,
+    type_name: ServiceTypeName,
+    request: Req,
+) -> anyhow::Result<Resp> {
+    let name = Name::parse(service).map_err(|err| anyhow!("{service}: {err}"))?;
+    call_named(ros, &name, service, type_name, request).await
+}
+
+async fn call_named<Req: Message + Clone + 'static, Resp: Message + 'static>(
+    ros: &mut RosNode,
+    name: &Name,
+    full: &str,
+    type_name: ServiceTypeName,
+    request: Req,
+) -> anyhow::Result<Resp> {
     let client = ros
         .node_mut()
         .create_client::<Req, Resp>(
             ServiceMapping::Enhanced,
-            &name,
-            &ServiceTypeName::new("rcl_interfaces", type_name),
+            name,
+            &type_name,
             service_qos(),
             service_qos(),
         )
-        .map_err(|err| anyhow!("creating a client of {node_name}/{service}: {err}"))?;
+        .map_err(|err| anyhow!("creating a client of {full}: {err}"))?;
     // ros2-client's match events can be missed under load, so the wait is bounded and the
     // requests below go out either way.
     let _appeared = tokio::time::timeout(CALL_TIMEOUT, client.wait_for_service(ros.node())).await;
@@ -101,7 +130,7 @@ async fn call<Req: Message + Clone + 'static, Resp: Message + 'static>(
         }
     }
     Err(anyhow!(
-        "calling {node_name}/{service} failed {CALL_ATTEMPTS} times (the last: {last_error}): is \
+        "calling {full} failed {CALL_ATTEMPTS} times (the last: {last_error}): is \
          the node running on this ROS domain?"
     ))
 }
@@ -195,4 +224,50 @@ fn show(value: &ParameterValue) -> String {
         ParameterValue::String(s) => format!("String value is: {s}"),
         other => format!("{other:?}"),
     }
+}
+
+/// `reset`.
+#[derive(Debug, Args)]
+pub struct ResetArgs {
+    /// Seed of the world's new random stream (the same seed gives the same initial regions
+    /// as `boxpush eval --seed`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
+    #[arg(long, value_parser = parse_domain_id)]
+    domain_id: Option<u16>,
+}
+
+// ros2-client's services need its `Message` trait; these carry boxpush_msgs' types as they
+// are on the wire.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+struct ResetRequest(boxpush_msgs::ResetWorldRequest);
+impl Message for ResetRequest {}
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
+struct ResetResponse(boxpush_msgs::ResetWorldResponse);
+impl Message for ResetResponse {}
+
+/// Calls /box_world/reset: the world is rebuilt from `--seed` and a new episode starts.
+pub fn run_reset(args: ResetArgs) -> Result<(), Failure> {
+    let domain = resolve_domain(args.domain_id)?;
+    let request = ResetRequest(boxpush_msgs::ResetWorldRequest { seed: args.seed });
+    let ResetResponse(response) = run_async(domain, async |ros| {
+        call_typed(
+            ros,
+            boxpush_msgs::RESET_SERVICE,
+            ServiceTypeName::new(boxpush_msgs::PACKAGE_NAME, "ResetWorld"),
+            request,
+        )
+        .await
+    })?;
+    if !response.accepted {
+        return Err(Failure::from(anyhow!("/box_world refused the reset")));
+    }
+    println!(
+        "reset with seed {}: episode {} started",
+        args.seed, response.episode
+    );
+    Ok(())
 }
