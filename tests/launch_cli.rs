@@ -72,6 +72,15 @@ fn node_log(dir: &Path, node: &str) -> String {
     std::fs::read_to_string(dir.join("launch/logs").join(format!("{node}.log"))).unwrap_or_default()
 }
 
+/// Agent `id`'s summary line ("agent_<id>: N choices (M explored), ...").
+fn agent_summary(dir: &Path, id: u32) -> String {
+    let log = node_log(dir, &format!("agent_{id}"));
+    log.lines()
+        .find(|l| l.starts_with(&format!("agent_{id}: ")))
+        .map(str::to_owned)
+        .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"))
+}
+
 /// The world's last summary line.
 fn world_summary(dir: &Path) -> String {
     node_log(dir, "world")
@@ -165,12 +174,8 @@ fn ctrl_c_stops_every_node_cleanly() {
     assert!(summary.contains("stopped by signal"), "{summary}");
     assert!(count_after(&summary, "at the goal), ") > 0, "{summary}");
     for id in 0..3 {
-        let log = node_log(d, &format!("agent_{id}"));
-        let line = log
-            .lines()
-            .find(|l| l.starts_with(&format!("agent_{id}: ")))
-            .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"));
-        assert!(count_after(line, ": ") > 0, "{line}\nworld: {summary}");
+        let line = agent_summary(d, id);
+        assert!(count_after(&line, ": ") > 0, "{line}\nworld: {summary}");
     }
     // The world wrote its step log on the way out.
     let steps = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
@@ -398,12 +403,7 @@ fn parameters_are_declared_and_set_while_the_nodes_run() {
     run.signal("INT");
     assert!(run.wait(WAIT).success(), "{}", run.logs());
     let explored = |id: u32| {
-        let log = node_log(d, &format!("agent_{id}"));
-        let line = log
-            .lines()
-            .find(|l| l.starts_with(&format!("agent_{id}: ")))
-            .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"))
-            .to_owned();
+        let line = agent_summary(d, id);
         count_after(&line, "choices (")
     };
     assert!(explored(1) > 0, "agent 1 did not explore after epsilon = 1");
@@ -699,12 +699,7 @@ fn agents_in_train_mode_learn_online_from_the_stream() {
     let summary = world_summary(d);
     assert_eq!(count_after(&summary, "absent agent-steps "), 0, "{summary}");
     for id in 0..2 {
-        let log = node_log(d, &format!("agent_{id}"));
-        let line = log
-            .lines()
-            .find(|l| l.starts_with(&format!("agent_{id}: ")))
-            .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"))
-            .to_owned();
+        let line = agent_summary(d, id);
         // 5 episodes of 150 steps: a transition per step, gradient steps once the memory
         // holds learning_starts (500), and exploration at epsilon near 1.
         assert_eq!(count_after(&line, "skipped, "), 750, "{line}");
