@@ -333,6 +333,30 @@ fn counts_threshold_and_optimum_match_an_independent_count() {
     assert!(output.status.success(), "stderr: {}", text(&output.stderr));
     check_outputs(&out, &want, &stdout);
     assert!(stdout.contains("episodes ended, 24 successful"), "{stdout}");
+    // The bootstrap over episodes tallies every resample, and mostly finds the threshold
+    // the whole data give.
+    let stability = json(&out.join("bootstrap.json"));
+    let report = json(&out.join("report.json"));
+    let threshold = report["threshold_units"]
+        .as_u64()
+        .expect("threshold_units")
+        .to_string();
+    let tally = stability["threshold_units"].as_object().expect("a tally");
+    let drawn: u64 = tally
+        .values()
+        .map(|n| n.as_u64().expect("a count"))
+        .sum::<u64>()
+        + stability["without_threshold"].as_u64().expect("a count");
+    assert_eq!(drawn, 200, "{stability}");
+    assert!(
+        tally[&threshold].as_u64().expect("a count") > 50,
+        "{stability}"
+    );
+    assert_eq!(stability["episodes"], serde_json::json!(24), "{stability}");
+    assert!(
+        stdout.contains("stability:  over 200 bootstrap resamples"),
+        "{stdout}"
+    );
 
     // The bare .mcap reads the same.
     let out_mcap = tmp.path().join("out_mcap");

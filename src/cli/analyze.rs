@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
+use boxpush_analyst::bootstrap::bootstrap_threshold;
 use boxpush_analyst::{
-    action_map_file_name, analyse, write_analysis, ActionMaps, AnalysisReport, AnalysisSource,
-    EventError, FieldDrawing,
+    action_map_file_name, analyse, write_analysis, write_bytes_atomically, ActionMaps,
+    AnalysisReport, AnalysisSource, EventError, FieldDrawing,
 };
 use boxpush_box_world::box_corners_world;
 use boxpush_config::TaskConfig;
@@ -53,6 +54,13 @@ pub struct AnalyzeArgs {
     /// left out.
     #[arg(long)]
     partial: bool,
+    /// Bootstrap resamples of the episodes that say how stable the threshold and the
+    /// predicted team size are (written to bootstrap.json); 0 leaves it out.
+    #[arg(long, default_value_t = 200)]
+    bootstrap: u32,
+    /// Seed of the bootstrap's resampling.
+    #[arg(long, default_value_t = 0)]
+    bootstrap_seed: u64,
 }
 
 /// What reading the bag found besides the maps.
@@ -159,6 +167,55 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
         &out_dir,
         written.paths.len(),
     );
+    if args.bootstrap > 0 {
+        let stability =
+            bootstrap_threshold(&maps, config.entropy(), args.bootstrap, args.bootstrap_seed)
+                .context("the bootstrap of the threshold")?;
+        let json = serde_json::to_vec_pretty(&stability).context("encoding bootstrap.json")?;
+        let path = out_dir.join("bootstrap.json");
+        write_bytes_atomically(&path, &json)
+            .with_context(|| format!("writing {}", path.display()))?;
+        let shares = |tally: Vec<(String, u32)>| -> String {
+            tally
+                .into_iter()
+                .map(|(k, n)| {
+                    format!(
+                        "{k}: {:.0}%",
+                        100.0 * f64::from(n) / f64::from(args.bootstrap)
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        println!(
+            "stability:  over {} bootstrap resamples of the {} episodes: threshold {}; \
+             optimum {}{}",
+            stability.resamples,
+            stability.episodes,
+            shares(
+                stability
+                    .threshold_units
+                    .iter()
+                    .map(|(u, n)| (format!("{u} units"), *n))
+                    .collect()
+            ),
+            shares(
+                stability
+                    .optimal_team_size
+                    .iter()
+                    .map(|(t, n)| (format!("{t} agents"), *n))
+                    .collect()
+            ),
+            if stability.without_threshold > 0 {
+                format!(
+                    "; {} resamples gave no threshold",
+                    stability.without_threshold
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
     if let Some(reason) = &source.partial {
         eprintln!("boxpush: warning: partial results (--partial): {reason}");
     }

@@ -15,6 +15,8 @@
 //!   analysis the live node and `boxpush analyze` share.
 //! - [`node`]: the analyst ROS 2 node, which feeds [`ActionMaps`] live and
 //!   publishes [`analyse`]'s report after every batch of episodes.
+//! - [`bootstrap`]: how stable the threshold and the predicted size are, by
+//!   resampling episodes.
 //! - [`entropy`]: distributions, entropies, [`EntropyTable`] and the optimum.
 //! - [`params`]: [`EntropyParams`] and [`ActionMapParams`], the analyst's
 //!   section of a task config.
@@ -24,6 +26,7 @@
 
 pub mod action_map;
 pub mod analysis;
+pub mod bootstrap;
 pub mod entropy;
 pub mod node;
 pub mod params;
