@@ -16,8 +16,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use boxpush_msgs::{
-    to_cdr, BoxState, PushChoice, RosMessage, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC,
-    ROTATION_TOPIC, STATE_TOPIC,
+    to_cdr, BoxState, PushChoice, RosMessage, DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC,
+    PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
 };
 use boxpush_recorder::node::recorded_topics;
 use boxpush_recorder::{BagError, BagMessage, BagMetadata, BagReader, BoxpushMessage};
@@ -244,7 +244,8 @@ fn record_and_stop(domain: u16, signal: &str) -> (tempfile::TempDir, PathBuf) {
             STATE_TOPIC,
             PUSH_CHOICE_TOPIC,
             ROTATION_TOPIC,
-            ENTROPY_REPORT_TOPIC
+            ENTROPY_REPORT_TOPIC,
+            DIAGNOSTICS_TOPIC
         ]
     );
     (tmp, bag)
@@ -422,7 +423,7 @@ fn duration_stops_on_its_own_and_domain_comes_from_the_environment() {
             .map(String::as_str),
         Some("64")
     );
-    assert_eq!(metadata.topics.len(), 4);
+    assert_eq!(metadata.topics.len(), 5);
 
     // A ROS_DOMAIN_ID that is no domain id is refused before anything is written.
     let output = Command::new(env!("CARGO_BIN_EXE_boxpush"))

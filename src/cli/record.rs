@@ -16,8 +16,8 @@ use super::Failure;
 
 /// Record every boxpush topic into a rosbag2 bag until Ctrl-C (SIGINT) or SIGTERM.
 ///
-/// Subscribes to /box_world/state, /team/push_choice, /box_world/rotation and
-/// /analyst/entropy_report with reliable readers (best-effort publishers are
+/// Subscribes to /box_world/state, /team/push_choice, /box_world/rotation,
+/// /analyst/entropy_report and /box_world/diagnostics with reliable readers (best-effort publishers are
 /// not matched) and writes every message, with its receive time as log time
 /// and the sender's DDS timestamp as publish time. The bag is flushed every
 /// second: if the recorder is killed, `boxpush bag recover` saves all but the

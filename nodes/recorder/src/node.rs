@@ -34,8 +34,8 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use boxpush_msgs::{
-    to_cdr, BoxState, EntropyReport, PushChoice, RosMessage, RotationEvent, ENTROPY_REPORT_TOPIC,
-    PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    to_cdr, BoxState, EntropyReport, LockstepStatus, PushChoice, RosMessage, RotationEvent,
+    DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
 };
 use futures::stream::{self, LocalBoxStream, Stream, StreamExt};
 use ros2_client::qos::{Durability, History, Liveliness, Reliability, WhenFull};
@@ -233,6 +233,11 @@ pub fn recorded_topics() -> Vec<RecordedTopic> {
             ENTROPY_REPORT_TOPIC,
             EntropyReport::ros_type_name(),
             QosProfile::reliable_keep_last(1).transient_local(),
+        ),
+        topic(
+            DIAGNOSTICS_TOPIC,
+            LockstepStatus::ros_type_name(),
+            QosProfile::reliable_keep_last(100),
         ),
     ]
 }
@@ -489,6 +494,7 @@ struct Readers {
     push_choice: Subscription<PushChoice>,
     rotation: Subscription<RotationEvent>,
     entropy_report: Subscription<EntropyReport>,
+    diagnostics: Subscription<LockstepStatus>,
 }
 
 fn subscribe<T: RosMessage + 'static>(
@@ -528,11 +534,13 @@ where
     bag.add_topic::<PushChoice>(plan[1].topic, &[plan[1].offered_qos.clone()])?;
     bag.add_topic::<RotationEvent>(plan[2].topic, &[plan[2].offered_qos.clone()])?;
     bag.add_topic::<EntropyReport>(plan[3].topic, &[plan[3].offered_qos.clone()])?;
+    bag.add_topic::<LockstepStatus>(plan[4].topic, &[plan[4].offered_qos.clone()])?;
     let schemas = [
         BoxState::schema_text(),
         PushChoice::schema_text(),
         RotationEvent::schema_text(),
         EntropyReport::schema_text(),
+        LockstepStatus::schema_text(),
     ];
     let mut recording = Recording {
         bag,
@@ -600,6 +608,7 @@ where
             push_choice: subscribe(&mut node, &plan[1])?,
             rotation: subscribe(&mut node, &plan[2])?,
             entropy_report: subscribe(&mut node, &plan[3])?,
+            diagnostics: subscribe(&mut node, &plan[4])?,
         })
     })() {
         Ok(readers) => readers,
@@ -654,6 +663,7 @@ where
         events(1, readers.push_choice.async_stream()),
         events(2, readers.rotation.async_stream()),
         events(3, readers.entropy_report.async_stream()),
+        events(4, readers.diagnostics.async_stream()),
     ]);
     let flush_every = options.flush_interval.max(Duration::from_millis(1));
     let mut flush =
@@ -690,7 +700,8 @@ fn drain_all(recording: &mut Recording, readers: &Readers) -> Result<(), BagErro
     recording.drain(0, &readers.state)?;
     recording.drain(1, &readers.push_choice)?;
     recording.drain(2, &readers.rotation)?;
-    recording.drain(3, &readers.entropy_report)
+    recording.drain(3, &readers.entropy_report)?;
+    recording.drain(4, &readers.diagnostics)
 }
 
 /// Drops the node (which tells the spinner to stop and withdraws the node from the ROS graph),
@@ -765,7 +776,8 @@ mod tests {
                 STATE_TOPIC,
                 PUSH_CHOICE_TOPIC,
                 ROTATION_TOPIC,
-                ENTROPY_REPORT_TOPIC
+                ENTROPY_REPORT_TOPIC,
+                DIAGNOSTICS_TOPIC
             ]
         );
         for topic in &topics {

@@ -2,8 +2,9 @@
 //! carries which type, and decoding a payload into the right Rust type.
 
 use boxpush_msgs::{
-    from_cdr, BoxState, EntropyReport, EntropyRow, MsgError, PushChoice, RosMessage, RotationEvent,
-    ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    from_cdr, BoxState, EntropyReport, EntropyRow, LockstepStatus, MsgError, PushChoice,
+    RosMessage, RotationEvent, DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC,
+    ROTATION_TOPIC, STATE_TOPIC,
 };
 
 use crate::type_hash::type_hash;
@@ -21,16 +22,19 @@ pub enum ProjectType {
     EntropyRow,
     /// `boxpush_msgs/msg/EntropyReport`.
     EntropyReport,
+    /// `boxpush_msgs/msg/LockstepStatus`.
+    LockstepStatus,
 }
 
 impl ProjectType {
     /// Every project message type.
-    pub const ALL: [ProjectType; 5] = [
+    pub const ALL: [ProjectType; 6] = [
         ProjectType::BoxState,
         ProjectType::PushChoice,
         ProjectType::RotationEvent,
         ProjectType::EntropyRow,
         ProjectType::EntropyReport,
+        ProjectType::LockstepStatus,
     ];
 
     /// The type with this ROS 2 name (`boxpush_msgs/msg/BoxState`), if it is one of ours.
@@ -46,6 +50,7 @@ impl ProjectType {
             ProjectType::RotationEvent => RotationEvent::ros_type_name(),
             ProjectType::EntropyRow => EntropyRow::ros_type_name(),
             ProjectType::EntropyReport => EntropyReport::ros_type_name(),
+            ProjectType::LockstepStatus => LockstepStatus::ros_type_name(),
         }
     }
 
@@ -57,6 +62,7 @@ impl ProjectType {
             ProjectType::RotationEvent => type_hash::<RotationEvent>(),
             ProjectType::EntropyRow => type_hash::<EntropyRow>(),
             ProjectType::EntropyReport => type_hash::<EntropyReport>(),
+            ProjectType::LockstepStatus => type_hash::<LockstepStatus>(),
         }
     }
 
@@ -67,17 +73,19 @@ impl ProjectType {
             PUSH_CHOICE_TOPIC => Some(ProjectType::PushChoice),
             ROTATION_TOPIC => Some(ProjectType::RotationEvent),
             ENTROPY_REPORT_TOPIC => Some(ProjectType::EntropyReport),
+            DIAGNOSTICS_TOPIC => Some(ProjectType::LockstepStatus),
             _ => None,
         }
     }
 
     /// The project's topics, for messages.
-    pub fn project_topics() -> [&'static str; 4] {
+    pub fn project_topics() -> [&'static str; 5] {
         [
             STATE_TOPIC,
             PUSH_CHOICE_TOPIC,
             ROTATION_TOPIC,
             ENTROPY_REPORT_TOPIC,
+            DIAGNOSTICS_TOPIC,
         ]
     }
 
@@ -89,6 +97,7 @@ impl ProjectType {
             ProjectType::RotationEvent => BoxpushMessage::RotationEvent(from_cdr(cdr)?),
             ProjectType::EntropyRow => BoxpushMessage::EntropyRow(from_cdr(cdr)?),
             ProjectType::EntropyReport => BoxpushMessage::EntropyReport(from_cdr(cdr)?),
+            ProjectType::LockstepStatus => BoxpushMessage::LockstepStatus(from_cdr(cdr)?),
         })
     }
 }
@@ -106,6 +115,8 @@ pub enum BoxpushMessage {
     EntropyRow(EntropyRow),
     /// The analyst's report.
     EntropyReport(EntropyReport),
+    /// box_world's lockstep diagnostics.
+    LockstepStatus(LockstepStatus),
 }
 
 impl BoxpushMessage {
@@ -117,6 +128,7 @@ impl BoxpushMessage {
             BoxpushMessage::RotationEvent(_) => ProjectType::RotationEvent,
             BoxpushMessage::EntropyRow(_) => ProjectType::EntropyRow,
             BoxpushMessage::EntropyReport(_) => ProjectType::EntropyReport,
+            BoxpushMessage::LockstepStatus(_) => ProjectType::LockstepStatus,
         }
     }
 }

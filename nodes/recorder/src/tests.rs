@@ -5,8 +5,9 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use boxpush_msgs::{
-    to_cdr, BoxState, EntropyReport, EntropyRow, PushChoice, RosMessage, RotationEvent,
-    ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    to_cdr, BoxState, EntropyReport, EntropyRow, LockstepStatus, PushChoice, RosMessage,
+    RotationEvent, DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC,
+    STATE_TOPIC,
 };
 use serde_yaml_ng::Value;
 
@@ -85,6 +86,22 @@ fn report(i: u32) -> EntropyReport {
     }
 }
 
+fn diagnostics(i: u32) -> LockstepStatus {
+    LockstepStatus {
+        episode: i / 10,
+        step: i % 10,
+        team_size: 4,
+        absent_agents: (0..i % 3).collect(),
+        steps_total: u64::from(i),
+        absent_total: u64::from(i / 2),
+        late_choices: 1,
+        future_choices: 2,
+        duplicate_choices: 3,
+        invalid_region_choices: 4,
+        unknown_agent_choices: u64::MAX - u64::from(i),
+    }
+}
+
 /// The sample bag's messages, in the order written: some log times go backwards, so the
 /// reader's ordering is exercised.
 fn samples(n: u32) -> Vec<(u64, BoxpushMessage)> {
@@ -99,6 +116,9 @@ fn samples(n: u32) -> Vec<(u64, BoxpushMessage)> {
             out.push((t + 5, BoxpushMessage::EntropyReport(report(i))));
             out.push((t + 5, BoxpushMessage::EntropyRow(row(i))));
         }
+        if i % 5 == 2 {
+            out.push((t + 30, BoxpushMessage::LockstepStatus(diagnostics(i))));
+        }
     }
     out
 }
@@ -110,6 +130,7 @@ fn topic_of(msg: &BoxpushMessage) -> &'static str {
         BoxpushMessage::RotationEvent(_) => ROTATION_TOPIC,
         BoxpushMessage::EntropyReport(_) => ENTROPY_REPORT_TOPIC,
         BoxpushMessage::EntropyRow(_) => ROW_TOPIC,
+        BoxpushMessage::LockstepStatus(_) => DIAGNOSTICS_TOPIC,
     }
 }
 
@@ -121,6 +142,7 @@ fn write_one(bag: &mut BagWriter, t: u64, msg: &BoxpushMessage) {
         BoxpushMessage::RotationEvent(m) => bag.write(topic, t, m),
         BoxpushMessage::EntropyReport(m) => bag.write(topic, t, m),
         BoxpushMessage::EntropyRow(m) => bag.write(topic, t, m),
+        BoxpushMessage::LockstepStatus(m) => bag.write(topic, t, m),
     }
     .unwrap();
 }
@@ -172,7 +194,7 @@ fn small_chunks() -> WriterOptions {
 }
 
 #[test]
-fn round_trip_of_all_five_types_in_log_time_order() {
+fn round_trip_of_all_six_types_in_log_time_order() {
     let tmp = tempfile::tempdir().unwrap();
     let messages = samples(60);
     for (name, options) in [
@@ -203,7 +225,7 @@ fn round_trip_of_all_five_types_in_log_time_order() {
             "{name}: the bare MCAP file"
         );
         let types: BTreeSet<ProjectType> = want.iter().map(|(_, _, m)| m.project_type()).collect();
-        assert_eq!(types.len(), 5, "{name}: every type is in the sample");
+        assert_eq!(types.len(), 6, "{name}: every type is in the sample");
     }
 }
 
@@ -244,7 +266,8 @@ fn info_counts_topics_and_times() {
             ENTROPY_REPORT_TOPIC,
             PUSH_CHOICE_TOPIC,
             ROTATION_TOPIC,
-            ROW_TOPIC
+            ROW_TOPIC,
+            DIAGNOSTICS_TOPIC
         ]
     );
 }
@@ -339,7 +362,7 @@ fn metadata_yaml_has_exactly_jazzys_v9_keys() {
     assert_eq!(file["path"], "run_7_0.mcap");
     assert_eq!(file["message_count"], messages.len() as u64);
     let topics = info["topics_with_message_count"].as_sequence().unwrap();
-    assert_eq!(topics.len(), 5);
+    assert_eq!(topics.len(), 6);
     for topic in topics {
         assert_eq!(keys(topic), set(&["topic_metadata", "message_count"]));
         let meta = &topic["topic_metadata"];
@@ -430,7 +453,7 @@ fn mcap_file_has_rosbag2s_records() {
     assert_eq!(stats.message_count, messages.len() as u64);
     assert_eq!(stats.chunk_count as usize, scan.blocks.len());
     let ids: Vec<u16> = scan.channels.keys().copied().collect();
-    assert_eq!(ids, [1, 2, 3, 4, 5], "channel ids start at 1");
+    assert_eq!(ids, [1, 2, 3, 4, 5, 6], "channel ids start at 1");
     for channel in scan.channels.values() {
         assert_eq!(channel.message_encoding, "cdr");
         assert_eq!(
@@ -494,6 +517,7 @@ fn mcap_file_has_rosbag2s_records() {
             BoxpushMessage::RotationEvent(m) => to_cdr(m),
             BoxpushMessage::EntropyReport(m) => to_cdr(m),
             BoxpushMessage::EntropyRow(m) => to_cdr(m),
+            BoxpushMessage::LockstepStatus(m) => to_cdr(m),
         })
         .map(|b| b.unwrap())
         .collect();

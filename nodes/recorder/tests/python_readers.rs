@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use boxpush_msgs::{
-    BoxState, EntropyReport, EntropyRow, PushChoice, RosMessage, RotationEvent,
-    ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    BoxState, EntropyReport, EntropyRow, LockstepStatus, PushChoice, RosMessage, RotationEvent,
+    DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
 };
 use boxpush_recorder::{
     recover, BagReader, BagWriter, BoxpushMessage, QosProfile, StorageKind, WriterOptions,
@@ -58,13 +58,32 @@ fn run_script(mode: &str, case_dir: &Path) -> String {
 const ROW_TOPIC: &str = "/test/entropy_row";
 const T0: u64 = 1_718_000_000_123_456_789;
 
-/// (log time, topic, message) samples of all five types, with edge values: extreme integers,
+/// (log time, topic, message) samples of all six types, with edge values: extreme integers,
 /// negative zero, subnormal and huge floats.
 fn samples() -> Vec<(u64, &'static str, BoxpushMessage)> {
     let mut out = Vec::new();
     for i in 0..24u32 {
         let t = T0 + u64::from(i) * 33_333_333;
         let f = f64::from(i);
+        if i % 4 == 1 {
+            out.push((
+                t + 3,
+                DIAGNOSTICS_TOPIC,
+                BoxpushMessage::LockstepStatus(LockstepStatus {
+                    episode: i / 5,
+                    step: i % 5,
+                    team_size: 3,
+                    absent_agents: (0..i % 3).collect(),
+                    steps_total: u64::from(i),
+                    absent_total: u64::MAX - u64::from(i),
+                    late_choices: 1,
+                    future_choices: 0,
+                    duplicate_choices: 2,
+                    invalid_region_choices: 3,
+                    unknown_agent_choices: 4,
+                }),
+            ));
+        }
         out.push((
             t,
             STATE_TOPIC,
@@ -147,6 +166,9 @@ fn type_and_value(msg: &BoxpushMessage) -> (String, Value) {
         BoxpushMessage::EntropyReport(m) => {
             (EntropyReport::ros_type_name(), serde_json::to_value(m))
         }
+        BoxpushMessage::LockstepStatus(m) => {
+            (LockstepStatus::ros_type_name(), serde_json::to_value(m))
+        }
     };
     (type_name, value.unwrap())
 }
@@ -168,6 +190,7 @@ fn write_one(bag: &mut BagWriter, t: u64, topic: &str, msg: &BoxpushMessage) {
         BoxpushMessage::RotationEvent(m) => bag.write(topic, t, m),
         BoxpushMessage::EntropyRow(m) => bag.write(topic, t, m),
         BoxpushMessage::EntropyReport(m) => bag.write(topic, t, m),
+        BoxpushMessage::LockstepStatus(m) => bag.write(topic, t, m),
     }
     .unwrap();
 }
@@ -253,7 +276,7 @@ fn we_read_bags_that_rosbags_writes() {
             let info = reader.info();
             assert_eq!(info.storage, storage, "{}", path.display());
             assert_eq!(info.message_count, samples.len() as u64);
-            assert_eq!(info.topics.len(), 5);
+            assert_eq!(info.topics.len(), 6);
             // rosbags' MCAP channels carry no topic_type_hash; its metadata.yaml and its
             // sqlite3 topics table do.
             let hashes_recorded = path.is_dir() || storage == StorageKind::Sqlite3;
