@@ -358,6 +358,44 @@ fn counts_threshold_and_optimum_match_an_independent_count() {
         "{stdout}"
     );
 
+    // Two runs analysed together (the same run twice here) count as twice the episodes:
+    // each bag's episode numbers are moved past the previous bags'.
+    let out_two = tmp.path().join("out_two");
+    let second = bag.join("run_0.mcap");
+    let output = analyze(
+        tmp.path(),
+        &bag,
+        &cfg,
+        &out_two,
+        &[second.to_str().expect("utf-8"), "--bootstrap", "0"],
+    );
+    assert!(output.status.success(), "stderr: {}", text(&output.stderr));
+    let counts = |dir: &Path| -> Vec<Vec<u64>> {
+        std::fs::read_to_string(dir.join("action_map_counts.csv"))
+            .expect("counts")
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').filter_map(|f| f.parse().ok()).collect())
+            .collect()
+    };
+    let doubled: Vec<Vec<u64>> = counts(&out)
+        .into_iter()
+        .map(|row| {
+            // magnitude and degrees stay; inside, outside and the collided counts double.
+            row[..2]
+                .iter()
+                .copied()
+                .chain(row[2..].iter().map(|n| 2 * n))
+                .collect()
+        })
+        .collect();
+    assert_eq!(counts(&out_two), doubled);
+    assert_eq!(
+        json(&out_two.join("report.json"))["entropy_report"]["episodes_analysed"],
+        serde_json::json!(48)
+    );
+    assert!(!out_two.join("bootstrap.json").exists());
+
     // The bare .mcap reads the same.
     let out_mcap = tmp.path().join("out_mcap");
     let output = analyze(tmp.path(), &bag.join("run_0.mcap"), &cfg, &out_mcap, &[]);

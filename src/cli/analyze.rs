@@ -37,8 +37,10 @@ use super::{load_config, resolve_config, Failure};
 /// the byte offset or topic) unless --partial is given.
 #[derive(Debug, Args)]
 pub struct AnalyzeArgs {
-    /// The bag directory, .mcap file or .db3 file.
-    bag: PathBuf,
+    /// The bag directory, .mcap file or .db3 file; several bags (e.g. one per trained
+    /// seed) are analysed together, each bag's episodes counted as episodes of their own.
+    #[arg(required = true, num_args = 1..)]
+    bags: Vec<PathBuf>,
     /// Task config (ROS 2 parameter file) the run used [default:
     /// config/strong.yaml]: the unit rotation, the field, the learning
     /// region, the threshold rule and the entropy table's settings.
@@ -63,7 +65,7 @@ pub struct AnalyzeArgs {
     bootstrap_seed: u64,
 }
 
-/// What reading the bag found besides the maps.
+/// What reading the bags found besides the maps.
 #[derive(Debug, Default)]
 struct ReadStats {
     messages: u64,
@@ -72,6 +74,22 @@ struct ReadStats {
     skipped: u64,
     first_skipped: Option<String>,
     stopped_early: Option<String>,
+}
+
+impl ReadStats {
+    /// Adds another bag's figures (the first skip and early stop are kept).
+    fn add(&mut self, other: ReadStats) {
+        self.messages += other.messages;
+        self.rotations += other.rotations;
+        self.states += other.states;
+        self.skipped += other.skipped;
+        if self.first_skipped.is_none() {
+            self.first_skipped = other.first_skipped;
+        }
+        if self.stopped_early.is_none() {
+            self.stopped_early = other.stopped_early;
+        }
+    }
 }
 
 /// The bag's name for the default output folder: a directory's name, a
@@ -124,42 +142,58 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
     } else {
         ReadOptions::default()
     };
-    // `_recovered` holds the temporary copy a damaged bag is read from.
-    let (reader, _recovered, recovery_note) = open_bag(&args.bag, options, args.partial)?;
-    check_topics(&reader, &config, &config_path)?;
-    reserve_for_bag(&mut maps, &reader);
-
-    let started = Instant::now();
-    let stats = read_into(&reader, &mut maps, args.partial)?;
-    let read_s = started.elapsed().as_secs_f64();
+    // `_recovered` holds the temporary copies damaged bags are read from.
+    let mut _recovered = Vec::new();
+    let mut recovery_notes = Vec::new();
+    let mut stats = ReadStats::default();
+    let mut read_s = 0.0;
+    for bag in &args.bags {
+        let (reader, recovered, recovery_note) = open_bag(bag, options, args.partial)?;
+        _recovered.push(recovered);
+        recovery_notes.extend(recovery_note);
+        check_topics(&reader, &config, &config_path)?;
+        reserve_for_bag(&mut maps, &reader);
+        // Every bag's episodes after the previous bags' (a run numbers its own from 0).
+        let episode_offset = maps.next_free_episode();
+        let started = Instant::now();
+        let bag_stats = read_into(&reader, &mut maps, args.partial, episode_offset)?;
+        read_s += started.elapsed().as_secs_f64();
+        stats.add(bag_stats);
+    }
+    let bag_list = args
+        .bags
+        .iter()
+        .map(|b| b.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
 
     let report = analyse(&maps, config.entropy())
-        .map_err(|e| Failure::bad_input(anyhow!("{}: {e}", args.bag.display())))?;
+        .map_err(|e| Failure::bad_input(anyhow!("{bag_list}: {e}")))?;
 
     let out_dir = args.out_dir.unwrap_or_else(|| {
         PathBuf::from("runs")
             .join("analyze")
-            .join(bag_name(&args.bag))
+            .join(bag_name(&args.bags[0]))
     });
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let skipped = stats
         .first_skipped
         .as_ref()
         .map(|first| format!("{} messages skipped; the first: {first}", stats.skipped));
-    let notes: Vec<String> = [recovery_note, stats.stopped_early.clone(), skipped]
+    let notes: Vec<String> = recovery_notes
         .into_iter()
-        .flatten()
+        .chain([stats.stopped_early.clone(), skipped].into_iter().flatten())
         .collect();
     let partial = (!notes.is_empty()).then(|| notes.join("; "));
     let source = AnalysisSource {
-        description: args.bag.display().to_string(),
+        description: bag_list.clone(),
         partial,
         skipped_messages: stats.skipped,
     };
     let written = write_analysis(&out_dir, &report, &maps, &field_drawing(&config), &source)
         .context("writing the analysis")?;
     print_summary(
-        &args.bag,
+        &bag_list,
         &stats,
         read_s,
         &maps,
@@ -348,6 +382,7 @@ fn read_into(
     reader: &BagReader,
     maps: &mut ActionMaps,
     partial: bool,
+    episode_offset: u32,
 ) -> Result<ReadStats, Failure> {
     let mut stats = ReadStats::default();
     for item in reader.messages() {
@@ -371,7 +406,10 @@ fn read_into(
             Some(ProjectType::RotationEvent) if &*message.topic == ROTATION_TOPIC => {
                 stats.rotations += 1;
                 match from_cdr::<RotationEvent>(&message.data) {
-                    Ok(event) => match maps.add_rotation(&event) {
+                    Ok(mut event) => match {
+                        event.episode = event.episode.saturating_add(episode_offset);
+                        maps.add_rotation(&event)
+                    } {
                         // Counted by the maps and reported; a repeat is not
                         // damage.
                         Ok(()) | Err(EventError::Duplicate { .. }) => None,
@@ -383,7 +421,8 @@ fn read_into(
             Some(ProjectType::BoxState) if &*message.topic == STATE_TOPIC => {
                 stats.states += 1;
                 match from_cdr::<BoxState>(&message.data) {
-                    Ok(state) => {
+                    Ok(mut state) => {
+                        state.episode = state.episode.saturating_add(episode_offset);
                         maps.add_state(&state);
                         None
                     }
@@ -430,7 +469,7 @@ pub(super) fn field_drawing(config: &TaskConfig) -> FieldDrawing {
 }
 
 fn print_summary(
-    bag: &Path,
+    bag: &str,
     stats: &ReadStats,
     read_s: f64,
     maps: &ActionMaps,
@@ -445,8 +484,7 @@ fn print_summary(
     };
     println!(
         "bag:        {} ({} messages read in {read_s:.2} s{rate})",
-        bag.display(),
-        stats.messages
+        bag, stats.messages
     );
     println!(
         "read:       {} rotation events, {} states; {} episodes ended, {} successful",

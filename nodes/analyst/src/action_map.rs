@@ -797,6 +797,16 @@ impl ActionMaps {
         &self.events
     }
 
+    /// One past the largest episode id of any event or state taken so far (0 when
+    /// empty): where the episodes of a further run can start without meeting these.
+    pub fn next_free_episode(&self) -> u32 {
+        let last_rotation = self.rotation_episodes.last().copied();
+        let last_end = self.ended.keys().next_back().copied();
+        last_rotation
+            .max(last_end)
+            .map_or(0, |e| e.saturating_add(1))
+    }
+
     /// Distinct episodes that have ended (a `done` state arrived).
     pub fn episodes_ended(&self) -> u64 {
         self.ended.len() as u64
