@@ -406,15 +406,15 @@ fn read_into(
             Some(ProjectType::RotationEvent) if &*message.topic == ROTATION_TOPIC => {
                 stats.rotations += 1;
                 match from_cdr::<RotationEvent>(&message.data) {
-                    Ok(mut event) => match {
+                    Ok(mut event) => {
                         event.episode = event.episode.saturating_add(episode_offset);
-                        maps.add_rotation(&event)
-                    } {
-                        // Counted by the maps and reported; a repeat is not
-                        // damage.
-                        Ok(()) | Err(EventError::Duplicate { .. }) => None,
-                        Err(err) => Some(err.to_string()),
-                    },
+                        match maps.add_rotation(&event) {
+                            // Counted by the maps and reported; a repeat is not
+                            // damage.
+                            Ok(()) | Err(EventError::Duplicate { .. }) => None,
+                            Err(err) => Some(err.to_string()),
+                        }
+                    }
                     Err(err) => Some(format!("does not decode: {err}")),
                 }
             }
