@@ -71,6 +71,7 @@ trainer:
     seeds: 10                      # [recon] seeds trained by default (paper: 100)
     checkpoint_every_episodes: 50  # [recon] atomic checkpoint interval
     envs_per_seed: 8               # [recon] box worlds run side by side per seed (one forward for all)
+    success_score: 0.8             # [recon] greedy score at which a seed counts as trained (docs/calibration.md)
 
 analyst:
   ros__parameters:

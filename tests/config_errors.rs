@@ -138,3 +138,13 @@ fn zero_count_limit() {
         "must be at least 1, got 0",
     );
 }
+
+#[test]
+fn success_score_above_one() {
+    assert_refused(
+        "success_score: 0.8",
+        "success_score: 1.5",
+        "trainer.ros__parameters.success_score",
+        "must be within [0, 1], got 1.5",
+    );
+}

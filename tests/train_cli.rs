@@ -115,6 +115,15 @@ fn a_run_writes_weights_config_episodes_curve_and_checkpoint_per_seed() {
         assert!(saved.contains(&format!("# boxpush train: seed {seed}, team of 3")));
         assert!(saved.contains("team_size: 3"), "{saved}");
         assert!(saved.contains("episodes: 6"), "{saved}");
+        // The greedy score, for workflows that pick seeds by it.
+        let score: serde_json::Value =
+            serde_json::from_slice(&read(&run.join("greedy_score.json"))).expect("json");
+        assert_eq!(score["seed"], serde_json::json!(seed));
+        assert_eq!(score["runs"], serde_json::json!(2));
+        let (runs, successes) = (2.0, score["successes"].as_f64().expect("successes"));
+        assert_eq!(score["score"].as_f64(), Some(successes / runs));
+        assert_eq!(score["success_score"].as_f64(), Some(0.8));
+        assert_eq!(score["trained"].as_bool(), Some(successes / runs >= 0.8));
         assert!(hidden_files(&run).is_empty(), "temporaries left");
         assert!(
             stdout.contains(&format!("seed {seed}: 6 episodes in ")),

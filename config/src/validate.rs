@@ -258,7 +258,8 @@ fn check_trainer(config: &TaskConfig) -> Check {
         &key("checkpoint_every_episodes"),
         trainer.checkpoint_every_episodes,
         1,
-    )
+    )?;
+    probability(&key("success_score"), trainer.success_score)
 }
 
 fn check_analyst(config: &TaskConfig) -> Check {

@@ -32,7 +32,8 @@ use super::{load_config, resolve_config, Failure};
 /// config.yaml (the resolved config), episodes.csv, learning_curve.png and
 /// checkpoint.safetensors. Afterwards every team is run greedily from
 /// random initial regions (`--eval-runs`) and its performance score printed
-/// with the training seconds.
+/// with the training seconds and written to greedy_score.json, with whether
+/// it meets the config's `trainer.success_score`.
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
@@ -100,17 +101,17 @@ fn parse_seeds(text: &str) -> Result<Seeds, String> {
     Ok(Seeds(seeds))
 }
 
+/// Each run folder's greedy score after training (with `--eval-runs` > 0).
+pub const GREEDY_SCORE_JSON: &str = "greedy_score.json";
+
 /// Files a training run writes into its folder.
-const RUN_FILES: [&str; 4] = [
+const RUN_FILES: [&str; 5] = [
     CHECKPOINT_FILE,
     EPISODES_CSV,
     "learning_curve.png",
     "config.yaml",
+    GREEDY_SCORE_JSON,
 ];
-
-/// Share of greedy runs that counts as "trained" in the summary (the
-/// calibration criterion of docs/calibration.md).
-const TRAINED_SCORE: f64 = 0.8;
 
 /// One seed's run, resolved.
 struct SeedRun {
@@ -284,7 +285,12 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     let mut results = results.into_inner().unwrap_or_else(|e| e.into_inner());
     results.sort_by_key(|(seed, _)| *seed);
-    print_summary(&results, started.elapsed().as_secs_f64(), args.eval_runs);
+    print_summary(
+        &results,
+        started.elapsed().as_secs_f64(),
+        args.eval_runs,
+        trainer.success_score,
+    );
 
     let failures: Vec<&AgentError> = results
         .iter()
@@ -350,13 +356,29 @@ fn train_seed(
         &successes,
     )?;
     let score = if eval_runs > 0 {
-        Some(evaluate_greedy(
+        let score = evaluate_greedy(
             &outcome.team,
             config.world(),
             eval_runs,
             eval_seed,
             &mut |_| {},
-        )?)
+        )?;
+        // For workflows that pick seeds by score (predict): what was measured, and whether
+        // it meets the config's criterion.
+        let json = serde_json::json!({
+            "seed": run.seed,
+            "runs": score.runs,
+            "successes": score.successes,
+            "score": score.fraction(),
+            "eval_seed": eval_seed,
+            "success_score": config.trainer().success_score,
+            "trained": score.fraction() >= config.trainer().success_score,
+        });
+        write_bytes_atomically(
+            &run.dir.join(GREEDY_SCORE_JSON),
+            json.to_string().as_bytes(),
+        )?;
+        Some(score)
     } else {
         None
     };
@@ -410,6 +432,7 @@ fn print_summary(
     results: &[(u64, Result<SeedResult, AgentError>)],
     wall_secs: f64,
     eval_runs: u32,
+    success_score: f64,
 ) {
     println!(
         "{:>6}  {:>8}  {:>10}  {:>14}  {:>16}  {:>12}",
@@ -424,7 +447,7 @@ fn print_summary(
                     .score
                     .map(|s| format!("{:.1} %", 100.0 * s.fraction()))
                     .unwrap_or_else(|| "-".to_owned());
-                trained += usize::from(r.score.is_some_and(|s| s.fraction() >= TRAINED_SCORE));
+                trained += usize::from(r.score.is_some_and(|s| s.fraction() >= success_score));
                 secs.push(r.total_secs);
                 println!(
                     "{:>6}  {:>8}  {:>10.1}  {:>14}  {:>14.1} %  {:>12}",
@@ -447,7 +470,7 @@ fn print_summary(
         println!(
             "{trained} of {} seeds reached a greedy score >= {:.0} %",
             results.len(),
-            100.0 * TRAINED_SCORE
+            100.0 * success_score
         );
     }
 }

@@ -66,4 +66,8 @@ pub struct TrainerParams {
     /// ended. Part of the config because it changes what is learnt (the
     /// order in which transitions reach the replay memory).
     pub envs_per_seed: NonZeroU32,
+    /// A seed counts as trained when its team's greedy score (the share of evaluation runs
+    /// from random initial regions that reach the goal) is at least this, 0..1: the
+    /// criterion the summary of `boxpush train` and the `predict` workflow use.
+    pub success_score: f64,
 }

@@ -32,6 +32,7 @@ pub fn tiny_trainer(episodes: u32, envs: u32) -> TrainerParams {
         seeds: 1,
         checkpoint_every_episodes: 2,
         envs_per_seed: NonZeroU32::new(envs).unwrap_or(NonZeroU32::MIN),
+        success_score: 0.8,
     }
 }
 
