@@ -24,6 +24,8 @@
 //!   and no discovery with multicast off on the link. Needs root. ROS domains 71, 72.
 //! - `node_procs`: helpers for the node-process tests (a child-process guard,
 //!   greedy weights, step logs).
+//! - `predict_cli`: `boxpush predict` end to end on a tiny task, and its refusal
+//!   when no seed trained well enough. ROS domain 78.
 //! - `record_cli`: `boxpush record` recording what Eclipse Cyclone DDS (from
 //!   Python) publishes; SIGINT, SIGTERM, SIGKILL and recovery, the bag read
 //!   back with our reader and Python rosbags. Uses ROS domains 61 to 65.
@@ -47,6 +49,7 @@ mod launch_cli;
 mod launch_scripts;
 mod netns;
 mod node_procs;
+mod predict_cli;
 mod record_cli;
 mod ros_interop;
 mod train_cli;

@@ -11,6 +11,7 @@ mod field;
 mod launch;
 mod nodes;
 mod param;
+mod predict;
 mod record;
 mod train;
 
@@ -49,6 +50,7 @@ enum Command {
     Param(param::ParamCommand),
     /// Start a new episode from a seed: calls the box_world node's /box_world/reset service.
     Reset(param::ResetArgs),
+    Predict(predict::PredictArgs),
 }
 
 /// An error and how the process should exit because of it.
@@ -112,6 +114,7 @@ pub fn run() -> Result<(), Failure> {
         Command::Launch(args) => launch::run(args),
         Command::Param(command) => param::run(command),
         Command::Reset(args) => param::run_reset(args),
+        Command::Predict(args) => predict::run(args),
     }
 }
 

@@ -1,0 +1,124 @@
+//! `boxpush predict` end to end on a tiny task: train two seeds, keep them by
+//! `trainer.success_score`, run each through the ROS 2 node set while recording, analyse
+//! the bags together. ROS domain 78.
+
+use std::path::Path;
+
+use crate::util::{boxpush, config, text};
+
+/// strong.yaml shrunk to seconds: a team of 3, 10 training episodes, every episode
+/// counted over the whole field, and `success_score` as given.
+fn tiny(dir: &Path, success_score: &str) -> std::path::PathBuf {
+    let mut text = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    for (from, to) in [
+        (
+            "successful_episodes_only: true",
+            "successful_episodes_only: false",
+        ),
+        (
+            "rectangle_m: [8.0, 12.0, 0.0, 5.0]",
+            "rectangle_m: [0.0, 24.0, 0.0, 5.0]",
+        ),
+        (
+            "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
+            "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
+        ),
+        ("min_count_inside: 10 ", "min_count_inside: 2 "),
+        ("team_size: 10 ", "team_size: 3 "),
+        ("episodes: 500 ", "episodes: 10 "),
+        (
+            "success_score: 0.8 ",
+            &format!("success_score: {success_score} "),
+        ),
+        ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
+    ] {
+        assert!(text.contains(from), "`{from}` is not in strong.yaml");
+        text = text.replacen(from, to, 1);
+    }
+    let path = dir.join("tiny.yaml");
+    std::fs::write(&path, text).expect("config");
+    path
+}
+
+#[test]
+fn predict_trains_runs_the_node_set_and_reports_from_the_recorded_data() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let cfg = tiny(d, "0.0");
+    let out = d.join("predict");
+    let output = boxpush(
+        d,
+        &[
+            "predict",
+            "--config",
+            cfg.to_str().expect("utf-8"),
+            "--seeds",
+            "2",
+            "--episodes",
+            "3",
+            "--domain-id",
+            "78",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ],
+    );
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    for seed in 0..2 {
+        assert!(out
+            .join(format!("runs/seed{seed}/bag/metadata.yaml"))
+            .exists());
+        assert!(out
+            .join(format!("train/tiny__team3__seed{seed}/greedy_score.json"))
+            .exists());
+    }
+    let report: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("report/report.json")).expect("report.json"),
+    )
+    .expect("json");
+    // Two seeds, three episodes each, all analysed together.
+    assert_eq!(
+        report["entropy_report"]["episodes_analysed"],
+        serde_json::json!(6)
+    );
+    let optimum = report["optimal_team_size"].as_u64().expect("optimum");
+    let md = std::fs::read_to_string(out.join("report/report.md")).expect("report.md");
+    assert!(
+        md.contains(&format!("**Predicted optimal team size: {optimum}**")),
+        "{md}"
+    );
+    assert!(md.contains("seeds 0, 1 of 0..2"), "{md}");
+    assert!(out.join("report/bootstrap.json").exists());
+    assert!(text(&output.stdout).contains(&format!("predict: optimal team size {optimum}")));
+}
+
+#[test]
+fn predict_stops_when_no_seed_trained_well_enough() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    // 10 episodes never give a 100 % greedy score.
+    let cfg = tiny(d, "1.0");
+    let out = d.join("predict");
+    let output = boxpush(
+        d,
+        &[
+            "predict",
+            "--config",
+            cfg.to_str().expect("utf-8"),
+            "--seeds",
+            "1",
+            "--episodes",
+            "2",
+            "--domain-id",
+            "78",
+            "--out",
+            out.to_str().expect("utf-8"),
+        ],
+    );
+    assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
+    assert!(
+        text(&output.stderr).contains("no seed reached trainer.success_score"),
+        "{}",
+        text(&output.stderr)
+    );
+    assert!(!out.join("runs").exists(), "nothing was run");
+}
