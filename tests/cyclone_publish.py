@@ -13,8 +13,9 @@ PLAN.json:
 kind is the message type (BoxState, PushChoice, RotationEvent), or "Truncated": a struct of
 one uint32 sent under the topic's real type name, which no reader can decode as that type.
 
-The structs mirror msgs/msg/*.msg with explicit widths; DDS type names are ROS 2's
-(boxpush_msgs::msg::dds_::BoxState_), topic names ROS 2's with the rt/ prefix. QoS: reliable,
+The structs (tests/boxpush_idl.py) mirror msgs/msg/*.msg with explicit widths; DDS type
+names are ROS 2's (boxpush_msgs::msg::dds_::BoxState_), topic names ROS 2's with the rt/
+prefix. QoS: reliable,
 volatile, keep-all (nothing is overwritten before it is acknowledged), XCDR1 data
 representation, as ROS 2's rmw_cyclonedds uses.
 
@@ -38,39 +39,7 @@ try:
 except ImportError as err:  # pragma: no cover - environment problem
     sys.exit(f"cyclonedds is not importable from {sys.executable} ({err}); run scripts/env.sh")
 
-
-@dataclass
-class BoxState(IdlStruct, typename="boxpush_msgs::msg::dds_::BoxState_"):
-    episode: types.uint32
-    step: types.uint32
-    state: types.array[types.float64, 9]
-    x_m: types.float64
-    y_m: types.float64
-    heading_deg: types.float64
-    reward: types.float64
-    done: bool
-    success: bool
-
-
-@dataclass
-class PushChoice(IdlStruct, typename="boxpush_msgs::msg::dds_::PushChoice_"):
-    agent_id: types.uint32
-    episode: types.uint32
-    step: types.uint32
-    region: types.uint8
-
-
-@dataclass
-class RotationEvent(IdlStruct, typename="boxpush_msgs::msg::dds_::RotationEvent_"):
-    episode: types.uint32
-    step: types.uint32
-    rotation_deg: types.float64
-    box_x_m: types.float64
-    box_y_m: types.float64
-    heading_deg: types.float64
-    collided: bool
-    team_size: types.uint32
-    pushing_agents: types.uint32
+from boxpush_idl import BoxState, PushChoice, RotationEvent
 
 
 KINDS = {"BoxState": BoxState, "PushChoice": PushChoice, "RotationEvent": RotationEvent}

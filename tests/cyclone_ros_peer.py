@@ -43,18 +43,7 @@ try:
 except ImportError as err:  # pragma: no cover - environment problem
     sys.exit(f"cyclonedds is not importable from {sys.executable} ({err}); run scripts/env.sh")
 
-
-@dataclass
-class BoxState(IdlStruct, typename="boxpush_msgs::msg::dds_::BoxState_"):
-    episode: types.uint32
-    step: types.uint32
-    state: types.array[types.float64, 9]
-    x_m: types.float64
-    y_m: types.float64
-    heading_deg: types.float64
-    reward: types.float64
-    done: bool
-    success: bool
+from boxpush_idl import BoxState
 
 
 # rmw_dds_common/msg/Gid.msg (Iron and later): char[16] data. A ROS `char` is an IDL uint8.

@@ -13,29 +13,17 @@ something arrived, nothing more came for 2 s; prints "received N".
 import json
 import sys
 import time
-from dataclasses import dataclass
 
 try:
-    import cyclonedds.idl.types as types
     from cyclonedds.core import Policy, Qos
     from cyclonedds.domain import DomainParticipant
-    from cyclonedds.idl import IdlStruct
     from cyclonedds.sub import DataReader
     from cyclonedds.topic import Topic
     from cyclonedds.util import duration
 except ImportError as err:  # pragma: no cover - environment problem
     sys.exit(f"cyclonedds is not importable from {sys.executable} ({err}); run scripts/env.sh")
 
-
-@dataclass
-class AgentDecision(IdlStruct, typename="boxpush_msgs::msg::dds_::AgentDecision_"):
-    agent_id: types.uint32
-    episode: types.uint32
-    step: types.uint32
-    q_values: types.array[types.float64, 6]
-    region: types.uint8
-    explored: bool
-    epsilon: types.float64
+from boxpush_idl import AgentDecision
 
 
 def main() -> int:

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use serde_json::{json, Value};
 
 use crate::node_procs::{greedy_weights, python, Running};
-use crate::util::{boxpush, config, root, text};
+use crate::util::{boxpush, config, root, strong_config_edited, text};
 
 /// The longest any child process may take.
 const WAIT: Duration = Duration::from_secs(60);
@@ -417,30 +417,27 @@ fn the_live_analyst_and_the_offline_analysis_of_the_bag_agree() {
     let d = dir.path();
     // Count every episode and the whole field, so an untrained team's runs give a
     // threshold; the point here is that live and offline see the same numbers.
-    let original = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
-    let mut loose = original.clone();
-    for (from, to) in [
-        (
-            "successful_episodes_only: true",
-            "successful_episodes_only: false",
-        ),
-        (
-            "rectangle_m: [8.0, 12.0, 0.0, 5.0]",
-            "rectangle_m: [0.0, 24.0, 0.0, 5.0]",
-        ),
-        (
-            "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
-            "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
-        ),
-        ("min_count_inside: 10 ", "min_count_inside: 2 "),
-        // A debug build's Monte Carlo at 200,000 draws per size takes seconds per report.
-        ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
-    ] {
-        assert!(loose.contains(from), "`{from}` is not in strong.yaml");
-        loose = loose.replacen(from, to, 1);
-    }
-    let config_path = d.join("loose.yaml");
-    std::fs::write(&config_path, loose).expect("config");
+    let config_path = strong_config_edited(
+        d,
+        "loose.yaml",
+        &[
+            (
+                "successful_episodes_only: true",
+                "successful_episodes_only: false",
+            ),
+            (
+                "rectangle_m: [8.0, 12.0, 0.0, 5.0]",
+                "rectangle_m: [0.0, 24.0, 0.0, 5.0]",
+            ),
+            (
+                "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
+                "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
+            ),
+            ("min_count_inside: 10 ", "min_count_inside: 2 "),
+            // A debug build's Monte Carlo at 200,000 draws per size takes seconds per report.
+            ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
+        ],
+    );
     let out = d.join("train");
     let trained = boxpush(
         d,
@@ -597,17 +594,14 @@ fn wait_for_log(what: &str, log: impl Fn() -> String, needle: &str) {
 fn agents_that_never_start_die_stall_or_restart_never_deadlock_the_world() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let original = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
-    let mut quick = original.clone();
-    for (from, to) in [
-        ("choice_timeout_ms: 1000", "choice_timeout_ms: 100"),
-        ("startup_timeout_s: 30.0", "startup_timeout_s: 2.0"),
-    ] {
-        assert!(quick.contains(from), "`{from}` is not in strong.yaml");
-        quick = quick.replacen(from, to, 1);
-    }
-    let config_path = d.join("quick.yaml");
-    std::fs::write(&config_path, quick).expect("config");
+    let config_path = strong_config_edited(
+        d,
+        "quick.yaml",
+        &[
+            ("choice_timeout_ms: 1000", "choice_timeout_ms: 100"),
+            ("startup_timeout_s: 30.0", "startup_timeout_s: 2.0"),
+        ],
+    );
     let weights = greedy_weights(d, 3);
     let node = |name: &'static str, args: &[&str]| {
         let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));

@@ -4,40 +4,35 @@
 
 use std::path::Path;
 
-use crate::util::{boxpush, config, text};
+use crate::util::{boxpush, strong_config_edited, text};
 
 /// strong.yaml shrunk to seconds: a team of 3, 10 training episodes, every episode
 /// counted over the whole field, and `success_score` as given.
 fn tiny(dir: &Path, success_score: &str) -> std::path::PathBuf {
-    let mut text = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
-    for (from, to) in [
-        (
-            "successful_episodes_only: true",
-            "successful_episodes_only: false",
-        ),
-        (
-            "rectangle_m: [8.0, 12.0, 0.0, 5.0]",
-            "rectangle_m: [0.0, 24.0, 0.0, 5.0]",
-        ),
-        (
-            "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
-            "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
-        ),
-        ("min_count_inside: 10 ", "min_count_inside: 2 "),
-        ("team_size: 10 ", "team_size: 3 "),
-        ("episodes: 500 ", "episodes: 10 "),
-        (
-            "success_score: 0.8 ",
-            &format!("success_score: {success_score} "),
-        ),
-        ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
-    ] {
-        assert!(text.contains(from), "`{from}` is not in strong.yaml");
-        text = text.replacen(from, to, 1);
-    }
-    let path = dir.join("tiny.yaml");
-    std::fs::write(&path, text).expect("config");
-    path
+    let score = format!("success_score: {success_score} ");
+    strong_config_edited(
+        dir,
+        "tiny.yaml",
+        &[
+            (
+                "successful_episodes_only: true",
+                "successful_episodes_only: false",
+            ),
+            (
+                "rectangle_m: [8.0, 12.0, 0.0, 5.0]",
+                "rectangle_m: [0.0, 24.0, 0.0, 5.0]",
+            ),
+            (
+                "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
+                "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
+            ),
+            ("min_count_inside: 10 ", "min_count_inside: 2 "),
+            ("team_size: 10 ", "team_size: 3 "),
+            ("episodes: 500 ", "episodes: 10 "),
+            ("success_score: 0.8 ", &score),
+            ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
+        ],
+    )
 }
 
 #[test]

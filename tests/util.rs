@@ -32,9 +32,18 @@ pub fn text(bytes: &[u8]) -> String {
 /// the new file's path. Panics if `from` is not in the file, so a test can
 /// never silently check an unmodified config.
 pub fn strong_config_with(dir: &Path, from: &str, to: &str) -> PathBuf {
-    let original = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
-    assert!(original.contains(from), "`{from}` is not in strong.yaml");
-    let path = dir.join("bad.yaml");
-    std::fs::write(&path, original.replacen(from, to, 1)).expect("write config");
+    strong_config_edited(dir, "bad.yaml", &[(from, to)])
+}
+
+/// Writes `config/strong.yaml` with each `(from, to)` replaced once into `dir/name`,
+/// returning its path. Panics if a `from` is not in the file.
+pub fn strong_config_edited(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let mut text = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    for (from, to) in edits {
+        assert!(text.contains(from), "`{from}` is not in strong.yaml");
+        text = text.replacen(from, to, 1);
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, text).expect("write config");
     path
 }
