@@ -14,8 +14,8 @@ use boxpush_node::{parse_domain_id, ShutdownSignals};
 use clap::Args;
 use tokio::process::{Child, Command};
 
-use super::nodes::{resolve_domain, ModeArg};
-use super::{load_config, resolve_config, Failure};
+use super::nodes::{config_for, resolve_domain, team_size, ModeArg};
+use super::{load_config, Failure};
 
 /// How long stopped nodes get to finish (bags, logs, the analyst's last report) before
 /// they are killed.
@@ -159,19 +159,9 @@ async fn stop_all(nodes: &mut [NodeProcess]) {
 }
 
 pub fn run(args: LaunchArgs) -> Result<(), Failure> {
-    let config_path = match (&args.config, &args.weights) {
-        (Some(path), _) => path.clone(),
-        (None, Some(dir)) => dir.join("config.yaml"),
-        (None, None) => resolve_config(None),
-    };
+    let config_path = config_for(args.config.as_ref(), args.weights.as_ref());
     let config = load_config(&config_path)?;
-    let team = args.team.unwrap_or(config.trainer().team_size);
-    if team == 0 || team as usize > boxpush_box_world::MAX_TEAM_SIZE {
-        return Err(Failure::bad_input(anyhow!(
-            "--team must be from 1 to {}, got {team}",
-            boxpush_box_world::MAX_TEAM_SIZE
-        )));
-    }
+    let team = team_size(args.team, &config)?;
     if args.mode == ModeArg::Greedy {
         let Some(dir) = &args.weights else {
             return Err(Failure::bad_input(anyhow!(

@@ -27,6 +27,28 @@ pub fn resolve_domain(given: Option<u16>) -> Result<u16, Failure> {
     }
 }
 
+/// The config a command runs with: `--config` if given, else the `config.yaml` of the
+/// `--weights` run folder (the config the team was trained with), else the default.
+pub fn config_for(config: Option<&PathBuf>, weights: Option<&PathBuf>) -> PathBuf {
+    match (config, weights) {
+        (Some(path), _) => path.clone(),
+        (None, Some(dir)) => dir.join("config.yaml"),
+        (None, None) => resolve_config(None),
+    }
+}
+
+/// The team size a command runs with: `--team` if given, else the config's, checked.
+pub fn team_size(given: Option<u32>, config: &boxpush_config::TaskConfig) -> Result<u32, Failure> {
+    let team = given.unwrap_or(config.trainer().team_size);
+    if team == 0 || team as usize > boxpush_box_world::MAX_TEAM_SIZE {
+        return Err(Failure::bad_input(anyhow!(
+            "--team must be from 1 to {}, got {team}",
+            boxpush_box_world::MAX_TEAM_SIZE
+        )));
+    }
+    Ok(team)
+}
+
 /// Why a node was told to stop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stop {
@@ -116,13 +138,7 @@ pub struct WorldArgs {
 pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
-    let team_size = args.team.unwrap_or(config.trainer().team_size);
-    if team_size == 0 || team_size as usize > boxpush_box_world::MAX_TEAM_SIZE {
-        return Err(Failure::bad_input(anyhow!(
-            "--team must be from 1 to {}, got {team_size}",
-            boxpush_box_world::MAX_TEAM_SIZE
-        )));
-    }
+    let team_size = team_size(args.team, &config)?;
     let domain_id = resolve_domain(args.domain_id)?;
     let options = WorldNodeOptions {
         params: config.world().clone(),
@@ -256,13 +272,9 @@ impl AgentArgs {
 }
 
 pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
-    let config_path = match (&args.config, &args.weights) {
-        (Some(path), _) => path.clone(),
-        (None, Some(dir)) => dir.join("config.yaml"),
-        (None, None) => resolve_config(None),
-    };
+    let config_path = config_for(args.config.as_ref(), args.weights.as_ref());
     let config = load_config(&config_path)?;
-    let team_size = args.team.unwrap_or(config.trainer().team_size);
+    let team_size = team_size(args.team, &config)?;
     if args.id >= team_size {
         return Err(Failure::bad_input(anyhow!(
             "--id {} is not in a team of {team_size} (ids 0..{})",
