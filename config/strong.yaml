@@ -90,6 +90,10 @@ analyst:
         upper_gap_approach:
           rectangle_m: [8.0, 12.0, 5.0, 10.0]  # [recon]
                                 # a shape may instead be a polygon: `polygon_m: [x0, y0, x1, y1, x2, y2, ...]`
-      min_count_inside: 10      # [recon] a magnitude with fewer applied rotations than this inside the
-                                #         region is beyond the threshold (paper Sec. 4.2: "a set limit")
+      min_count_per_run: 0.25   # [recon] a magnitude with fewer applied rotations inside the region than
+                                #         this x the runs counted is beyond the threshold (paper Sec. 4.2:
+                                #         "a set limit"); per run, so 10 seeds and 100 are judged alike.
+                                #         0.25 = seen in the region at least once per four runs
       successful_episodes_only: true  # [paper] maps "combine all successful box-pushing runs" (Sec. 4.2)
+      distinct_runs_only: true  # [recon] a greedy team repeats one trajectory exactly: repeats of a run
+                                #         within one trained seed count once (docs/calibration.md)

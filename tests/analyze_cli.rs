@@ -20,8 +20,8 @@ use crate::util::{boxpush, config, root, text};
 
 const T0: u64 = 1_704_067_200_000_000_000;
 const UNIT_DEG: f64 = 5.0;
-/// config/strong.yaml's min_count_inside.
-const LIMIT: u64 = 10;
+/// config/strong.yaml's min_count_per_run.
+const LIMIT_PER_RUN: f64 = 0.25;
 
 /// One message of a test run, in log-time order.
 #[derive(Debug, Clone)]
@@ -149,10 +149,12 @@ fn expected(
             row.2 += 1;
         }
     }
-    // The rule: the last magnitude before the first with fewer than LIMIT
-    // applied rotations inside.
+    // The rule: the last magnitude before the first with fewer than
+    // LIMIT_PER_RUN x runs applied rotations inside (the generated runs all
+    // differ, so every counted episode is a run).
+    let limit = LIMIT_PER_RUN * episodes.len() as f64;
     let threshold_units = (1..)
-        .find(|&m: &u32| rows.get(m as usize - 1).map_or(0, |r| r.1) < LIMIT)
+        .find(|&m: &u32| (rows.get(m as usize - 1).map_or(0, |r| r.1) as f64) < limit)
         .map_or(0, |m| m - 1);
     // Exact effective entropy of n agents, each turning -1, 0 or +1 unit
     // with probability 1/3, within +/- threshold_units.
@@ -281,7 +283,12 @@ fn check_outputs(out: &Path, want: &Expected, stdout: &str) {
         assert!(row["monte_carlo_effective_entropy_bits"].is_f64());
     }
     let rule = &report["threshold_rule"];
-    assert_eq!(rule["min_count_inside"], LIMIT);
+    assert_eq!(rule["min_count_per_run"], LIMIT_PER_RUN);
+    assert_eq!(rule["runs_counted"], want.episodes);
+    assert_eq!(
+        rule["limit"].as_f64(),
+        Some(LIMIT_PER_RUN * want.episodes as f64)
+    );
     assert_eq!(rule["first_beyond_units"], want.threshold_units + 1);
 
     let entropy_csv = std::fs::read_to_string(out.join("entropy.csv")).expect("entropy.csv");
@@ -352,7 +359,8 @@ fn counts_threshold_and_optimum_match_an_independent_count() {
         tally[&threshold].as_u64().expect("a count") > 50,
         "{stability}"
     );
-    assert_eq!(stability["episodes"], serde_json::json!(24), "{stability}");
+    assert_eq!(stability["runs"], serde_json::json!(24), "{stability}");
+    assert_eq!(stability["sources"], serde_json::json!(1), "{stability}");
     assert!(
         stdout.contains("stability:  over 200 bootstrap resamples"),
         "{stdout}"
@@ -551,7 +559,7 @@ fn a_wider_gap_changes_the_measured_counts() {
         "successful_episodes_only: false",
     );
     // Few episodes: every magnitude seen once in the region is enough.
-    let limit = ("min_count_inside: 10", "min_count_inside: 1");
+    let limit = ("min_count_per_run: 0.25", "min_count_per_run: 0.1");
     let narrow = config_with(tmp.path(), "narrow.yaml", &[every_episode, limit]);
     // A smaller disc leaves two 4 m gaps, wider than the box's long side.
     let wide = config_with(

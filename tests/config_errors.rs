@@ -132,10 +132,10 @@ fn degenerate_learning_region_polygon() {
 #[test]
 fn zero_count_limit() {
     assert_refused(
-        "min_count_inside: 10",
-        "min_count_inside: 0",
-        "analyst.ros__parameters.action_map.min_count_inside",
-        "must be at least 1, got 0",
+        "min_count_per_run: 0.25",
+        "min_count_per_run: 0.0",
+        "analyst.ros__parameters.action_map.min_count_per_run",
+        "must be a positive number, got 0",
     );
 }
 

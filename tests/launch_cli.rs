@@ -433,7 +433,7 @@ fn the_live_analyst_and_the_offline_analysis_of_the_bag_agree() {
                 "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
                 "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
             ),
-            ("min_count_inside: 10 ", "min_count_inside: 2 "),
+            ("min_count_per_run: 0.25 ", "min_count_per_run: 0.1 "),
             // A debug build's Monte Carlo at 200,000 draws per size takes seconds per report.
             ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
         ],

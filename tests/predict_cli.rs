@@ -26,7 +26,7 @@ fn tiny(dir: &Path, success_score: &str) -> std::path::PathBuf {
                 "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
                 "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
             ),
-            ("min_count_inside: 10 ", "min_count_inside: 2 "),
+            ("min_count_per_run: 0.25 ", "min_count_per_run: 0.1 "),
             ("team_size: 10 ", "team_size: 3 "),
             ("episodes: 500 ", "episodes: 10 "),
             ("success_score: 0.8 ", &score),
@@ -70,19 +70,45 @@ fn predict_trains_runs_the_node_set_and_reports_from_the_recorded_data() {
         &std::fs::read(out.join("report/report.json")).expect("report.json"),
     )
     .expect("json");
-    // Two seeds, three episodes each, all analysed together.
+    // Two seeds, three greedy episodes each, analysed together: a greedy team repeats
+    // its run exactly, over DDS too, so each seed's three episodes are one run.
     assert_eq!(
         report["entropy_report"]["episodes_analysed"],
-        serde_json::json!(6)
+        serde_json::json!(2)
     );
+    assert_eq!(report["counts"]["repeats_folded"], serde_json::json!(4));
+    assert_eq!(report["counts"]["sources"], serde_json::json!(2));
     let optimum = report["optimal_team_size"].as_u64().expect("optimum");
     let md = std::fs::read_to_string(out.join("report/report.md")).expect("report.md");
     assert!(
         md.contains(&format!("**Predicted optimal team size: {optimum}**")),
         "{md}"
     );
-    assert!(md.contains("seeds 0, 1 of 0..2"), "{md}");
-    assert!(out.join("report/bootstrap.json").exists());
+    assert!(md.contains("seeds 0, 1 met"), "{md}");
+    assert!(
+        md.contains("![effective entropy](effective_entropy.png)"),
+        "{md}"
+    );
+    assert!(md.contains("![1 units](action_map_01u.png)"), "{md}");
+    for file in [
+        "bootstrap.json",
+        "effective_entropy.png",
+        "action_map_01u.png",
+    ] {
+        assert!(out.join("report").join(file).exists(), "no {file}");
+    }
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(out.join("report/predict.json")).expect("predict.json"),
+    )
+    .expect("json");
+    assert_eq!(summary["optimal_team_size"], serde_json::json!(optimum));
+    assert_eq!(summary["kept"].as_array().map(Vec::len), Some(2));
+    assert_eq!(summary["runs_counted"], serde_json::json!(2), "{summary}");
+    assert_eq!(summary["repeats_folded"], serde_json::json!(4), "{summary}");
+    let stderr = text(&output.stderr);
+    for phase in ["[1/4]", "[2/4]", "[3/4]", "[4/4]", "seed 1 (2/2)"] {
+        assert!(stderr.contains(phase), "no {phase} in {stderr}");
+    }
     assert!(text(&output.stdout).contains(&format!("predict: optimal team size {optimum}")));
 }
 

@@ -285,10 +285,9 @@ fn check_analyst(config: &TaskConfig) -> Check {
 fn check_action_map(config: &TaskConfig) -> Check {
     const M: &str = "analyst.ros__parameters.action_map";
     let action_map = config.action_map();
-    at_least(
-        &format!("{M}.min_count_inside"),
-        action_map.min_count_inside,
-        1,
+    positive(
+        &format!("{M}.min_count_per_run"),
+        action_map.min_count_per_run,
     )?;
     let field = &config.world().field;
     // The analyst's own check, so a region the config accepts is one the

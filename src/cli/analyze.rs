@@ -153,8 +153,9 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
         recovery_notes.extend(recovery_note);
         check_topics(&reader, &config, &config_path)?;
         reserve_for_bag(&mut maps, &reader);
-        // Every bag's episodes after the previous bags' (a run numbers its own from 0).
-        let episode_offset = maps.next_free_episode();
+        // Every bag is a source of its own (one trained team: repeats of a run within it
+        // fold), its episodes after the previous bags' (a run numbers its own from 0).
+        let episode_offset = maps.begin_source();
         let started = Instant::now();
         let bag_stats = read_into(&reader, &mut maps, args.partial, episode_offset)?;
         read_s += started.elapsed().as_secs_f64();
@@ -222,10 +223,11 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
                 .join(", ")
         };
         println!(
-            "stability:  over {} bootstrap resamples of the {} episodes: threshold {}; \
-             optimum {}{}",
+            "stability:  over {} bootstrap resamples of the {} bag(s) and their {} runs: \
+             threshold {}; optimum {}{}",
             stability.resamples,
-            stability.episodes,
+            stability.sources,
+            stability.runs,
             shares(
                 stability
                     .threshold_units
@@ -496,10 +498,20 @@ fn print_summary(
     } else {
         ""
     };
+    let folded = if maps.params().distinct_runs_only {
+        format!(
+            "; {} episodes left out as repeats of a run of their bag",
+            counts.repeats_folded
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "counted:    {} events of {} episodes{only}; {} left out, {} with no turn",
+        "counted:    {} events of {} runs from {} bag(s){only}{folded}; {} events left out, {} \
+         with no turn",
         counts.events_counted,
         counts.episodes_counted,
+        counts.sources,
         counts.events_excluded,
         counts.zero_rotation_events
     );
@@ -528,12 +540,14 @@ fn print_summary(
     }
     println!(
         "threshold:  {} deg ({} units): {} units has {} applied rotations inside the learning \
-         region, below min_count_inside = {}",
+         region, below the limit {} (min_count_per_run {} x {} runs)",
         threshold.threshold_deg,
         threshold.threshold_units,
         threshold.first_beyond_units,
         threshold.first_beyond_inside,
-        threshold.min_count_inside
+        threshold.limit,
+        threshold.min_count_per_run,
+        threshold.runs_counted
     );
     if !threshold.above_limit_beyond_units.is_empty() {
         println!(
@@ -560,7 +574,7 @@ fn print_summary(
         String::new()
     };
     println!(
-        "wrote:      {} ({files} files: {}{last}, action_map_counts.csv, entropy.csv, report.json)",
+        "wrote:      {} ({files} files: {}{last}, action_map_counts.csv, entropy.csv, effective_entropy.png, report.json)",
         out_dir.display(),
         action_map_file_name(1)
     );

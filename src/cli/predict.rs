@@ -1,16 +1,27 @@
-//! `boxpush predict`: the paper's method as one command, in phases, each a `boxpush`
-//! command run as a child process: train the large team on K seeds (`train`), keep the
-//! seeds whose greedy score meets `trainer.success_score` (their `greedy_score.json`), run
-//! each kept team greedily through the ROS 2 node set while recording (`launch --record`),
-//! and analyse all the bags together (`analyze`, with the bootstrap), then write
-//! `report.md` beside the analysis's files.
+//! `boxpush predict`: the paper's method as one command, in four phases, each a `boxpush`
+//! command run as a child process so that every phase is also something a user can run
+//! alone:
+//!
+//! 1. `train` the large team on K seeds;
+//! 2. keep the seeds whose `greedy_score.json` meets `trainer.success_score`;
+//! 3. `launch --record` each kept team greedily through the ROS 2 node set (one bag per
+//!    seed);
+//! 4. `analyze` all the bags together (each bag one source: repeats of a run within it
+//!    fold), with the bootstrap over seeds and runs;
+//!
+//! then writes `report.md` and `predict.json` beside the analysis's files.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::Instant;
 
 use anyhow::{anyhow, Context as _};
+use boxpush_analyst::analysis::{action_map_file_name, EFFECTIVE_ENTROPY_PNG};
+use boxpush_analyst::entropy::{EntropyTable, EntropyTableParams};
 use boxpush_analyst::write_bytes_atomically;
+use boxpush_config::TaskConfig;
 use clap::Args;
+use serde::Serialize;
 use serde_json::Value;
 
 use super::nodes::resolve_domain;
@@ -18,38 +29,92 @@ use super::train::GREEDY_SCORE_JSON;
 use super::{load_config, resolve_config, Failure};
 use boxpush_node::parse_domain_id;
 
+/// Seeds trained by `--paper-scale` (paper, Sec. 4.2: 100 runs of the large team).
+const PAPER_SEEDS: u32 = 100;
+
 /// Predict the optimal team size from one large team's runs (paper, Sec. 4).
 ///
-/// Phases (each shows its progress): 1 train `trainer.team_size` agents on `--seeds`
-/// seeds; 2 keep the seeds whose greedy score is at least `trainer.success_score`; 3 run
-/// each kept team greedily through the ROS 2 node set (`boxpush launch --record`) for
-/// `--episodes` episodes; 4 analyse all the recorded bags together: action maps, the
-/// threshold from the data, effective entropy per team size, the argmax, and a bootstrap
-/// of both. Writes OUT/report/ (report.md, report.json, bootstrap.json, the maps and
-/// tables), OUT/train/ and OUT/runs/.
+/// Phases, each with its progress: 1 train `trainer.team_size` agents on K seeds; 2 keep
+/// the seeds whose greedy score is at least `trainer.success_score`; 3 run each kept team
+/// greedily through the ROS 2 node set (`boxpush launch --record`); 4 analyse all the
+/// recorded bags together: action maps, the threshold from the data, effective entropy per
+/// team size, its argmax, and a bootstrap over seeds and runs. Writes OUT/report/
+/// (report.md, predict.json, report.json, bootstrap.json, the maps, the entropy curve and
+/// tables), OUT/train/ (one folder per seed) and OUT/runs/ (one launch and bag per kept
+/// seed).
 #[derive(Debug, Args)]
 pub struct PredictArgs {
     /// Task config [default: config/strong.yaml].
     #[arg(long)]
     config: Option<PathBuf>,
     /// Seeds trained (0..K) [default: the config's trainer.seeds].
-    #[arg(long)]
+    #[arg(long, conflicts_with = "paper_scale")]
     seeds: Option<u32>,
-    /// Greedy episodes each kept team runs through the node set.
-    #[arg(long, default_value_t = 20)]
+    /// The paper's scale: 100 seeds (training episodes stay the config's).
+    #[arg(long)]
+    paper_scale: bool,
+    /// Greedy episodes each kept team runs through the node set. A greedy team repeats
+    /// one run exactly, so a few show that it does; the repeats count once.
+    #[arg(long, default_value_t = 5)]
     episodes: u64,
+    /// Continue a stopped predict: seeds already trained are kept, unfinished ones
+    /// continue from their checkpoints (the config must be the first run's).
+    #[arg(long)]
+    resume: bool,
+    /// Bootstrap resamples for the stability of the threshold and the optimum.
+    #[arg(long, default_value_t = 1000)]
+    bootstrap: u32,
     /// The ROS 2 domain of the node-set runs [default: $ROS_DOMAIN_ID, else 0].
     #[arg(long, value_parser = parse_domain_id)]
     domain_id: Option<u16>,
-    /// Output folder [default: runs/predict/<config stem>].
+    /// Output folder [default: runs/predict/<config stem>, with `_paper_scale` added for
+    /// --paper-scale].
     #[arg(long)]
     out: Option<PathBuf>,
 }
 
-fn step(title: &str) {
-    eprintln!("predict: {title}");
+/// A kept seed.
+#[derive(Debug, Serialize)]
+struct KeptSeed {
+    seed: u64,
+    greedy_score: f64,
 }
 
+/// `predict.json`: the run's own numbers, beside report.json's full analysis.
+#[derive(Debug, Serialize)]
+struct PredictSummary<'a> {
+    config: String,
+    team_size: u32,
+    seeds_trained: u32,
+    training_episodes: u32,
+    success_score: f64,
+    seed_scores: &'a [(u64, f64)],
+    kept: &'a [KeptSeed],
+    episodes_per_seed: u64,
+    runs_counted: u64,
+    repeats_folded: u64,
+    threshold_deg: f64,
+    threshold_units: u64,
+    optimal_team_size: u64,
+    bootstrap: &'a Value,
+    paper_threshold_deg: f64,
+    optimum_at_paper_threshold: usize,
+    phase_seconds: &'a PhaseSeconds,
+}
+
+#[derive(Debug, Default, Serialize)]
+struct PhaseSeconds {
+    train: f64,
+    run: f64,
+    analyse: f64,
+    total: f64,
+}
+
+fn phase(number: u32, title: &str) {
+    eprintln!("predict: [{number}/4] {title}");
+}
+
+/// Runs `boxpush ARGS`, its output shown.
 fn run_child(what: &str, args: &[String]) -> Result<(), Failure> {
     let exe = std::env::current_exe().context("finding the boxpush executable")?;
     let status = Command::new(exe)
@@ -62,6 +127,31 @@ fn run_child(what: &str, args: &[String]) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Runs `boxpush ARGS` with its output in `log`; on failure names the log and quotes its
+/// end.
+fn run_child_logged(what: &str, args: &[String], log: &Path) -> Result<(), Failure> {
+    let exe = std::env::current_exe().context("finding the boxpush executable")?;
+    let file = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+    let err = file.try_clone().context("sharing the log file")?;
+    let status = Command::new(exe)
+        .args(args)
+        .stdout(Stdio::from(file))
+        .stderr(Stdio::from(err))
+        .status()
+        .with_context(|| format!("starting {what}"))?;
+    if !status.success() {
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let tail: Vec<&str> = text.lines().rev().take(5).collect();
+        let tail: Vec<&str> = tail.into_iter().rev().collect();
+        return Err(Failure::from(anyhow!(
+            "{what} failed ({status}); its output is in {}:\n  {}",
+            log.display(),
+            tail.join("\n  ")
+        )));
+    }
+    Ok(())
+}
+
 fn read_json(path: &Path) -> Result<Value, Failure> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_slice(&bytes)
@@ -69,10 +159,25 @@ fn read_json(path: &Path) -> Result<Value, Failure> {
         .map_err(Failure::from)
 }
 
+/// `json[key]` as a number, or an error naming the file and key.
+fn number(json: &Value, key: &str, file: &Path) -> Result<f64, Failure> {
+    json[key].as_f64().ok_or_else(|| {
+        Failure::from(anyhow!(
+            "{}: `{key}` is missing or not a number",
+            file.display()
+        ))
+    })
+}
+
 pub fn run(args: PredictArgs) -> Result<(), Failure> {
+    let started = Instant::now();
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
-    let seeds = args.seeds.unwrap_or(config.trainer().seeds);
+    let seeds = if args.paper_scale {
+        PAPER_SEEDS
+    } else {
+        args.seeds.unwrap_or(config.trainer().seeds)
+    };
     if seeds == 0 || args.episodes == 0 {
         return Err(Failure::bad_input(anyhow!(
             "--seeds and --episodes must be at least 1"
@@ -83,16 +188,27 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "config".into());
-    let out = args
-        .out
-        .unwrap_or_else(|| PathBuf::from("runs").join("predict").join(&stem));
-    let team = config.trainer().team_size;
+    let out = args.out.unwrap_or_else(|| {
+        let name = if args.paper_scale {
+            format!("{stem}_paper_scale")
+        } else {
+            stem.clone()
+        };
+        PathBuf::from("runs").join("predict").join(name)
+    });
+    let trainer = config.trainer().clone();
+    let team = trainer.team_size;
     let config_arg = config_path.display().to_string();
+    let mut seconds = PhaseSeconds::default();
 
-    step(&format!(
-        "1/4 training a team of {team} on seeds 0..{seeds} ({} episodes each)",
-        config.trainer().episodes
-    ));
+    let clock = Instant::now();
+    phase(
+        1,
+        &format!(
+            "training a team of {team} on seeds 0..{seeds}, {} episodes each",
+            trainer.episodes
+        ),
+    );
     let train_dir = out.join("train");
     run_child(
         "boxpush train",
@@ -104,48 +220,73 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
             format!("0..{seeds}"),
             "--out-dir".into(),
             train_dir.display().to_string(),
-            "--overwrite".into(),
+            if args.resume {
+                "--resume".into()
+            } else {
+                "--overwrite".into()
+            },
         ],
     )?;
+    seconds.train = clock.elapsed().as_secs_f64();
 
-    step(&format!(
-        "2/4 keeping the seeds with a greedy score of at least {:.0} % (trainer.success_score)",
-        100.0 * config.trainer().success_score
-    ));
+    phase(
+        2,
+        &format!(
+            "keeping the seeds with a greedy score of at least {:.0} % (trainer.success_score)",
+            100.0 * trainer.success_score
+        ),
+    );
+    let mut scores = Vec::new();
     let mut kept = Vec::new();
     for seed in 0..u64::from(seeds) {
         let dir = train_dir.join(format!("{stem}__team{team}__seed{seed}"));
-        let score = read_json(&dir.join(GREEDY_SCORE_JSON))?;
-        let trained = score["trained"].as_bool().unwrap_or(false);
-        eprintln!(
-            "predict:   seed {seed}: greedy score {:.0} %{}",
-            100.0 * score["score"].as_f64().unwrap_or(0.0),
-            if trained { ", kept" } else { "" }
-        );
-        if trained {
-            kept.push((seed, dir));
+        let path = dir.join(GREEDY_SCORE_JSON);
+        let score = read_json(&path)?;
+        let fraction = number(&score, "score", &path)?;
+        scores.push((seed, fraction));
+        if score["trained"].as_bool().unwrap_or(false) {
+            kept.push((seed, dir, fraction));
         }
     }
+    let kept_list: Vec<String> = kept.iter().map(|(s, _, _)| s.to_string()).collect();
+    eprintln!(
+        "predict:   kept {} of {seeds} seeds: {}",
+        kept.len(),
+        if kept.is_empty() {
+            "none".to_owned()
+        } else {
+            kept_list.join(", ")
+        }
+    );
     if kept.is_empty() {
         return Err(Failure::from(anyhow!(
-            "no seed reached trainer.success_score; train longer or more seeds (see {})",
+            "no seed reached trainer.success_score = {}; train longer or more seeds (see {})",
+            trainer.success_score,
             train_dir.display()
         )));
     }
 
-    step(&format!(
-        "3/4 running {} kept teams through the ROS 2 node set, {} episodes each, recorded",
-        kept.len(),
-        args.episodes
-    ));
+    let clock = Instant::now();
+    phase(
+        3,
+        &format!(
+            "running the {} kept teams through the ROS 2 node set (ROS domain {domain_id}), {} \
+             greedy episodes each, recorded",
+            kept.len(),
+            args.episodes
+        ),
+    );
     let mut bags = Vec::new();
-    for (seed, dir) in &kept {
+    for (i, (seed, dir, _)) in kept.iter().enumerate() {
         let run_dir = out.join("runs").join(format!("seed{seed}"));
         if run_dir.exists() {
             std::fs::remove_dir_all(&run_dir)
                 .with_context(|| format!("removing the earlier {}", run_dir.display()))?;
         }
-        run_child(
+        std::fs::create_dir_all(&run_dir)
+            .with_context(|| format!("creating {}", run_dir.display()))?;
+        let one = Instant::now();
+        run_child_logged(
             &format!("boxpush launch (seed {seed})"),
             &[
                 "launch".into(),
@@ -162,85 +303,263 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
                 "--out".into(),
                 run_dir.display().to_string(),
             ],
+            &run_dir.join("launch.log"),
         )?;
+        eprintln!(
+            "predict:   seed {seed} ({}/{}): {} episodes through {} nodes in {:.1} s",
+            i + 1,
+            kept.len(),
+            args.episodes,
+            team + 2,
+            one.elapsed().as_secs_f64()
+        );
         bags.push(run_dir.join("bag").display().to_string());
     }
+    seconds.run = clock.elapsed().as_secs_f64();
 
-    step("4/4 analysing the recorded runs together");
+    let clock = Instant::now();
+    phase(
+        4,
+        &format!(
+            "analysing the {} bags together, with {} bootstrap resamples",
+            bags.len(),
+            args.bootstrap
+        ),
+    );
     let report_dir = out.join("report");
     let mut analyze = vec!["analyze".to_owned()];
     analyze.extend(bags.iter().cloned());
     analyze.extend([
         "--config".into(),
-        config_arg,
+        config_arg.clone(),
+        "--bootstrap".into(),
+        args.bootstrap.to_string(),
         "--out-dir".into(),
         report_dir.display().to_string(),
     ]);
     run_child("boxpush analyze", &analyze)?;
+    seconds.analyse = clock.elapsed().as_secs_f64();
+    seconds.total = started.elapsed().as_secs_f64();
 
-    let report = read_json(&report_dir.join("report.json"))?;
-    let stability = read_json(&report_dir.join("bootstrap.json"))?;
-    let markdown = report_markdown(&stem, &kept, seeds, args.episodes, &report, &stability);
+    let report_path = report_dir.join("report.json");
+    let report = read_json(&report_path)?;
+    let stability = if args.bootstrap > 0 {
+        read_json(&report_dir.join("bootstrap.json"))?
+    } else {
+        Value::Null
+    };
+    let paper = paper_comparison(&config).map_err(Failure::from)?;
+    let counts = &report["counts"];
+    let kept_seeds: Vec<KeptSeed> = kept
+        .iter()
+        .map(|(seed, _, score)| KeptSeed {
+            seed: *seed,
+            greedy_score: *score,
+        })
+        .collect();
+    let summary = PredictSummary {
+        config: config_arg,
+        team_size: team,
+        seeds_trained: seeds,
+        training_episodes: trainer.episodes,
+        success_score: trainer.success_score,
+        seed_scores: &scores,
+        kept: &kept_seeds,
+        episodes_per_seed: args.episodes,
+        runs_counted: counts["episodes_counted"].as_u64().unwrap_or(0),
+        repeats_folded: counts["repeats_folded"].as_u64().unwrap_or(0),
+        threshold_deg: number(&report, "threshold_deg", &report_path)?,
+        threshold_units: report["threshold_units"].as_u64().unwrap_or(0),
+        optimal_team_size: report["optimal_team_size"].as_u64().unwrap_or(0),
+        bootstrap: &stability,
+        paper_threshold_deg: paper.threshold_deg,
+        optimum_at_paper_threshold: paper.optimum,
+        phase_seconds: &seconds,
+    };
+    let json = serde_json::to_vec_pretty(&summary).context("encoding predict.json")?;
+    let path = report_dir.join("predict.json");
+    write_bytes_atomically(&path, &json).with_context(|| format!("writing {}", path.display()))?;
+    let markdown = report_markdown(&stem, &summary, &report);
     let path = report_dir.join("report.md");
     write_bytes_atomically(&path, markdown.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     println!(
-        "predict: optimal team size {} (threshold {} deg); report in {}",
-        report["optimal_team_size"],
-        report["threshold_deg"],
-        path.display()
+        "predict: optimal team size {} (threshold {} deg, measured from {} runs of {} seeds); \
+         {}; report in {} ({:.0} s)",
+        summary.optimal_team_size,
+        summary.threshold_deg,
+        summary.runs_counted,
+        kept.len(),
+        spread_line(&stability, summary.optimal_team_size),
+        path.display(),
+        seconds.total
     );
     Ok(())
 }
 
-fn report_markdown(
-    stem: &str,
-    kept: &[(u64, PathBuf)],
-    seeds: u32,
-    episodes: u64,
-    report: &Value,
-    stability: &Value,
-) -> String {
+/// The optimum this config's `paper_threshold_deg` gives, for the report's comparison.
+struct PaperComparison {
+    threshold_deg: f64,
+    optimum: usize,
+}
+
+fn paper_comparison(config: &TaskConfig) -> anyhow::Result<PaperComparison> {
+    let entropy = config.entropy();
+    let mut params = EntropyTableParams::from_config(
+        entropy,
+        config.world().push.unit_rotation_deg,
+        entropy.paper_threshold_deg,
+    );
+    // The argmax is of the exact entropy; the Monte Carlo part is not needed.
+    params.samples = 1;
+    let table =
+        EntropyTable::compute(&params).context("the entropy table at the paper's threshold")?;
+    Ok(PaperComparison {
+        threshold_deg: entropy.paper_threshold_deg,
+        optimum: table.optimal_team_size().team_size,
+    })
+}
+
+/// "the bootstrap puts 52 % on 8 (also 2: 30 %, ...)" from bootstrap.json.
+fn spread_line(stability: &Value, optimum: u64) -> String {
+    let Some(tally) = stability["optimal_team_size"].as_object() else {
+        return "no bootstrap".to_owned();
+    };
+    let resamples = stability["resamples"].as_f64().unwrap_or(0.0).max(1.0);
+    let mut entries: Vec<(u64, f64)> = tally
+        .iter()
+        .filter_map(|(k, v)| Some((k.parse().ok()?, v.as_f64()?)))
+        .collect();
+    entries.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    let share = |n: f64| format!("{:.0} %", 100.0 * n / resamples);
+    let at_optimum = entries
+        .iter()
+        .find(|(size, _)| *size == optimum)
+        .map_or(0.0, |e| e.1);
+    let others: Vec<String> = entries
+        .iter()
+        .filter(|(size, _)| *size != optimum)
+        .map(|(size, n)| format!("{size}: {}", share(*n)))
+        .collect();
+    format!(
+        "the bootstrap over seeds and runs puts {} of its resamples on {optimum}{}",
+        share(at_optimum),
+        if others.is_empty() {
+            String::new()
+        } else {
+            format!(" (others: {})", others.join(", "))
+        }
+    )
+}
+
+fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String {
     let mut md = String::new();
-    let kept_list: Vec<String> = kept.iter().map(|(s, _)| s.to_string()).collect();
+    let kept: Vec<String> = s.kept.iter().map(|k| k.seed.to_string()).collect();
+    let rule = &report["threshold_rule"];
     md.push_str(&format!("# Predicted optimal team size: {stem}\n\n"));
     md.push_str(&format!(
-        "- **Predicted optimal team size: {}** (the argmax of effective entropy; the \
-         paper reports 5 for strong agents and 8-9 for weak ones).\n",
-        report["optimal_team_size"]
+        "- **Predicted optimal team size: {}**, the argmax of effective entropy under the \
+         measured threshold; {}.\n",
+        s.optimal_team_size,
+        spread_line(s.bootstrap, s.optimal_team_size)
     ));
     md.push_str(&format!(
-        "- Rotation threshold from the data: **{} deg** ({} units).\n",
-        report["threshold_deg"], report["threshold_units"]
+        "- **Rotation threshold measured from the runs: {} deg** ({} units): {} units has {} \
+         applied rotations inside the learning region, below the limit {} \
+         (`min_count_per_run` {} x {} runs).\n",
+        s.threshold_deg,
+        s.threshold_units,
+        rule["first_beyond_units"],
+        rule["first_beyond_inside"],
+        rule["limit"],
+        rule["min_count_per_run"],
+        s.runs_counted
     ));
     md.push_str(&format!(
-        "- Data: seeds {} of 0..{seeds} met `trainer.success_score`; each ran {episodes} \
-         greedy episodes through the ROS 2 node set; {} episodes analysed.\n\n",
-        kept_list.join(", "),
-        report["episodes_analysed"]
+        "- **The paper** (Ji & Jin 2024) reports a threshold of 15 deg and an optimum of 5 \
+         for strong agents (5 deg a push), 10 deg and 8-9 for weak ones (2.5 deg). This \
+         config's `paper_threshold_deg`, {} deg, gives an optimum of {} with the same \
+         entropy calculation.\n",
+        s.paper_threshold_deg, s.optimum_at_paper_threshold
     ));
-    md.push_str("## How stable\n\n");
     md.push_str(&format!(
-        "Bootstrap over the episodes ({} resamples): thresholds (units: count) {}; optimal \
-         team sizes (agents: count) {}; {} resamples gave no threshold.\n\n",
-        stability["resamples"],
-        stability["threshold_units"],
-        stability["optimal_team_size"],
-        stability["without_threshold"]
+        "- **Data**: a team of {} trained on {} seeds ({} episodes each); seeds {} met \
+         `trainer.success_score` = {}; each ran {} greedy episodes through the ROS 2 node set; \
+         {} distinct runs counted ({} episodes were exact repeats of a run of their seed and \
+         count once).\n",
+        s.team_size,
+        s.seeds_trained,
+        s.training_episodes,
+        kept.join(", "),
+        s.success_score,
+        s.episodes_per_seed,
+        s.runs_counted,
+        s.repeats_folded
     ));
-    md.push_str("## Counts per rotation magnitude\n\n");
-    md.push_str("| units | inside the learning region | outside |\n|---|---|---|\n");
-    if let Some(rows) = report["counts"]["rows"].as_array() {
+    md.push_str(&format!(
+        "- **Time**: {:.0} s in all: training {:.0} s, node-set runs {:.0} s, analysis {:.0} \
+         s.\n\n",
+        s.phase_seconds.total, s.phase_seconds.train, s.phase_seconds.run, s.phase_seconds.analyse
+    ));
+
+    md.push_str("## Effective entropy\n\n");
+    md.push_str(&format!(
+        "![effective entropy]({EFFECTIVE_ENTROPY_PNG})\n\n"
+    ));
+    md.push_str("| team size | effective entropy (bits) | total entropy (bits) |\n|---|---|---|\n");
+    if let Some(rows) = report["entropy_report"]["rows"].as_array() {
         for row in rows {
+            let bold = row["team_size"].as_u64() == Some(s.optimal_team_size);
+            let ee = format!(
+                "{:.4}",
+                row["effective_entropy_bits"].as_f64().unwrap_or(f64::NAN)
+            );
             md.push_str(&format!(
-                "| {} | {} | {} |\n",
-                row["magnitude_units"], row["inside"], row["outside"]
+                "| {} | {} | {:.4} |\n",
+                row["team_size"],
+                if bold { format!("**{ee}**") } else { ee },
+                row["total_entropy_bits"].as_f64().unwrap_or(f64::NAN)
             ));
         }
     }
+
+    md.push_str("\n## Counts per rotation magnitude\n\n");
     md.push_str(
-        "\nThe action maps are the `action_map_NNu.png` files beside this report; \
-                 the entropy table is `entropy.csv`, every number in `report.json`.\n",
+        "Applied rotations over the counted runs, by where the box centre was when it \
+         turned.\n\n| units | degrees | inside the learning region | outside | |\n\
+         |---|---|---|---|---|\n",
+    );
+    if let Some(rows) = report["counts"]["rows"].as_array() {
+        for row in rows {
+            let units = row["magnitude_units"].as_u64().unwrap_or(0);
+            let verdict = if units <= s.threshold_units {
+                "within"
+            } else {
+                "beyond"
+            };
+            md.push_str(&format!(
+                "| {units} | {} | {} | {} | {verdict} |\n",
+                row["degrees"], row["inside"], row["outside"]
+            ));
+        }
+    }
+
+    md.push_str("\n## Action maps\n\n");
+    md.push_str(
+        "Box centres where the team turned the box by each magnitude; the effective learning \
+         region outlined (`analyst.action_map.learning_region`).\n\n",
+    );
+    let largest = report["counts"]["largest_applied_units"]
+        .as_u64()
+        .unwrap_or(0);
+    for units in 1..=largest {
+        let file = action_map_file_name(units as u32);
+        md.push_str(&format!("![{units} units]({file})\n"));
+    }
+    md.push_str(
+        "\nEvery number is in `predict.json` and `report.json` beside this file; the counts \
+         in `action_map_counts.csv`, the entropy table in `entropy.csv`, the bootstrap's \
+         tallies in `bootstrap.json`.\n",
     );
     md
 }

@@ -28,6 +28,15 @@
 //!   [`ActionMapParams::successful_episodes_only`], only ended, successful
 //!   episodes go into the counts, whatever order their events and states
 //!   arrived in.
+//! - A **run** is one counted episode. With
+//!   [`ActionMapParams::distinct_runs_only`], an episode whose events (step,
+//!   magnitude, box centre, collided; in step order) are bit-identical to an
+//!   earlier counted episode's *from the same source* is a repeat and is left
+//!   out: a trained team run greedily repeats one trajectory exactly, and
+//!   twenty copies of it are one observation, not twenty. A **source** is one
+//!   stretch of episodes from one team ([`ActionMaps::begin_source`]; one bag
+//!   per trained seed offline, the one world live); identical runs from two
+//!   sources both count, since two seeds that agree are two observations.
 //!
 //! Everything is kept as plain lists and sets and only summarised when asked
 //! ([`ActionMaps::counts`]), so the result does not depend on how the two
@@ -37,7 +46,7 @@
 //! bytes for each new episode.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
-use std::hash::{BuildHasherDefault, Hasher};
+use std::hash::{BuildHasherDefault, Hash, Hasher};
 
 use boxpush_msgs::{BoxState, RotationEvent};
 use serde::Serialize;
@@ -87,9 +96,12 @@ pub enum ActionMapError {
         /// Height, metres.
         height_m: f64,
     },
-    /// `min_count_inside` was 0, which would call every magnitude effective.
-    #[error("min_count_inside must be at least 1, got 0")]
-    ZeroLimit,
+    /// `min_count_per_run` was 0, negative, NaN or infinite.
+    #[error("min_count_per_run must be a finite number greater than 0, got {value}")]
+    InvalidLimit {
+        /// The rejected limit.
+        value: f64,
+    },
 }
 
 /// `learning_region[.<shape>[.<field>]]`: where in the `action_map` config
@@ -406,6 +418,16 @@ fn check_polygon(name: &str, flat: &[f64]) -> Result<Vec<(f64, f64)>, ActionMapE
     Ok(corners)
 }
 
+/// Two runs' events, each in step order, are bit-identical.
+fn same_run(a: &[&MapEvent], b: &[&MapEvent]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            (x.step, x.magnitude_units, x.collided) == (y.step, y.magnitude_units, y.collided)
+                && x.x_m.to_bits() == y.x_m.to_bits()
+                && x.y_m.to_bits() == y.y_m.to_bits()
+        })
+}
+
 /// A rotation event as the maps keep it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MapEvent {
@@ -626,13 +648,17 @@ pub struct MagnitudeCounts {
     pub zero_rotation_events: u64,
     /// Events counted (every magnitude, collided included).
     pub events_counted: u64,
-    /// Events left out because their episode did not (yet) end in success
-    /// (only with `successful_episodes_only`).
+    /// Events left out: their episode did not (yet) end in success (only
+    /// with `successful_episodes_only`) or repeats a counted run.
     pub events_excluded: u64,
-    /// Episodes whose events were counted.
+    /// Runs counted: episodes whose events went into the counts.
     pub episodes_counted: u64,
-    /// Episodes with events that were left out.
+    /// Episodes with events left out because they did not end in success.
     pub episodes_excluded: u64,
+    /// Episodes left out as repeats of a counted run of their source.
+    pub repeats_folded: u64,
+    /// Sources (trained teams, bags) among the counted runs.
+    pub sources: u64,
 }
 
 impl MagnitudeCounts {
@@ -661,8 +687,33 @@ pub struct ActionMaps {
     /// one episode, so this skips the set for all but the first of a run.
     last_rotation_episode: Option<u32>,
     ended: BTreeMap<u32, EpisodeEnd>,
+    /// The first episode of each source after the first, ascending.
+    source_starts: Vec<u32>,
     states: u64,
     rejected: RejectedEvents,
+}
+
+/// The runs that go into the counts: see the module documentation.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CountedRuns {
+    /// Each counted episode and its source (0, 1, ...).
+    pub source_of: BTreeMap<u32, u32>,
+    /// Episodes left out as repeats of a counted one from the same source.
+    pub repeats: u64,
+    /// Episodes with events left out because they did not end in success.
+    pub unsuccessful: u64,
+}
+
+impl CountedRuns {
+    /// Whether `episode`'s events go into the counts.
+    pub fn counts(&self, episode: u32) -> bool {
+        self.source_of.contains_key(&episode)
+    }
+
+    /// Distinct sources among the counted runs.
+    pub fn sources(&self) -> u64 {
+        self.source_of.values().collect::<BTreeSet<_>>().len() as u64
+    }
 }
 
 impl ActionMaps {
@@ -680,8 +731,10 @@ impl ActionMaps {
                 unit_deg: unit_rotation_deg,
             });
         }
-        if params.min_count_inside == 0 {
-            return Err(ActionMapError::ZeroLimit);
+        if !(params.min_count_per_run.is_finite() && params.min_count_per_run > 0.0) {
+            return Err(ActionMapError::InvalidLimit {
+                value: params.min_count_per_run,
+            });
         }
         let region = LearningRegion::new(&params.learning_region, field_width_m, field_height_m)?;
         Ok(Self {
@@ -693,6 +746,7 @@ impl ActionMaps {
             rotation_episodes: BTreeSet::new(),
             last_rotation_episode: None,
             ended: BTreeMap::new(),
+            source_starts: Vec::new(),
             states: 0,
             rejected: RejectedEvents::default(),
         })
@@ -807,6 +861,23 @@ impl ActionMaps {
             .map_or(0, |e| e.saturating_add(1))
     }
 
+    /// Starts a new source (see the module documentation): the episodes from
+    /// [`ActionMaps::next_free_episode`] on belong to it. Returns that episode
+    /// id, the offset a caller adds to the new source's own episode numbers.
+    pub fn begin_source(&mut self) -> u32 {
+        let start = self.next_free_episode();
+        if start > 0 && self.source_starts.last() != Some(&start) {
+            self.source_starts.push(start);
+        }
+        start
+    }
+
+    /// The source `episode` belongs to.
+    fn source_of(&self, episode: u32) -> u32 {
+        // At most u32::MAX sources, since each holds at least one episode id.
+        self.source_starts.partition_point(|&s| s <= episode) as u32
+    }
+
     /// Distinct episodes that have ended (a `done` state arrived).
     pub fn episodes_ended(&self) -> u64 {
         self.ended.len() as u64
@@ -832,23 +903,65 @@ impl ActionMaps {
         self.rejected
     }
 
-    /// Whether an event of `episode` goes into the counts.
-    fn counts_episode(&self, episode: u32) -> bool {
+    /// Whether `episode` passes the success filter.
+    fn successful_if_asked(&self, episode: u32) -> bool {
         !self.params.successful_episodes_only
             || self.ended.get(&episode).is_some_and(|end| end.success)
     }
 
+    /// The runs that go into the counts: successful (if asked) and, with
+    /// `distinct_runs_only`, not a repeat of an earlier run of their source.
+    pub fn counted_runs(&self) -> CountedRuns {
+        let mut runs = CountedRuns::default();
+        let mut by_episode: BTreeMap<u32, Vec<&MapEvent>> = BTreeMap::new();
+        for event in &self.events {
+            by_episode.entry(event.episode).or_default().push(event);
+        }
+        // (source, fingerprint) -> the counted episodes with it; a full comparison
+        // settles a shared fingerprint, so a hash collision cannot fold two runs.
+        let mut seen: HashMap<(u32, u64), Vec<Vec<&MapEvent>>> = HashMap::new();
+        for (episode, mut events) in by_episode {
+            if !self.successful_if_asked(episode) {
+                runs.unsuccessful += 1;
+                continue;
+            }
+            let source = self.source_of(episode);
+            if self.params.distinct_runs_only {
+                events.sort_unstable_by_key(|e| e.step);
+                let mut hasher = std::collections::hash_map::DefaultHasher::new();
+                for e in &events {
+                    (
+                        e.step,
+                        e.magnitude_units,
+                        e.x_m.to_bits(),
+                        e.y_m.to_bits(),
+                        e.collided,
+                    )
+                        .hash(&mut hasher);
+                }
+                let earlier = seen.entry((source, hasher.finish())).or_default();
+                if earlier.iter().any(|run| same_run(run, &events)) {
+                    runs.repeats += 1;
+                    continue;
+                }
+                earlier.push(events);
+            }
+            runs.source_of.insert(episode, source);
+        }
+        runs
+    }
+
     /// The events that go into the counts (see the module documentation).
     pub fn counted_events(&self) -> impl Iterator<Item = &MapEvent> + '_ {
-        self.events
-            .iter()
-            .filter(|e| self.counts_episode(e.episode))
+        let runs = self.counted_runs();
+        self.events.iter().filter(move |e| runs.counts(e.episode))
     }
 
     /// Counts per magnitude over the events that go into the counts.
     pub fn counts(&self) -> MagnitudeCounts {
-        let largest = self
-            .counted_events()
+        let runs = self.counted_runs();
+        let counted_events = || self.events.iter().filter(|e| runs.counts(e.episode));
+        let largest = counted_events()
             .map(|e| e.magnitude_units)
             .max()
             .unwrap_or(0);
@@ -865,7 +978,7 @@ impl ActionMaps {
         let mut zero = 0;
         let mut counted = 0;
         let mut largest_applied = 0;
-        for event in self.counted_events() {
+        for event in counted_events() {
             counted += 1;
             let Some(row) = event
                 .magnitude_units
@@ -887,19 +1000,16 @@ impl ActionMaps {
                 largest_applied = largest_applied.max(event.magnitude_units);
             }
         }
-        let episodes_counted = self
-            .rotation_episodes
-            .iter()
-            .filter(|&&e| self.counts_episode(e))
-            .count() as u64;
         MagnitudeCounts {
             rows,
             largest_applied_units: largest_applied,
             zero_rotation_events: zero,
             events_counted: counted,
             events_excluded: self.events.len() as u64 - counted,
-            episodes_counted,
-            episodes_excluded: self.rotation_episodes.len() as u64 - episodes_counted,
+            episodes_counted: runs.source_of.len() as u64,
+            episodes_excluded: runs.unsuccessful,
+            repeats_folded: runs.repeats,
+            sources: runs.sources(),
         }
     }
 }
@@ -923,8 +1033,9 @@ mod tests {
                 "approach",
                 RegionShape::rectangle(7.0, 12.0, 0.0, 10.0),
             )]),
-            min_count_inside: 2,
+            min_count_per_run: 0.5,
             successful_episodes_only: successful_only,
+            distinct_runs_only: true,
         }
     }
 
@@ -1109,12 +1220,13 @@ mod tests {
     #[test]
     fn an_episode_counts_once_whatever_the_interleaving() {
         // Two successful episodes and one failed, each with events and a
-        // done state; feed them in several orders, with repeats.
+        // done state (three distinct runs); feed them in several orders,
+        // with repeats.
         let mut messages: Vec<Result<RotationEvent, BoxState>> = Vec::new();
         for episode in 0..3u32 {
             for step in 0..6u32 {
                 let deg = 5.0 * f64::from(step % 3 + 1);
-                let x = 6.0 + f64::from(step);
+                let x = 6.0 + f64::from(step) + 0.1 * f64::from(episode);
                 messages.push(Ok(event(episode, step, deg, x)));
             }
             messages.push(Err(done(episode, episode != 1)));
@@ -1193,14 +1305,77 @@ mod tests {
         assert_eq!(maps.states(), 3);
     }
 
+    /// Episodes `first..first + n`, each one 10-deg turn at x = 9 then one 5-deg turn
+    /// at `x`, all successful.
+    fn add_runs(maps: &mut ActionMaps, first: u32, n: u32, x: f64) {
+        for episode in first..first + n {
+            maps.add_rotation(&event(episode, 0, 10.0, 9.0)).unwrap();
+            maps.add_rotation(&event(episode, 1, 5.0, x)).unwrap();
+            maps.add_state(&done(episode, true));
+        }
+    }
+
+    #[test]
+    fn repeated_runs_of_one_source_count_once_and_other_sources_count_again() {
+        let mut maps = ActionMaps::new(5.0, &params(true), 24.0, 10.0).unwrap();
+        assert_eq!(maps.begin_source(), 0);
+        add_runs(&mut maps, 0, 5, 10.0); // five copies of one run
+        add_runs(&mut maps, 5, 1, 10.5); // a different run
+        let counts = maps.counts();
+        assert_eq!(
+            (
+                counts.episodes_counted,
+                counts.repeats_folded,
+                counts.sources
+            ),
+            (2, 4, 1)
+        );
+        assert_eq!((counts.inside(1), counts.inside(2)), (2, 2));
+        assert_eq!(counts.events_excluded, 8);
+
+        // The same run from a second source (another seed) is a second observation.
+        assert_eq!(maps.begin_source(), 6);
+        add_runs(&mut maps, 6, 3, 10.0);
+        let counts = maps.counts();
+        assert_eq!(
+            (
+                counts.episodes_counted,
+                counts.repeats_folded,
+                counts.sources
+            ),
+            (3, 6, 2)
+        );
+        assert_eq!(counts.inside(1), 3);
+        let runs = maps.counted_runs();
+        assert_eq!(
+            runs.source_of,
+            BTreeMap::from([(0, 0), (5, 0), (6, 1)]),
+            "the first of each kind is the one kept"
+        );
+
+        // A run differing in one bit of one centre is not a repeat.
+        add_runs(&mut maps, 9, 1, f64::from_bits(10.0f64.to_bits() + 1));
+        assert_eq!(maps.counts().episodes_counted, 4);
+
+        let mut p = params(true);
+        p.distinct_runs_only = false;
+        let mut every = ActionMaps::new(5.0, &p, 24.0, 10.0).unwrap();
+        add_runs(&mut every, 0, 5, 10.0);
+        let counts = every.counts();
+        assert_eq!((counts.episodes_counted, counts.repeats_folded), (5, 0));
+        assert_eq!(counts.inside(2), 5);
+    }
+
     #[test]
     fn settings_are_checked() {
         let mut p = params(true);
-        p.min_count_inside = 0;
-        assert_eq!(
-            ActionMaps::new(5.0, &p, 24.0, 10.0).unwrap_err(),
-            ActionMapError::ZeroLimit
-        );
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            p.min_count_per_run = bad;
+            assert!(matches!(
+                ActionMaps::new(5.0, &p, 24.0, 10.0),
+                Err(ActionMapError::InvalidLimit { .. })
+            ));
+        }
         assert!(matches!(
             ActionMaps::new(0.0, &params(true), 24.0, 10.0),
             Err(ActionMapError::InvalidUnit { .. })

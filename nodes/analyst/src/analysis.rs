@@ -9,9 +9,11 @@
 //!
 //! Let `inside(m)` be the number of applied (not colliding) rotations of
 //! magnitude m units (m = 1, 2, ...) whose box centre lay in the effective
-//! learning region, over the episodes that count (see
-//! [`crate::action_map`]), and `L` the config's `min_count_inside` (>= 1).
-//! Magnitudes never seen have `inside(m) = 0`.
+//! learning region, over the runs that count (successful, repeats folded:
+//! see [`crate::action_map`]); `R` the number of those runs; and the limit
+//! `L = min_count_per_run x R` (the config's `min_count_per_run` > 0). The
+//! limit grows with the data, so 10 seeds and the paper's 100 are judged by
+//! one rule. Magnitudes never seen have `inside(m) = 0`.
 //!
 //! - The **first magnitude beyond the threshold** is the smallest m >= 1 with
 //!   `inside(m) < L`. It always exists: past the largest magnitude seen the
@@ -40,8 +42,11 @@ use serde::Serialize;
 use crate::action_map::{ActionMaps, MagnitudeCounts, RejectedEvents};
 use crate::entropy::{EntropyError, EntropyTable, EntropyTableParams, OptimalTeamSize};
 use crate::params::{ActionMapParams, EntropyParams};
-use crate::plot::{plot_action_map, FieldDrawing, LabelledPolygon};
+use crate::plot::{plot_action_map, plot_effective_entropy, FieldDrawing, LabelledPolygon};
 use crate::report::{write_atomically, write_bytes_atomically, write_entropy_csv, OutputError};
+
+/// The effective-entropy curve's file name.
+pub const EFFECTIVE_ENTROPY_PNG: &str = "effective_entropy.png";
 
 /// Header line of the counts CSV.
 pub const ACTION_MAP_CSV_HEADER: &str =
@@ -71,16 +76,20 @@ pub enum AnalysisError {
         /// A hint on what to check, or "".
         hint: String,
     },
-    /// Even 1 unit occurred fewer than `min_count_inside` times in the
-    /// region, so the threshold would be 0.
+    /// Even 1 unit occurred fewer than the limit's times in the region, so
+    /// the threshold would be 0.
     #[error(
-        "no rotation magnitude reaches min_count_inside = {min_count_inside} inside the learning \
-         region (counts inside by magnitude: {counts}); the region may miss where the box went, \
-         or there are too few episodes"
+        "no rotation magnitude reaches the limit of {limit} rotations inside the learning region \
+         (min_count_per_run = {min_count_per_run} x {runs} runs; counts inside by magnitude: \
+         {counts}); the region may miss where the box went"
     )]
     NoMagnitudeMeetsLimit {
-        /// The limit.
-        min_count_inside: u64,
+        /// The limit, rotations.
+        limit: f64,
+        /// The config's limit per run.
+        min_count_per_run: f64,
+        /// Runs counted.
+        runs: u64,
         /// "1 unit: 3, 2 units: 0, ..." for the message.
         counts: String,
     },
@@ -93,8 +102,12 @@ pub enum AnalysisError {
 /// documentation for the rule).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ThresholdDecision {
-    /// The limit L.
-    pub min_count_inside: u64,
+    /// The config's limit per run.
+    pub min_count_per_run: f64,
+    /// Runs counted, R.
+    pub runs_counted: u64,
+    /// The limit L = min_count_per_run x R, rotations.
+    pub limit: f64,
     /// The threshold T, whole units (>= 1).
     pub threshold_units: u32,
     /// T in degrees.
@@ -112,9 +125,12 @@ pub struct ThresholdDecision {
 /// Applies the threshold rule to `counts`.
 pub fn decide_threshold(
     counts: &MagnitudeCounts,
-    min_count_inside: u64,
+    min_count_per_run: f64,
     unit_rotation_deg: f64,
 ) -> Result<ThresholdDecision, AnalysisError> {
+    let runs = counts.episodes_counted;
+    let limit = min_count_per_run * runs as f64;
+    let below = |count: u64| (count as f64) < limit;
     if counts.largest_applied_units == 0 {
         let collided = counts
             .rows
@@ -140,7 +156,7 @@ pub fn decide_threshold(
     // The first m with inside(m) < L; inside(largest + 1) is 0 < L, so the
     // search always ends by then.
     let first_beyond = (1..=counts.largest_applied_units + 1)
-        .find(|&m| counts.inside(m) < min_count_inside)
+        .find(|&m| below(counts.inside(m)))
         .unwrap_or(counts.largest_applied_units + 1);
     if first_beyond == 1 {
         let listed: Vec<String> = counts
@@ -156,7 +172,9 @@ pub fn decide_threshold(
             })
             .collect();
         return Err(AnalysisError::NoMagnitudeMeetsLimit {
-            min_count_inside,
+            limit,
+            min_count_per_run,
+            runs,
             counts: listed.join(", "),
         });
     }
@@ -164,11 +182,13 @@ pub fn decide_threshold(
     let above_limit_beyond_units = counts
         .rows
         .iter()
-        .filter(|r| r.magnitude_units > first_beyond && r.inside >= min_count_inside)
+        .filter(|r| r.magnitude_units > first_beyond && !below(r.inside))
         .map(|r| r.magnitude_units)
         .collect();
     Ok(ThresholdDecision {
-        min_count_inside,
+        min_count_per_run,
+        runs_counted: runs,
+        limit,
         threshold_units,
         threshold_deg: f64::from(threshold_units) * unit_rotation_deg,
         first_beyond_units: first_beyond,
@@ -218,7 +238,7 @@ pub fn analyse(
 ) -> Result<AnalysisReport, AnalysisError> {
     let unit = maps.unit_rotation_deg();
     let counts = maps.counts();
-    let threshold = decide_threshold(&counts, maps.params().min_count_inside, unit)?;
+    let threshold = decide_threshold(&counts, maps.params().min_count_per_run, unit)?;
     let table = EntropyTable::compute(&EntropyTableParams::from_config(
         entropy,
         unit,
@@ -291,6 +311,8 @@ pub fn action_map_file_name(units: u32) -> String {
 ///   applied rotations, inside the region in blue, outside in grey;
 /// - `action_map_counts.csv` ([`ACTION_MAP_CSV_HEADER`]);
 /// - `entropy.csv` (the existing entropy CSV, under the measured threshold);
+/// - [`EFFECTIVE_ENTROPY_PNG`]: the effective-entropy curve under the measured
+///   threshold, its argmax marked (like paper Fig. 7);
 /// - `report.json`: every number of the report, the `EntropyReport` message
 ///   fields included.
 pub fn write_analysis(
@@ -348,6 +370,10 @@ pub fn write_analysis(
 
     let path = dir.join("entropy.csv");
     write_entropy_csv(&report.table, &path)?;
+    written.paths.push(path);
+
+    let path = dir.join(EFFECTIVE_ENTROPY_PNG);
+    plot_effective_entropy(&report.table, &path)?;
     written.paths.push(path);
 
     let path = dir.join("report.json");
@@ -458,12 +484,14 @@ mod tests {
             events_excluded: 0,
             episodes_counted: 1,
             episodes_excluded: 0,
+            repeats_folded: 0,
+            sources: 1,
         }
     }
 
     #[test]
     fn threshold_is_the_magnitude_before_the_first_below_the_limit() {
-        let d = decide_threshold(&counts(&[50, 20, 9, 0, 4]), 5, 5.0).unwrap();
+        let d = decide_threshold(&counts(&[50, 20, 9, 0, 4]), 5.0, 5.0).unwrap();
         assert_eq!(d.threshold_units, 3);
         assert_eq!(d.threshold_deg, 15.0);
         assert_eq!(d.first_beyond_units, 4);
@@ -472,36 +500,53 @@ mod tests {
         assert!(d.above_limit_beyond_units.is_empty());
 
         // A count exactly at the limit is within; one below is beyond.
-        let d = decide_threshold(&counts(&[5, 4]), 5, 2.5).unwrap();
+        let d = decide_threshold(&counts(&[5, 4]), 5.0, 2.5).unwrap();
         assert_eq!((d.threshold_units, d.threshold_deg), (1, 2.5));
         assert_eq!(d.first_beyond_inside, 4);
 
         // Every magnitude seen meets the limit: the threshold is the
         // largest seen, and the first beyond is one more (count 0).
-        let d = decide_threshold(&counts(&[9, 9, 9]), 5, 5.0).unwrap();
+        let d = decide_threshold(&counts(&[9, 9, 9]), 5.0, 5.0).unwrap();
         assert_eq!((d.threshold_units, d.first_beyond_units), (3, 4));
 
         // A magnitude past the gap that reaches the limit again stays
         // beyond, and is listed.
-        let d = decide_threshold(&counts(&[9, 1, 9, 0, 7]), 5, 5.0).unwrap();
+        let d = decide_threshold(&counts(&[9, 1, 9, 0, 7]), 5.0, 5.0).unwrap();
         assert_eq!(d.threshold_units, 1);
         assert_eq!(d.above_limit_beyond_units, vec![3, 5]);
+    }
+
+    #[test]
+    fn the_limit_is_per_run() {
+        // 0.5 a run over 10 runs is a limit of 5 rotations; over 20 runs, 10.
+        let mut c = counts(&[50, 20, 9, 4]);
+        c.episodes_counted = 10;
+        let d = decide_threshold(&c, 0.5, 5.0).unwrap();
+        assert_eq!((d.limit, d.runs_counted, d.threshold_units), (5.0, 10, 3));
+        c.episodes_counted = 20;
+        let d = decide_threshold(&c, 0.5, 5.0).unwrap();
+        assert_eq!((d.limit, d.threshold_units), (10.0, 2));
+        // A fractional limit: 0.25 x 10 = 2.5, so 2 is below and 3 is not.
+        let mut c = counts(&[3, 2]);
+        c.episodes_counted = 10;
+        let d = decide_threshold(&c, 0.25, 5.0).map(|d| d.threshold_units);
+        assert_eq!(d, Ok(1));
     }
 
     #[test]
     fn no_data_is_an_error_not_a_threshold() {
         let mut empty = counts(&[]);
         empty.events_counted = 0;
-        let e = decide_threshold(&empty, 5, 5.0).unwrap_err();
+        let e = decide_threshold(&empty, 5.0, 5.0).unwrap_err();
         assert!(matches!(e, AnalysisError::NoRotations { .. }), "{e}");
         assert!(e.to_string().contains("no rotation to measure"), "{e}");
 
-        let e = decide_threshold(&counts(&[4, 9]), 5, 5.0).unwrap_err();
+        let e = decide_threshold(&counts(&[4, 9]), 5.0, 5.0).unwrap_err();
         assert_eq!(
             e.to_string(),
-            "no rotation magnitude reaches min_count_inside = 5 inside the learning region \
-             (counts inside by magnitude: 1 unit: 4, 2 units: 9); the region may miss where the \
-             box went, or there are too few episodes"
+            "no rotation magnitude reaches the limit of 5 rotations inside the learning region \
+             (min_count_per_run = 5 x 1 runs; counts inside by magnitude: 1 unit: 4, 2 units: \
+             9); the region may miss where the box went"
         );
     }
 
@@ -512,8 +557,9 @@ mod tests {
                 RegionShape::rectangle(7.0, 12.0, 0.0, 10.0),
             )]
             .into(),
-            min_count_inside: 3,
+            min_count_per_run: 3.0,
             successful_episodes_only: true,
+            distinct_runs_only: true,
         };
         let mut maps = ActionMaps::new(5.0, &params, 24.0, 10.0).unwrap();
         let mut step = 0;
@@ -591,7 +637,7 @@ mod tests {
         // A looser limit moves the threshold: 2 units with L = 5.
         let mut maps = maps_with(&[10, 6, 3, 2], 0);
         let mut params = maps.params().clone();
-        params.min_count_inside = 5;
+        params.min_count_per_run = 5.0;
         let events: Vec<_> = maps.events().to_vec();
         maps = ActionMaps::new(5.0, &params, 24.0, 10.0).unwrap();
         for e in events {
@@ -645,7 +691,7 @@ mod tests {
         )
         .unwrap();
         // Magnitudes 1..=8 (the far-off 40 deg events) get a map each.
-        assert_eq!(written.paths.len(), 8 + 3);
+        assert_eq!(written.paths.len(), 8 + 4);
         assert!(dir.path().join("action_map_08u.png").exists());
         let csv = std::fs::read_to_string(dir.path().join("action_map_counts.csv")).unwrap();
         let lines: Vec<&str> = csv.lines().collect();

@@ -1,12 +1,16 @@
-//! How stable the measured threshold and the predicted team size are: a bootstrap over
-//! episodes (issue 6). The episodes behind the counts are drawn again with replacement,
-//! as many as there were, the counts summed from the drawn episodes, and the threshold
-//! rule ([`decide_threshold`]) and the entropy argmax applied to each resample.
+//! How stable the measured threshold and the predicted team size are: a two-level
+//! bootstrap over sources (trained seeds) and the runs within them. Each resample draws
+//! as many sources as there were, with replacement, and within each drawn source as many
+//! of its runs as it had, with replacement; the counts are summed from the drawn runs, and
+//! the threshold rule ([`decide_threshold`], its limit scaled by the runs drawn) and the
+//! entropy argmax are applied to it.
 //!
-//! Episodes are the unit of resampling because steps within one run are not independent
-//! (the box moves a little per step); when the runs come from several trained seeds, a
-//! resample mixes seeds as the original data do. A resample that gives no threshold (too
-//! few rotations drawn) is counted, not dropped silently.
+//! Runs, not steps, are the smallest unit because steps within one run are not
+//! independent (the box moves a little per step); seeds are the outer unit because runs
+//! of one trained team share its network and are not independent of each other either.
+//! With one source (the live analyst, one bag) it is the plain bootstrap over runs. A
+//! resample that gives no threshold (too few rotations drawn) is counted, not dropped
+//! silently.
 
 use std::collections::BTreeMap;
 
@@ -27,8 +31,11 @@ pub struct ThresholdBootstrap {
     pub resamples: u32,
     /// The seed of the resampling.
     pub seed: u64,
-    /// Episodes in the data (and in each resample).
-    pub episodes: usize,
+    /// Sources (trained seeds, bags) in the data, and drawn in each resample.
+    pub sources: usize,
+    /// Runs in the data (repeats folded); a resample draws as many from each drawn
+    /// source as it holds.
+    pub runs: usize,
     /// How often each threshold (whole units) came out.
     pub threshold_units: BTreeMap<u32, u32>,
     /// How often each predicted optimal team size came out.
@@ -62,11 +69,18 @@ pub enum BootstrapError {
     Entropy(#[from] EntropyError),
 }
 
-/// Per episode, applied rotations per magnitude: (inside, outside), index = units - 1.
-fn per_episode(maps: &ActionMaps) -> Vec<Vec<(u64, u64)>> {
-    let mut episodes: BTreeMap<u32, Vec<(u64, u64)>> = BTreeMap::new();
+/// Per run, applied rotations per magnitude: (inside, outside), index = units - 1.
+type RunRows = Vec<(u64, u64)>;
+
+/// Per source, in source order, its runs' rows.
+fn per_source(maps: &ActionMaps) -> Vec<Vec<RunRows>> {
+    let runs = maps.counted_runs();
+    let mut episodes: BTreeMap<u32, RunRows> =
+        runs.source_of.keys().map(|&e| (e, Vec::new())).collect();
     for event in maps.counted_events() {
-        let rows = episodes.entry(event.episode).or_default();
+        let Some(rows) = episodes.get_mut(&event.episode) else {
+            continue;
+        };
         if event.collided || event.magnitude_units == 0 {
             continue;
         }
@@ -80,10 +94,16 @@ fn per_episode(maps: &ActionMaps) -> Vec<Vec<(u64, u64)>> {
             rows[i].1 += 1;
         }
     }
-    episodes.into_values().collect()
+    let mut sources: BTreeMap<u32, Vec<RunRows>> = BTreeMap::new();
+    for (episode, rows) in episodes {
+        if let Some(&source) = runs.source_of.get(&episode) {
+            sources.entry(source).or_default().push(rows);
+        }
+    }
+    sources.into_values().collect()
 }
 
-fn counts_of(rows: &[(u64, u64)], unit_deg: f64) -> MagnitudeCounts {
+fn counts_of(rows: &[(u64, u64)], unit_deg: f64, runs: u64) -> MagnitudeCounts {
     let largest = rows
         .iter()
         .rposition(|&(inside, outside)| inside + outside > 0)
@@ -105,33 +125,36 @@ fn counts_of(rows: &[(u64, u64)], unit_deg: f64) -> MagnitudeCounts {
         zero_rotation_events: 0,
         events_counted: rows.iter().map(|&(a, b)| a + b).sum(),
         events_excluded: 0,
-        episodes_counted: 0,
+        episodes_counted: runs,
         episodes_excluded: 0,
+        repeats_folded: 0,
+        sources: 0,
     }
 }
 
-/// Draws `resamples` bootstrap resamples of the episodes in `maps` with the generator
-/// seeded `seed`, and tallies each one's threshold and predicted optimum (the exact
-/// effective entropy's argmax under `entropy`'s team sizes).
+/// Draws `resamples` bootstrap resamples of the sources and runs in `maps` with the
+/// generator seeded `seed`, and tallies each one's threshold and predicted optimum (the
+/// exact effective entropy's argmax under `entropy`'s team sizes).
 pub fn bootstrap_threshold(
     maps: &ActionMaps,
     entropy: &EntropyParams,
     resamples: u32,
     seed: u64,
 ) -> Result<ThresholdBootstrap, BootstrapError> {
-    let episodes = per_episode(maps);
-    if episodes.is_empty() {
+    let sources = per_source(maps);
+    if sources.is_empty() {
         return Err(BootstrapError::NoEpisodes);
     }
     let unit = maps.unit_rotation_deg();
-    let limit = maps.params().min_count_inside;
-    let width = episodes.iter().map(Vec::len).max().unwrap_or(0);
+    let per_run = maps.params().min_count_per_run;
+    let width = sources.iter().flatten().map(Vec::len).max().unwrap_or(0);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut optimum_of: BTreeMap<u32, usize> = BTreeMap::new();
     let mut result = ThresholdBootstrap {
         resamples,
         seed,
-        episodes: episodes.len(),
+        sources: sources.len(),
+        runs: sources.iter().map(Vec::len).sum(),
         threshold_units: BTreeMap::new(),
         optimal_team_size: BTreeMap::new(),
         without_threshold: 0,
@@ -139,15 +162,21 @@ pub fn bootstrap_threshold(
     let mut sum = vec![(0u64, 0u64); width];
     for _ in 0..resamples {
         sum.iter_mut().for_each(|s| *s = (0, 0));
-        for _ in 0..episodes.len() {
-            let drawn = &episodes[rng.random_range(0..episodes.len())];
-            for (s, &(inside, outside)) in sum.iter_mut().zip(drawn) {
-                s.0 += inside;
-                s.1 += outside;
+        let mut runs_drawn = 0u64;
+        for _ in 0..sources.len() {
+            let runs = &sources[rng.random_range(0..sources.len())];
+            for _ in 0..runs.len() {
+                let drawn = &runs[rng.random_range(0..runs.len())];
+                for (s, &(inside, outside)) in sum.iter_mut().zip(drawn) {
+                    s.0 += inside;
+                    s.1 += outside;
+                }
             }
+            runs_drawn += runs.len() as u64;
         }
         // A resample with too few rotations for the rule is counted as such.
-        let Ok(decision) = decide_threshold(&counts_of(&sum, unit), limit, unit) else {
+        let counts = counts_of(&sum, unit, runs_drawn);
+        let Ok(decision) = decide_threshold(&counts, per_run, unit) else {
             result.without_threshold += 1;
             continue;
         };
@@ -179,20 +208,34 @@ mod tests {
     use crate::params::{ActionMapParams, RegionShape};
     use boxpush_msgs::{BoxState, RotationEvent};
 
-    /// Episodes, each with `inside[m - 1]` applied rotations of m units in the region.
-    fn maps(episodes: &[&[u32]]) -> ActionMaps {
-        let params = ActionMapParams {
+    fn params(min_count_per_run: f64, distinct_runs_only: bool) -> ActionMapParams {
+        ActionMapParams {
             learning_region: [(
                 "approach".to_string(),
                 RegionShape::rectangle(7.0, 12.0, 0.0, 10.0),
             )]
             .into(),
-            min_count_inside: 3,
+            min_count_per_run,
             successful_episodes_only: true,
-        };
-        let mut maps = ActionMaps::new(5.0, &params, 24.0, 10.0).unwrap();
+            distinct_runs_only,
+        }
+    }
+
+    /// Episodes of one source, each with `inside[m - 1]` applied rotations of m units in
+    /// the region; every episode counts (repeats are not folded), and the limit is 0.75 a
+    /// run.
+    fn maps(episodes: &[&[u32]]) -> ActionMaps {
+        let mut maps = ActionMaps::new(5.0, &params(0.75, false), 24.0, 10.0).unwrap();
+        add(&mut maps, episodes, 9.0);
+        maps
+    }
+
+    /// Adds `episodes` as a new source, centres at x = `x_m` plus a little per episode.
+    fn add(maps: &mut ActionMaps, episodes: &[&[u32]], x_m: f64) {
+        let first = maps.begin_source();
         for (episode, inside) in episodes.iter().enumerate() {
-            let episode = episode as u32;
+            let x_m = x_m + 0.01 * episode as f64;
+            let episode = first + episode as u32;
             let mut step = 0;
             for (i, &n) in inside.iter().enumerate() {
                 for _ in 0..n {
@@ -200,7 +243,7 @@ mod tests {
                         episode,
                         step,
                         rotation_deg: 5.0 * (i + 1) as f64,
-                        box_x_m: 9.0,
+                        box_x_m: x_m,
                         box_y_m: 2.0,
                         ..RotationEvent::default()
                     })
@@ -215,7 +258,6 @@ mod tests {
                 ..BoxState::default()
             });
         }
-        maps
     }
 
     fn entropy() -> EntropyParams {
@@ -233,7 +275,7 @@ mod tests {
         let episode: &[u32] = &[5, 4, 3];
         let maps = maps(&[episode; 6]);
         let b = bootstrap_threshold(&maps, &entropy(), 200, 1).unwrap();
-        assert_eq!(b.episodes, 6);
+        assert_eq!((b.sources, b.runs), (1, 6));
         assert_eq!(b.threshold_units, BTreeMap::from([(3, 200)]));
         assert_eq!(b.without_threshold, 0);
         assert_eq!(b.optimal_team_size.values().sum::<u32>(), 200);
@@ -261,6 +303,53 @@ mod tests {
                 .unwrap()
                 .threshold_units
         );
+    }
+
+    #[test]
+    fn seeds_are_drawn_whole_and_repeats_are_one_run() {
+        // Seed A's three runs each turn 4 units once in the region, seed B's never: with a
+        // limit of 0.5 x 6 runs = 3, the data give 4 units; a resample with only B drawn
+        // (a quarter of them) gives 3. Drawing runs across seeds would almost never
+        // leave every A run out.
+        let mut maps = ActionMaps::new(5.0, &params(0.5, true), 24.0, 10.0).unwrap();
+        let (turns_4, turns_3): (&[u32], &[u32]) = (&[1, 1, 1, 1], &[1, 1, 1]);
+        add(&mut maps, &[turns_4; 3], 9.0);
+        add(&mut maps, &[turns_3; 3], 10.0);
+        let b = bootstrap_threshold(&maps, &entropy(), 400, 3).unwrap();
+        assert_eq!((b.sources, b.runs), (2, 6));
+        assert_eq!(b.without_threshold, 0);
+        assert!(
+            (0.15..0.35).contains(&b.threshold_share(3)),
+            "{:?}",
+            b.threshold_units
+        );
+        assert!(b.threshold_share(4) > 0.6, "{:?}", b.threshold_units);
+
+        // Ten copies of one run are one run.
+        let mut maps = ActionMaps::new(5.0, &params(0.5, true), 24.0, 10.0).unwrap();
+        let first = maps.begin_source();
+        for episode in first..first + 10 {
+            for (step, deg) in [(0, 5.0), (1, 5.0), (2, 10.0)] {
+                maps.add_rotation(&RotationEvent {
+                    episode,
+                    step,
+                    rotation_deg: deg,
+                    box_x_m: 9.0,
+                    box_y_m: 2.0,
+                    ..RotationEvent::default()
+                })
+                .unwrap();
+            }
+            maps.add_state(&BoxState {
+                episode,
+                done: true,
+                success: true,
+                ..BoxState::default()
+            });
+        }
+        let b = bootstrap_threshold(&maps, &entropy(), 50, 3).unwrap();
+        assert_eq!((b.sources, b.runs), (1, 1));
+        assert_eq!(b.threshold_units, BTreeMap::from([(2, 50)]));
     }
 
     #[test]

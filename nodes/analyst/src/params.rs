@@ -36,9 +36,18 @@ pub struct ActionMapParams {
     /// ones the threshold rule counts. The names label the shapes in the
     /// maps and in error messages.
     pub learning_region: BTreeMap<String, RegionShape>,
-    /// A rotation magnitude with fewer applied rotations than this inside
-    /// the region is beyond the threshold (paper Sec. 4.2: "a set limit").
-    pub min_count_inside: u64,
+    /// The threshold rule's limit, per counted run: a rotation magnitude
+    /// with fewer applied rotations inside the region than this many times
+    /// the number of runs counted is beyond the threshold (paper Sec. 4.2:
+    /// "a set limit"). Per run, so that 10 seeds and the paper's 100 are
+    /// judged alike. Must be finite and above 0.
+    pub min_count_per_run: f64,
+    /// Repeats of a run count once: an episode whose rotation events are
+    /// bit-identical to an earlier episode's from the same source (one bag,
+    /// one trained team) adds nothing to the counts. A trained team run
+    /// greedily repeats one trajectory, so without this 20 episodes of one
+    /// seed weigh 20 times one run of another.
+    pub distinct_runs_only: bool,
     /// Only episodes whose final `BoxState` says `success` go into the maps
     /// (the paper's maps "combine all successful box-pushing runs"); `false`
     /// counts every episode's rotations.
