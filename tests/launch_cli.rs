@@ -15,111 +15,11 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
-use crate::node_procs::{greedy_weights, python, Running};
+use crate::node_procs::{
+    agent_pid, agent_summary, count_after, evaluated_steps, greedy_weights, launch, node_log,
+    python, wait_for_log, wait_until_stepping, world_summary, Running, WAIT,
+};
 use crate::util::{boxpush, config, root, strong_config_edited, text};
-
-/// The longest any child process may take.
-const WAIT: Duration = Duration::from_secs(60);
-
-/// `boxpush eval --step-log`: the in-process reference trajectory.
-fn evaluated_steps(dir: &Path, weights: &Path, runs: u32, seed: u64) -> String {
-    let log = dir.join(format!("eval_{runs}_{seed}.csv"));
-    let output = boxpush(
-        dir,
-        &[
-            "eval",
-            "--weights",
-            weights.to_str().expect("utf-8 path"),
-            "--runs",
-            &runs.to_string(),
-            "--seed",
-            &seed.to_string(),
-            "--step-log",
-            log.to_str().expect("utf-8 path"),
-        ],
-    );
-    assert!(output.status.success(), "eval: {}", text(&output.stderr));
-    std::fs::read_to_string(log).expect("eval step log")
-}
-
-/// Starts `boxpush launch` greedily on `weights` with `extra` arguments; outputs in
-/// `dir/launch`.
-fn launch(
-    dir: &Path,
-    weights: &Path,
-    episodes: u64,
-    seed: u64,
-    domain: u16,
-    extra: &[&str],
-) -> Running {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
-    command
-        .args(["launch", "--no-analyst", "--weights"])
-        .arg(weights)
-        .args(["--episodes", &episodes.to_string()])
-        .args(["--seed", &seed.to_string()])
-        .args(["--domain-id", &domain.to_string()])
-        .arg("--out")
-        .arg(dir.join("launch"))
-        .args(extra)
-        .current_dir(dir)
-        // The nodes' default log filter: the assertions read their rosout messages.
-        .env_remove("RUST_LOG");
-    Running::spawn("launch", command, dir)
-}
-
-fn node_log(dir: &Path, node: &str) -> String {
-    std::fs::read_to_string(dir.join("launch/logs").join(format!("{node}.log"))).unwrap_or_default()
-}
-
-/// Agent `id`'s summary line ("agent_<id>: N choices (M explored), ...").
-fn agent_summary(dir: &Path, id: u32) -> String {
-    let log = node_log(dir, &format!("agent_{id}"));
-    log.lines()
-        .find(|l| l.starts_with(&format!("agent_{id}: ")))
-        .map(str::to_owned)
-        .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"))
-}
-
-/// The world's last summary line.
-fn world_summary(dir: &Path) -> String {
-    node_log(dir, "world")
-        .lines()
-        .rev()
-        .find(|line| line.starts_with("box_world: "))
-        .unwrap_or_else(|| panic!("no summary in the world's log:\n{}", node_log(dir, "world")))
-        .to_owned()
-}
-
-/// The number after `label` in the world's summary, e.g. "absent agent-steps ".
-fn count_after(summary: &str, label: &str) -> u64 {
-    let rest = &summary[summary
-        .find(label)
-        .unwrap_or_else(|| panic!("`{label}` not in {summary}"))
-        + label.len()..];
-    rest.split(|c: char| !c.is_ascii_digit())
-        .next()
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("no number after `{label}` in {summary}"))
-}
-
-/// Waits until the world has started stepping (its start-up line is in its log).
-fn wait_until_stepping(dir: &Path, launch: &mut Running) {
-    let start = Instant::now();
-    while !node_log(dir, "world").contains("box_world: team of") {
-        if let Some(status) = launch.child.try_wait().expect("try_wait") {
-            panic!("launch exited ({status}) early\n{}", launch.logs());
-        }
-        assert!(
-            start.elapsed() < WAIT,
-            "the world never started\n{}\nworld log:\n{}",
-            launch.logs(),
-            node_log(dir, "world")
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    std::thread::sleep(Duration::from_millis(500));
-}
 
 #[test]
 fn the_node_set_and_the_evaluator_give_bit_identical_trajectories() {
@@ -180,31 +80,6 @@ fn ctrl_c_stops_every_node_cleanly() {
     // The world wrote its step log on the way out.
     let steps = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
     assert!(steps.lines().count() > 10, "{steps}");
-}
-
-/// The pid of the `boxpush agent --id <id>` process on `domain`, from /proc.
-fn agent_pid(id: u32, domain: u16) -> Option<u32> {
-    let wanted = ["agent", "--id", &id.to_string()];
-    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmdline
-            .split(|&b| b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        let has = |seq: &[&str]| {
-            args.windows(seq.len())
-                .any(|w| w.iter().zip(seq).all(|(a, b)| a == b))
-        };
-        if has(&wanted) && has(&["--domain-id", &domain.to_string()]) {
-            return Some(pid);
-        }
-    }
-    None
 }
 
 #[test]
@@ -574,19 +449,6 @@ fn one_agent_publishes_its_decisions_for_a_foreign_subscriber() {
             json!(best + 1),
             "greedy: the region is the argmax, {d}"
         );
-    }
-}
-
-/// Waits until `log()` contains `needle`.
-fn wait_for_log(what: &str, log: impl Fn() -> String, needle: &str) {
-    let start = Instant::now();
-    while !log().contains(needle) {
-        assert!(
-            start.elapsed() < WAIT,
-            "{what} never logged `{needle}`:\n{}",
-            log()
-        );
-        std::thread::sleep(Duration::from_millis(50));
     }
 }
 

@@ -1,13 +1,15 @@
 //! Helpers for the tests that run ROS 2 nodes and other programs as processes
-//! (`launch_cli`, `record_cli`, `ros_interop`, `netns`, `launch_scripts`): a guard that stops a child process when a test lets go of it, greedy
-//! weights for a small team, and the venv's Python.
+//! (`launch_cli`, `faults`, `record_cli`, `ros_interop`, `netns`, `launch_scripts`): a guard
+//! that stops a child process when a test lets go of it, greedy weights for a small team,
+//! the venv's Python, `boxpush launch` and the evaluator's reference trajectory, and readers
+//! of the nodes' logs and summaries.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::util::{config, root, text};
+use crate::util::{boxpush, config, root, text};
 
 /// A child process, stopped when the test lets go of it: SIGTERM first (so `boxpush launch`
 /// and launch_scripts/launch.sh stop their own children), SIGKILL if it is still there
@@ -18,6 +20,9 @@ pub struct Running {
     stdout: PathBuf,
     stderr: PathBuf,
 }
+
+/// The longest any child process of a node-set test may take.
+pub const WAIT: Duration = Duration::from_secs(60);
 
 impl Running {
     /// How long a process gets to stop after SIGTERM before it is killed.
@@ -222,4 +227,142 @@ pub fn read_step_log(path: &Path) -> Vec<StepRow> {
             }
         })
         .collect()
+}
+
+/// `boxpush eval --step-log`: the in-process reference trajectory.
+pub fn evaluated_steps(dir: &Path, weights: &Path, runs: u32, seed: u64) -> String {
+    let log = dir.join(format!("eval_{runs}_{seed}.csv"));
+    let output = boxpush(
+        dir,
+        &[
+            "eval",
+            "--weights",
+            weights.to_str().expect("utf-8 path"),
+            "--runs",
+            &runs.to_string(),
+            "--seed",
+            &seed.to_string(),
+            "--step-log",
+            log.to_str().expect("utf-8 path"),
+        ],
+    );
+    assert!(output.status.success(), "eval: {}", text(&output.stderr));
+    std::fs::read_to_string(log).expect("eval step log")
+}
+
+/// Starts `boxpush launch` greedily on `weights` with `extra` arguments; outputs in
+/// `dir/launch`.
+pub fn launch(
+    dir: &Path,
+    weights: &Path,
+    episodes: u64,
+    seed: u64,
+    domain: u16,
+    extra: &[&str],
+) -> Running {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
+    command
+        .args(["launch", "--no-analyst", "--weights"])
+        .arg(weights)
+        .args(["--episodes", &episodes.to_string()])
+        .args(["--seed", &seed.to_string()])
+        .args(["--domain-id", &domain.to_string()])
+        .arg("--out")
+        .arg(dir.join("launch"))
+        .args(extra)
+        .current_dir(dir)
+        // The nodes' default log filter: the assertions read their rosout messages.
+        .env_remove("RUST_LOG");
+    Running::spawn("launch", command, dir)
+}
+
+pub fn node_log(dir: &Path, node: &str) -> String {
+    std::fs::read_to_string(dir.join("launch/logs").join(format!("{node}.log"))).unwrap_or_default()
+}
+
+/// Agent `id`'s summary line ("agent_<id>: N choices (M explored), ...").
+pub fn agent_summary(dir: &Path, id: u32) -> String {
+    let log = node_log(dir, &format!("agent_{id}"));
+    log.lines()
+        .find(|l| l.starts_with(&format!("agent_{id}: ")))
+        .map(str::to_owned)
+        .unwrap_or_else(|| panic!("agent_{id} printed no summary:\n{log}"))
+}
+
+/// The world's last summary line.
+pub fn world_summary(dir: &Path) -> String {
+    node_log(dir, "world")
+        .lines()
+        .rev()
+        .find(|line| line.starts_with("box_world: "))
+        .unwrap_or_else(|| panic!("no summary in the world's log:\n{}", node_log(dir, "world")))
+        .to_owned()
+}
+
+/// The number after `label` in the world's summary, e.g. "absent agent-steps ".
+pub fn count_after(summary: &str, label: &str) -> u64 {
+    let rest = &summary[summary
+        .find(label)
+        .unwrap_or_else(|| panic!("`{label}` not in {summary}"))
+        + label.len()..];
+    rest.split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no number after `{label}` in {summary}"))
+}
+
+/// Waits until the world has started stepping (its start-up line is in its log).
+pub fn wait_until_stepping(dir: &Path, launch: &mut Running) {
+    let start = Instant::now();
+    while !node_log(dir, "world").contains("box_world: team of") {
+        if let Some(status) = launch.child.try_wait().expect("try_wait") {
+            panic!("launch exited ({status}) early\n{}", launch.logs());
+        }
+        assert!(
+            start.elapsed() < WAIT,
+            "the world never started\n{}\nworld log:\n{}",
+            launch.logs(),
+            node_log(dir, "world")
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+}
+
+/// The pid of the `boxpush agent --id <id>` process on `domain`, from /proc.
+pub fn agent_pid(id: u32, domain: u16) -> Option<u32> {
+    let wanted = ["agent", "--id", &id.to_string()];
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let has = |seq: &[&str]| {
+            args.windows(seq.len())
+                .any(|w| w.iter().zip(seq).all(|(a, b)| a == b))
+        };
+        if has(&wanted) && has(&["--domain-id", &domain.to_string()]) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+/// Waits until `log()` contains `needle`.
+pub fn wait_for_log(what: &str, log: impl Fn() -> String, needle: &str) {
+    let start = Instant::now();
+    while !log().contains(needle) {
+        assert!(
+            start.elapsed() < WAIT,
+            "{what} never logged `{needle}`:\n{}",
+            log()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }

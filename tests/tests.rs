@@ -9,6 +9,10 @@
 //! - `config_errors`: bad task configs are refused with file, key and reason,
 //!   and nothing is written.
 //! - `entropy_cli`: `boxpush entropy` tables, files and argument errors.
+//! - `faults`: the fault suite (docs/faults.md): teams of 10 under random SIGKILLs, a
+//!   stall and a late start, greedy and training; the world, the analyst and the recorder
+//!   killed under launch; 10,000 hostile and garbage choices from Cyclone DDS; isolation
+//!   between ROS domains. ROS domains 90 to 97.
 //! - `field_cli`: the field drawing.
 //! - `launch_cli`: the ROS 2 node set as processes (`boxpush launch`, `agent`,
 //!   `param`): bit-identical to the evaluator, Ctrl-C, a crashed agent, hostile
@@ -44,6 +48,7 @@ mod bag_cli;
 mod config_errors;
 mod entropy_cli;
 mod eval_cli;
+mod faults;
 mod field_cli;
 mod launch_cli;
 mod launch_scripts;

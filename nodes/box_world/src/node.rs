@@ -80,6 +80,9 @@ pub struct WorldRunSummary {
     pub team_seen_at_start: bool,
     /// Time from the first state published to the last step, seconds.
     pub stepping_secs: f64,
+    /// Samples on `/team/push_choice` that did not decode as a [`PushChoice`] (garbage from a
+    /// foreign or broken peer): dropped, counted here and logged once, never applied.
+    pub undecodable_choices: u64,
 }
 
 /// Why the node failed.
@@ -210,6 +213,41 @@ async fn send<T: Serialize>(
     Ok(())
 }
 
+/// History depth of the world's reader of `/team/push_choice`: far deeper than the topic's
+/// (64, room for a team's choices). Anyone on the domain can write to the topic, and a
+/// burst of foreign samples (a broken or hostile peer: tests/faults.rs sends 10,000) must not
+/// push the team's own choices out of the reader before the world takes them; the world
+/// drains the reader at every step, so the depth only bounds what a flood can cost in memory.
+pub const CHOICE_READER_DEPTH: usize = 1 << 16;
+
+/// The world's reader of the team's choices: the topic's QoS with [`CHOICE_READER_DEPTH`].
+fn choice_subscription(
+    node: &mut boxpush_node::ros2_client::Node,
+) -> Result<boxpush_node::ros2_client::Subscription<PushChoice>, NodeError> {
+    use boxpush_msgs::RosMessage;
+    use boxpush_node::ros2_client::{qos::History, MessageTypeName};
+    let name = Name::parse(PUSH_CHOICE_TOPIC)
+        .map_err(|err| NodeError::dds(format!("naming topic {PUSH_CHOICE_TOPIC}"), err))?;
+    let qos = topic::qos(PUSH_CHOICE_TOPIC);
+    let dds = node
+        .create_topic(
+            &name,
+            MessageTypeName::new(PushChoice::PACKAGE, PushChoice::NAME),
+            &qos,
+        )
+        .map_err(|err| NodeError::dds(format!("creating topic {PUSH_CHOICE_TOPIC}"), err))?;
+    let reader_qos = qos.history(History::KeepLast {
+        depth: CHOICE_READER_DEPTH,
+    });
+    node.create_subscription::<PushChoice>(&dds, Some(reader_qos))
+        .map_err(|err| {
+            NodeError::dds(
+                format!("creating the subscription to {PUSH_CHOICE_TOPIC}"),
+                err,
+            )
+        })
+}
+
 /// Tracks which agents are absent, so the log says when one goes missing and when it is
 /// back rather than every step.
 struct AbsenceLog {
@@ -241,7 +279,7 @@ pub async fn run<F: Future<Output = ()>>(
     let state_pub = topic::publisher::<BoxState>(node, STATE_TOPIC)?;
     let rotation_pub = topic::publisher::<RotationEvent>(node, ROTATION_TOPIC)?;
     let diagnostics_pub = topic::publisher::<LockstepStatus>(node, DIAGNOSTICS_TOPIC)?;
-    let choices = topic::subscription::<PushChoice>(node, PUSH_CHOICE_TOPIC)?;
+    let choices = choice_subscription(node)?;
     let service_qos = boxpush_node::ros2_client::QosProfile::publisher_default()
         .history(boxpush_node::ros2_client::qos::History::KeepLast { depth: 10 });
     let service_name = Name::parse(RESET_SERVICE)
@@ -295,6 +333,7 @@ pub async fn run<F: Future<Output = ()>>(
                     stop: WorldStop::Stopped,
                     team_seen_at_start: false,
                     stepping_secs: 0.0,
+                    undecodable_choices: 0,
                 });
             }
             () = tokio::time::sleep(Duration::from_millis(20)) => {}
@@ -316,6 +355,7 @@ pub async fn run<F: Future<Output = ()>>(
         absent: vec![false; team_size],
     };
     let (mut episode, mut successes, mut resets_in_world) = (0u32, 0u64, 0u64);
+    let mut undecodable_choices = 0u64;
     let mut world_seed = options.seed;
     let stepping_started = tokio::time::Instant::now();
     let result: Result<WorldStop, WorldNodeError> = 'episodes: loop {
@@ -383,7 +423,16 @@ pub async fn run<F: Future<Output = ()>>(
                                 );
                             }
                         }
-                        Some(Err(err)) => tracing::debug!("an undecodable choice: {err}"),
+                        Some(Err(err)) => {
+                            undecodable_choices += 1;
+                            if undecodable_choices == 1 {
+                                ros_log!(log,
+                                    Warn,
+                                    "dropped a sample on {PUSH_CHOICE_TOPIC} that does not decode \
+                                     as a PushChoice ({err}); further ones are counted, not logged"
+                                );
+                            }
+                        }
                         None => break,
                     },
                     () = &mut deadline => break,
@@ -458,6 +507,11 @@ pub async fn run<F: Future<Output = ()>>(
     };
     let stepping_secs = stepping_started.elapsed().as_secs_f64();
     let status = lockstep.status(Vec::new());
+    ros_log!(
+        log,
+        Info,
+        "box_world: undecodable choice samples dropped: {undecodable_choices}"
+    );
     // The last diagnostics and the final state must reach the readers before we leave.
     tokio::time::sleep(Duration::from_millis(100)).await;
     // Entities before the participant, or RustDDS complains about orphaned writers.
@@ -480,5 +534,6 @@ pub async fn run<F: Future<Output = ()>>(
         stop,
         team_seen_at_start,
         stepping_secs,
+        undecodable_choices,
     })
 }
