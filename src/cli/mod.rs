@@ -13,6 +13,7 @@ mod nodes;
 mod param;
 mod predict;
 mod record;
+mod sweep;
 mod train;
 
 use std::path::{Path, PathBuf};
@@ -51,6 +52,7 @@ enum Command {
     /// Start a new episode from a seed: calls the box_world node's /box_world/reset service.
     Reset(param::ResetArgs),
     Predict(predict::PredictArgs),
+    Sweep(sweep::SweepArgs),
 }
 
 /// An error and how the process should exit because of it.
@@ -115,6 +117,7 @@ pub fn run() -> Result<(), Failure> {
         Command::Param(command) => param::run(command),
         Command::Reset(args) => param::run_reset(args),
         Command::Predict(args) => predict::run(args),
+        Command::Sweep(args) => sweep::run(args),
     }
 }
 

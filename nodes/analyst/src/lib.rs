@@ -21,6 +21,7 @@
 //! - [`params`]: [`EntropyParams`] and [`ActionMapParams`], the analyst's
 //!   section of a task config.
 //! - [`report`]: the entropy CSV and the atomic file writes every output uses.
+//! - [`sweep_plot`]: the brute-force sweep's score-against-team-size figure.
 //! - [`plot`]: Figs. 3(a), 3(b) and 7, a drawing of the task field, action
 //!   maps on it (Figs. 5, 6, 9), and a training run's learning curve.
 
@@ -32,6 +33,7 @@ pub mod node;
 pub mod params;
 pub mod plot;
 pub mod report;
+pub mod sweep_plot;
 
 pub use action_map::{
     ActionMapError, ActionMaps, EventError, LearningRegion, MagnitudeCount, MagnitudeCounts,
