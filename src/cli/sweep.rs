@@ -276,6 +276,19 @@ struct Cell {
     train_secs: f64,
     /// Seconds of the greedy evaluation.
     eval_secs: f64,
+    /// CPU seconds of the training thread in the session that finished the
+    /// cell (Linux `/proc/thread-self/schedstat`; 0 where unreadable): with
+    /// other work on the machine, wall seconds overstate the cost, this does not.
+    #[serde(default)]
+    train_cpu_secs: f64,
+}
+
+/// CPU seconds this thread has run so far (0 where the kernel does not say).
+fn thread_cpu_secs() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|text| text.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(0.0, |ns| ns as f64 * 1e-9)
 }
 
 impl Cell {
@@ -284,6 +297,7 @@ impl Cell {
         let strip = |c: &Cell| Cell {
             train_secs: 0.0,
             eval_secs: 0.0,
+            train_cpu_secs: 0.0,
             ..c.clone()
         };
         strip(self) == strip(other)
@@ -721,7 +735,7 @@ fn write_outputs(
     predict_report: Option<&Path>,
 ) -> Result<(Option<Verdict>, Vec<(usize, u64)>), Failure> {
     let mut csv = format!("{SWEEP_CSV_HEADER}\n");
-    let mut timing = "team_size,seed,train_secs,eval_secs\n".to_owned();
+    let mut timing = "team_size,seed,train_secs,train_cpu_secs,eval_secs\n".to_owned();
     for c in cells.values() {
         let _ = writeln!(
             csv,
@@ -738,8 +752,8 @@ fn write_outputs(
         );
         let _ = writeln!(
             timing,
-            "{},{},{:.3},{:.3}",
-            c.team_size, c.seed, c.train_secs, c.eval_secs
+            "{},{},{:.3},{:.3},{:.3}",
+            c.team_size, c.seed, c.train_secs, c.train_cpu_secs, c.eval_secs
         );
     }
     let write = |name: &str, text: &str| -> anyhow::Result<()> {
@@ -1066,27 +1080,31 @@ fn print_timing(cells: &[Cell], wall: f64, jobs: usize) {
         return;
     }
     let train: f64 = cells.iter().map(|c| c.train_secs).sum();
+    let cpu: f64 = cells.iter().map(|c| c.train_cpu_secs).sum();
     let eval: f64 = cells.iter().map(|c| c.eval_secs).sum();
     println!(
-        "{} cell(s) in {wall:.1} s wall with {jobs} job(s): {train:.1} s training, {eval:.1} s \
-         evaluation (thread-seconds; {:.0} % of {jobs} x wall), the rest outputs and waiting",
+        "{} cell(s) in {wall:.1} s wall with {jobs} job(s): {train:.1} s training ({cpu:.1} s of \
+         it on a CPU), {eval:.1} s evaluation (thread-seconds; {:.0} % of {jobs} x wall); the \
+         rest is outputs and idle jobs at the end",
         cells.len(),
         100.0 * (train + eval) / (wall * jobs as f64)
     );
-    let mut by_team: BTreeMap<usize, (f64, u64, usize)> = BTreeMap::new();
+    let mut by_team: BTreeMap<usize, (f64, f64, u64, usize)> = BTreeMap::new();
     for c in cells {
         let e = by_team.entry(c.team_size).or_default();
         e.0 += c.train_secs;
-        e.1 += c.gradient_steps;
-        e.2 += 1;
+        e.1 += c.train_cpu_secs;
+        e.2 += c.gradient_steps;
+        e.3 += 1;
     }
     let line: Vec<String> = by_team
         .iter()
-        .map(|(t, (secs, steps, n))| {
+        .map(|(t, (secs, cpu, steps, n))| {
             format!(
-                "{t}: {:.1} s ({:.2} ms/gradient step)",
+                "{t}: {:.1} s wall, {:.1} s CPU ({:.2} ms CPU/gradient step)",
                 secs / *n as f64,
-                1000.0 * secs / (*steps).max(1) as f64
+                cpu / *n as f64,
+                1000.0 * cpu / (*steps).max(1) as f64
             )
         })
         .collect();
@@ -1158,7 +1176,9 @@ impl CellRun {
 
     fn run(&self, out_dir: &Path, grid: &Manifest, bar: &ProgressBar) -> Result<Cell, AgentError> {
         let spec = self.spec();
+        let cpu_before = thread_cpu_secs();
         let outcome = train_run(&spec, &|| bar.inc(1))?;
+        let train_cpu_secs = thread_cpu_secs() - cpu_before;
         write_bytes_atomically(&self.dir.join("config.yaml"), self.config_yaml.as_bytes())?;
         let eval_started = Instant::now();
         let score = evaluate_greedy(
@@ -1187,6 +1207,7 @@ impl CellRun {
             gradient_steps: outcome.gradient_steps,
             train_secs: outcome.total_train_secs,
             eval_secs,
+            train_cpu_secs,
         };
         let path = cell_file(out_dir, self.team, self.seed);
         let mut text = serde_json::to_string_pretty(&cell).unwrap_or_default();
