@@ -102,7 +102,7 @@ fn predict_trains_runs_the_node_set_and_reports_from_the_recorded_data() {
     )
     .expect("json");
     assert_eq!(summary["optimal_team_size"], serde_json::json!(optimum));
-    assert_eq!(summary["kept"].as_array().map(Vec::len), Some(2));
+    assert_eq!(summary["kept_seeds"].as_array().map(Vec::len), Some(2));
     assert_eq!(summary["runs_counted"], serde_json::json!(2), "{summary}");
     assert_eq!(summary["repeats_folded"], serde_json::json!(4), "{summary}");
     let stderr = text(&output.stderr);

@@ -73,11 +73,12 @@ pub struct PredictArgs {
     out: Option<PathBuf>,
 }
 
-/// A kept seed.
+/// A trained seed's greedy score, and whether it met `trainer.success_score`.
 #[derive(Debug, Serialize)]
-struct KeptSeed {
+struct SeedScore {
     seed: u64,
     greedy_score: f64,
+    kept: bool,
 }
 
 /// `predict.json`: the run's own numbers, beside report.json's full analysis.
@@ -88,8 +89,8 @@ struct PredictSummary<'a> {
     seeds_trained: u32,
     training_episodes: u32,
     success_score: f64,
-    seed_scores: &'a [(u64, f64)],
-    kept: &'a [KeptSeed],
+    seeds: &'a [SeedScore],
+    kept_seeds: Vec<u64>,
     episodes_per_seed: u64,
     runs_counted: u64,
     repeats_folded: u64,
@@ -242,13 +243,18 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
         let dir = train_dir.join(format!("{stem}__team{team}__seed{seed}"));
         let path = dir.join(GREEDY_SCORE_JSON);
         let score = read_json(&path)?;
-        let fraction = number(&score, "score", &path)?;
-        scores.push((seed, fraction));
-        if score["trained"].as_bool().unwrap_or(false) {
-            kept.push((seed, dir, fraction));
+        let greedy_score = number(&score, "score", &path)?;
+        let trained = score["trained"].as_bool().unwrap_or(false);
+        scores.push(SeedScore {
+            seed,
+            greedy_score,
+            kept: trained,
+        });
+        if trained {
+            kept.push((seed, dir));
         }
     }
-    let kept_list: Vec<String> = kept.iter().map(|(s, _, _)| s.to_string()).collect();
+    let kept_list: Vec<String> = kept.iter().map(|(s, _)| s.to_string()).collect();
     eprintln!(
         "predict:   kept {} of {seeds} seeds: {}",
         kept.len(),
@@ -277,7 +283,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
         ),
     );
     let mut bags = Vec::new();
-    for (i, (seed, dir, _)) in kept.iter().enumerate() {
+    for (i, (seed, dir)) in kept.iter().enumerate() {
         let run_dir = out.join("runs").join(format!("seed{seed}"));
         if run_dir.exists() {
             std::fs::remove_dir_all(&run_dir)
@@ -350,21 +356,14 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     };
     let paper = paper_comparison(&config).map_err(Failure::from)?;
     let counts = &report["counts"];
-    let kept_seeds: Vec<KeptSeed> = kept
-        .iter()
-        .map(|(seed, _, score)| KeptSeed {
-            seed: *seed,
-            greedy_score: *score,
-        })
-        .collect();
     let summary = PredictSummary {
         config: config_arg,
         team_size: team,
         seeds_trained: seeds,
         training_episodes: trainer.episodes,
         success_score: trainer.success_score,
-        seed_scores: &scores,
-        kept: &kept_seeds,
+        seeds: &scores,
+        kept_seeds: kept.iter().map(|(seed, _)| *seed).collect(),
         episodes_per_seed: args.episodes,
         runs_counted: counts["episodes_counted"].as_u64().unwrap_or(0),
         repeats_folded: counts["repeats_folded"].as_u64().unwrap_or(0),
@@ -454,7 +453,7 @@ fn spread_line(stability: &Value, optimum: u64) -> String {
 
 fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String {
     let mut md = String::new();
-    let kept: Vec<String> = s.kept.iter().map(|k| k.seed.to_string()).collect();
+    let kept: Vec<String> = s.kept_seeds.iter().map(u64::to_string).collect();
     let rule = &report["threshold_rule"];
     md.push_str(&format!("# Predicted optimal team size: {stem}\n\n"));
     md.push_str(&format!(
