@@ -13,6 +13,8 @@
 //!   stall and a late start, greedy and training; the world, the analyst and the recorder
 //!   killed under launch; 10,000 hostile and garbage choices from Cyclone DDS; isolation
 //!   between ROS domains. ROS domains 90 to 97.
+//! - `faults_files`: a generated corpus of 200+ corrupt and truncated bags, weights and
+//!   configs, each refused with a clear error naming the file, no panic and no output.
 //! - `field_cli`: the field drawing.
 //! - `launch_cli`: the ROS 2 node set as processes (`boxpush launch`, `agent`,
 //!   `param`): bit-identical to the evaluator, Ctrl-C, a crashed agent, hostile
@@ -49,6 +51,7 @@ mod config_errors;
 mod entropy_cli;
 mod eval_cli;
 mod faults;
+mod faults_files;
 mod field_cli;
 mod launch_cli;
 mod launch_scripts;
