@@ -139,6 +139,8 @@ struct Team {
     world: Running,
     agents: Vec<Option<Running>>,
     starts: u32,
+    /// `boxpush record` of the run into `dir/bag`, when asked for.
+    recorder: Option<Running>,
 }
 
 impl Team {
@@ -186,6 +188,7 @@ impl Team {
             world,
             agents: (0..TEAM).map(|_| None).collect(),
             starts: 0,
+            recorder: None,
         };
         for id in 0..first_agents {
             team.start_agent(id);
@@ -210,6 +213,17 @@ impl Team {
         self.agents[id as usize] = Some(Running::spawn(&name, command, &self.dir));
     }
 
+    /// Records every topic of the run into `dir/bag`.
+    fn record(&mut self) {
+        let mut command = Command::new(exe());
+        command
+            .args(["record", "--domain-id", &self.domain.to_string(), "--out"])
+            .arg(self.dir.join("bag"))
+            .current_dir(&self.dir)
+            .env("RUST_LOG", "warn");
+        self.recorder = Some(Running::spawn("recorder", command, &self.dir));
+    }
+
     fn world_log(&self) -> String {
         self.world.stderr()
     }
@@ -223,7 +237,12 @@ impl Team {
         if let Some(status) = self.world.child.try_wait().expect("try_wait") {
             panic!("{when}: the world exited ({status})\n{}", self.world.logs());
         }
-        for agent in self.agents.iter_mut().flatten() {
+        for agent in self
+            .agents
+            .iter_mut()
+            .flatten()
+            .chain(self.recorder.as_mut())
+        {
             if let Some(status) = agent.child.try_wait().expect("try_wait") {
                 panic!("{when}: {} exited ({status})\n{}", agent.name, agent.logs());
             }
@@ -285,6 +304,10 @@ impl Team {
             assert!(status.success(), "{}\n{}", agent.name, agent.logs());
             assert!(agent.stdout().contains("agent_"), "{}", agent.logs());
         }
+        if let Some(mut recorder) = self.recorder.take() {
+            recorder.signal("INT");
+            assert!(recorder.wait(WAIT).success(), "{}", recorder.logs());
+        }
         summary
     }
 }
@@ -319,6 +342,10 @@ fn agent_faults(test: &str, domain: u16, greedy: bool) {
     // Agent 9 starts late: the world starts without it after the start-up timeout.
     let late = TEAM - 1;
     let mut team = Team::start(d, config, weights, domain, late);
+    if greedy {
+        // The world's reports on /box_world/diagnostics, recorded.
+        team.record();
+    }
     wait_until(
         "the world to start stepping",
         WAIT,
@@ -393,6 +420,20 @@ fn agent_faults(test: &str, domain: u16, greedy: bool) {
         steps as u64,
         "{summary}"
     );
+    if greedy {
+        // One LockstepStatus per step with an absent agent: at least one per kill, the stall
+        // and the late start.
+        let bag = d.join("bag");
+        let info = boxpush(d, &["bag", "info", bag.to_str().expect("utf-8")]);
+        assert!(info.status.success(), "{}", text(&info.stderr));
+        let info = text(&info.stdout);
+        let reports = bag_count(&info, "/box_world/diagnostics");
+        assert!(
+            reports >= KILL_TRIALS as u64 + 2,
+            "{reports} diagnostics\n{info}"
+        );
+        eprintln!("{test}: {reports} LockstepStatus reports recorded");
+    }
     eprintln!("{test}: {summary}");
 }
 
@@ -810,7 +851,14 @@ fn nodes_on_another_domain_never_see_the_team() {
         serde_json::from_str(&std::fs::read_to_string(path).expect("watch report")).expect("json")
     };
     let (same, other) = (read(&same_out), read(&other_out));
-    eprintln!("domain 96 (the team's): {same}\ndomain 97: {other}");
+    eprintln!(
+        "domain 96 (the team's): samples {}, {} participants; domain 97: samples {}, {} \
+         participants",
+        same["samples"],
+        same["participants"].as_array().map_or(0, Vec::len),
+        other["samples"],
+        other["participants"].as_array().map_or(0, Vec::len)
+    );
     let samples = |report: &Value, topic: &str| report["samples"][topic].as_u64().expect("count");
     for topic in [
         "/box_world/state",
