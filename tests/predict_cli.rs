@@ -1,9 +1,11 @@
 //! `boxpush predict` end to end on a tiny task: train two seeds, keep them by
 //! `trainer.success_score`, run each through the ROS 2 node set while recording, analyse
-//! the bags together. ROS domain 78.
+//! the bags together; `--paper-scale`, and SIGTERM passed on to the running phase. ROS
+//! domain 78.
 
 use std::path::Path;
 
+use crate::node_procs::{exe, Running, WAIT};
 use crate::util::{boxpush, strong_config_edited, text};
 
 /// strong.yaml shrunk to seconds: a team of 3, 10 training episodes, every episode
@@ -142,4 +144,80 @@ fn predict_stops_when_no_seed_trained_well_enough() {
         text(&output.stderr)
     );
     assert!(!out.join("runs").exists(), "nothing was run");
+}
+
+/// Processes whose command line mentions `needle`.
+fn processes_mentioning(needle: &str) -> Vec<String> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if cmdline.contains(needle) {
+            found.push(cmdline);
+        }
+    }
+    found
+}
+
+#[test]
+fn paper_scale_trains_100_seeds_and_sigterm_stops_the_phase_it_is_in() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let cfg = tiny(d, "0.0");
+    let out = d.join("paper");
+    let out_text = out.to_str().expect("utf-8");
+
+    let refused = boxpush(
+        d,
+        &[
+            "predict",
+            "--paper-scale",
+            "--seeds",
+            "3",
+            "--out",
+            out_text,
+        ],
+    );
+    assert_eq!(refused.status.code(), Some(2), "{}", text(&refused.stderr));
+
+    let mut command = std::process::Command::new(exe());
+    command.current_dir(d).args([
+        "predict",
+        "--config",
+        cfg.to_str().expect("utf-8"),
+        "--paper-scale",
+        "--domain-id",
+        "78",
+        "--out",
+        out_text,
+    ]);
+    let mut predict = Running::spawn("predict", command, d);
+    let start = std::time::Instant::now();
+    while !predict.stdout().contains("training 100 seed(s)") {
+        assert!(
+            start.elapsed() < WAIT && predict.child.try_wait().expect("try_wait").is_none(),
+            "{}",
+            predict.logs()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(
+        predict.stderr().contains("on seeds 0..100"),
+        "{}",
+        predict.logs()
+    );
+    predict.signal("TERM");
+    let status = predict.wait(WAIT);
+    assert_eq!(status.code(), Some(1), "{}", predict.logs());
+    let stderr = predict.stderr();
+    assert!(
+        stderr.contains("SIGTERM: stopped during boxpush train") && stderr.contains("--resume"),
+        "{stderr}"
+    );
+    // The training child was stopped too, not left running.
+    let left = processes_mentioning(out_text);
+    assert!(left.is_empty(), "still running: {left:?}");
+    assert!(!out.join("runs").exists(), "no node-set run was started");
 }

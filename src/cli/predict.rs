@@ -12,7 +12,7 @@
 //! then writes `report.md` and `predict.json` beside the analysis's files.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context as _};
@@ -27,7 +27,7 @@ use serde_json::Value;
 use super::nodes::resolve_domain;
 use super::train::GREEDY_SCORE_JSON;
 use super::{load_config, resolve_config, Failure};
-use boxpush_node::parse_domain_id;
+use boxpush_node::{parse_domain_id, ShutdownSignal, ShutdownSignals};
 
 /// Seeds trained by `--paper-scale` (paper, Sec. 4.2: 100 runs of the large team).
 const PAPER_SEEDS: u32 = 100;
@@ -115,42 +115,87 @@ fn phase(number: u32, title: &str) {
     eprintln!("predict: [{number}/4] {title}");
 }
 
-/// Runs `boxpush ARGS`, its output shown.
-fn run_child(what: &str, args: &[String]) -> Result<(), Failure> {
-    let exe = std::env::current_exe().context("finding the boxpush executable")?;
-    let status = Command::new(exe)
-        .args(args)
-        .status()
-        .with_context(|| format!("starting {what}"))?;
-    if !status.success() {
-        return Err(Failure::from(anyhow!("{what} failed ({status})")));
-    }
-    Ok(())
+/// The phases' child processes, run one at a time, each in its own process group so that
+/// a terminal's Ctrl-C reaches it once: SIGINT or SIGTERM to predict is passed on to the
+/// running child, which finishes its files (train its checkpoints, launch its bag), and
+/// predict then stops with an error that says how to continue.
+struct Children {
+    runtime: tokio::runtime::Runtime,
+    signals: ShutdownSignals,
 }
 
-/// Runs `boxpush ARGS` with its output in `log`; on failure names the log and quotes its
-/// end.
-fn run_child_logged(what: &str, args: &[String], log: &Path) -> Result<(), Failure> {
-    let exe = std::env::current_exe().context("finding the boxpush executable")?;
-    let file = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
-    let err = file.try_clone().context("sharing the log file")?;
-    let status = Command::new(exe)
-        .args(args)
-        .stdout(Stdio::from(file))
-        .stderr(Stdio::from(err))
-        .status()
-        .with_context(|| format!("starting {what}"))?;
-    if !status.success() {
+impl Children {
+    fn new() -> Result<Self, Failure> {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .context("starting the async runtime")?;
+        let signals = runtime
+            .block_on(async { ShutdownSignals::install() })
+            .map_err(anyhow::Error::from)?;
+        Ok(Self { runtime, signals })
+    }
+
+    /// Runs `boxpush ARGS`; its output goes to `log` if given (a failure then quotes the
+    /// log's end), else to predict's own.
+    fn run(&mut self, what: &str, args: &[String], log: Option<&Path>) -> Result<(), Failure> {
+        let exe = std::env::current_exe().context("finding the boxpush executable")?;
+        let mut command = tokio::process::Command::new(exe);
+        command.args(args).process_group(0).kill_on_drop(true);
+        if let Some(log) = log {
+            let file = std::fs::File::create(log)
+                .with_context(|| format!("creating {}", log.display()))?;
+            let err = file.try_clone().context("sharing the log file")?;
+            command.stdout(Stdio::from(file)).stderr(Stdio::from(err));
+        }
+        let Self { runtime, signals } = self;
+        // tokio reaps children through the runtime's reactor.
+        let mut child = {
+            let _context = runtime.enter();
+            command
+                .spawn()
+                .with_context(|| format!("starting {what}"))?
+        };
+        let outcome = runtime.block_on(async {
+            tokio::select! {
+                status = child.wait() => Ok(status),
+                signal = signals.recv() => Err(signal),
+            }
+        });
+        let status = match outcome {
+            Ok(status) => status.with_context(|| format!("waiting for {what}"))?,
+            Err(signal) => {
+                if let Some(pid) = child.id() {
+                    let number = match signal {
+                        ShutdownSignal::Interrupt => "-INT",
+                        ShutdownSignal::Terminate => "-TERM",
+                    };
+                    let _ = std::process::Command::new("kill")
+                        .args([number, &pid.to_string()])
+                        .status();
+                }
+                let _ = runtime.block_on(child.wait());
+                return Err(Failure::from(anyhow!(
+                    "{signal}: stopped during {what}; `boxpush predict --resume` with the same \
+                     arguments continues from the trained seeds' checkpoints"
+                )));
+            }
+        };
+        if status.success() {
+            return Ok(());
+        }
+        let Some(log) = log else {
+            return Err(Failure::from(anyhow!("{what} failed ({status})")));
+        };
         let text = std::fs::read_to_string(log).unwrap_or_default();
-        let tail: Vec<&str> = text.lines().rev().take(5).collect();
-        let tail: Vec<&str> = tail.into_iter().rev().collect();
-        return Err(Failure::from(anyhow!(
+        let mut tail: Vec<&str> = text.lines().rev().take(5).collect();
+        tail.reverse();
+        Err(Failure::from(anyhow!(
             "{what} failed ({status}); its output is in {}:\n  {}",
             log.display(),
             tail.join("\n  ")
-        )));
+        )))
     }
-    Ok(())
 }
 
 fn read_json(path: &Path) -> Result<Value, Failure> {
@@ -201,6 +246,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     let team = trainer.team_size;
     let config_arg = config_path.display().to_string();
     let mut seconds = PhaseSeconds::default();
+    let mut children = Children::new()?;
 
     let clock = Instant::now();
     phase(
@@ -211,7 +257,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
         ),
     );
     let train_dir = out.join("train");
-    run_child(
+    children.run(
         "boxpush train",
         &[
             "train".into(),
@@ -227,6 +273,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
                 "--overwrite".into()
             },
         ],
+        None,
     )?;
     seconds.train = clock.elapsed().as_secs_f64();
 
@@ -292,7 +339,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
         std::fs::create_dir_all(&run_dir)
             .with_context(|| format!("creating {}", run_dir.display()))?;
         let one = Instant::now();
-        run_child_logged(
+        children.run(
             &format!("boxpush launch (seed {seed})"),
             &[
                 "launch".into(),
@@ -309,7 +356,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
                 "--out".into(),
                 run_dir.display().to_string(),
             ],
-            &run_dir.join("launch.log"),
+            Some(&run_dir.join("launch.log")),
         )?;
         eprintln!(
             "predict:   seed {seed} ({}/{}): {} episodes through {} nodes in {:.1} s",
@@ -343,7 +390,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
         "--out-dir".into(),
         report_dir.display().to_string(),
     ]);
-    run_child("boxpush analyze", &analyze)?;
+    children.run("boxpush analyze", &analyze, None)?;
     seconds.analyse = clock.elapsed().as_secs_f64();
     seconds.total = started.elapsed().as_secs_f64();
 
