@@ -812,9 +812,11 @@ fn nodes_on_another_domain_never_see_the_team() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
     let weights = greedy_weights(d, 3);
+    let mut run = crate::node_procs::launch(d, &weights, 0, 0, 96, &[]);
+    wait_until_stepping(d, &mut run);
     // Watchers on the team's domain (the control: it must see the team) and on the next.
-    let (mut same, same_out) = watch_domain(d, 96, 12);
-    let (mut other, other_out) = watch_domain(d, 97, 12);
+    let (mut same, same_out) = watch_domain(d, 96, 8);
+    let (mut other, other_out) = watch_domain(d, 97, 8);
     // A world on the other domain, waiting for a team of 3 that is not there.
     let config = quick_config(d, "3.0", Some("5"));
     let mut command = Command::new(exe());
@@ -833,8 +835,6 @@ fn nodes_on_another_domain_never_see_the_team() {
         .current_dir(d)
         .env_remove("RUST_LOG");
     let mut lonely = Running::spawn("world_97", command, d);
-    let mut run = crate::node_procs::launch(d, &weights, 0, 0, 96, &[]);
-    wait_until_stepping(d, &mut run);
 
     assert!(lonely.wait(WAIT).success(), "{}", lonely.logs());
     let log = lonely.stderr();
