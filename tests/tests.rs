@@ -38,6 +38,9 @@
 //! - `ros_interop`: a Python Eclipse Cyclone DDS peer decodes `/box_world/state`
 //!   and finds every node of a launched team in `ros_discovery_info`, as
 //!   `ros2 node list` would. ROS domain 70.
+//! - `sweep_cli`: `boxpush sweep` and `sweep merge` on a tiny task: shards merged
+//!   equal the whole sweep, reruns train only missing cells, the prediction's
+//!   source is stated, bad --teams/--seeds/--shard refused.
 //! - `train_cli`: `boxpush train` files, reproducibility, kill and resume,
 //!   refusals.
 //! - `eval_cli`: `boxpush eval` and `boxpush baseline`, the agent files as
@@ -60,4 +63,5 @@ mod node_procs;
 mod predict_cli;
 mod record_cli;
 mod ros_interop;
+mod sweep_cli;
 mod train_cli;

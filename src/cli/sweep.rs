@@ -962,8 +962,11 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
         }
         todo.push(CellRun::new(&config, &out_dir, &stem, team, seed).map_err(bad)?);
     }
-    // Largest teams first: they take longest, so the last cells are short.
-    todo.sort_by_key(|c| (std::cmp::Reverse(c.team), c.seed));
+    // Seed by seed, so that a sweep stopped early leaves whole seeds (a
+    // smaller grid over the same folder then completes at once); within a
+    // seed the largest teams first: they take longest, so the last cells of
+    // the session are short.
+    todo.sort_by_key(|c| (c.seed, std::cmp::Reverse(c.team)));
     for cell in &todo {
         cell.preflight()?;
     }
