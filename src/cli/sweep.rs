@@ -725,6 +725,9 @@ fn verdict_markdown(grid: &Manifest, sizes: &[SizeSummary], v: &Verdict) -> Stri
 
 // ---------------------------------------------------------------- outputs
 
+/// The verdict (None while cells are missing) and the missing cells.
+type Outputs = (Option<Verdict>, Vec<(usize, u64)>);
+
 /// Writes sweep.csv and timing.csv for the cells present and, when the grid
 /// is complete, summary.csv, the figure and the verdict. Returns the verdict
 /// (None for an incomplete grid) and the missing cells.
@@ -733,7 +736,7 @@ fn write_outputs(
     grid: &Manifest,
     cells: &BTreeMap<(usize, u64), Cell>,
     predict_report: Option<&Path>,
-) -> Result<(Option<Verdict>, Vec<(usize, u64)>), Failure> {
+) -> Result<Outputs, Failure> {
     let mut csv = format!("{SWEEP_CSV_HEADER}\n");
     let mut timing = "team_size,seed,train_secs,train_cpu_secs,eval_secs\n".to_owned();
     for c in cells.values() {
@@ -835,7 +838,7 @@ fn write_outputs(
     Ok((Some(v), missing))
 }
 
-fn report_outputs(dir: &Path, result: &(Option<Verdict>, Vec<(usize, u64)>)) {
+fn report_outputs(dir: &Path, result: &Outputs) {
     match result {
         (Some(v), _) => {
             println!("verdict: {}", v.summary);
