@@ -14,6 +14,8 @@ use crate::report::{write_atomically, OutputError, WriteFailure};
 
 const FONT: &str = "sans-serif";
 const SIZE_PX: (u32, u32) = (1024, 900);
+/// Top of the score axis: room above 100 % for the legend, clear of the points.
+const SCORE_TOP: f64 = 135.0;
 
 /// One team size's measured performance.
 #[derive(Debug, Clone, PartialEq)]
@@ -184,13 +186,21 @@ pub fn plot_sweep(path: &Path, figure: &SweepFigure) -> Result<(), OutputError> 
             .margin(10)
             .x_label_area_size(45)
             .y_label_area_size(65)
-            .build_cartesian_2d(x_range.clone(), -5.0..105.0)
+            .build_cartesian_2d(x_range.clone(), -5.0..SCORE_TOP)
             .map_err(plot_failure)?;
         chart
             .configure_mesh()
             .x_labels(x_labels)
             .x_label_formatter(&|x| format!("{x:.0}"))
             .x_desc("team size")
+            .y_labels(8)
+            .y_label_formatter(&|y| {
+                if *y <= 100.0 {
+                    format!("{y:.0}")
+                } else {
+                    String::new()
+                }
+            })
             .y_desc("performance score (%)")
             .draw()
             .map_err(plot_failure)?;
@@ -258,7 +268,7 @@ pub fn plot_sweep(path: &Path, figure: &SweepFigure) -> Result<(), OutputError> 
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
+            .position(SeriesLabelPosition::UpperRight)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font((FONT, 16))
