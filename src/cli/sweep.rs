@@ -580,6 +580,9 @@ struct Verdict {
     size_gap: usize,
     /// Predicted size within the best size's interval overlap.
     agree: Option<bool>,
+    /// False when so few seeds were run that the intervals of 0 % and
+    /// 100 % overlap (3 seeds or fewer at 95 %): then "agree" says nothing.
+    decisive: bool,
     summary: String,
 }
 
@@ -606,6 +609,8 @@ fn verdict(grid: &Manifest, sizes: &[SizeSummary], prediction: Prediction) -> Ve
     let predicted = prediction.optimal_team_size;
     let at = sizes.iter().find(|s| s.team_size == predicted);
     let agree = at.map(|_| overlapping.contains(&predicted));
+    let seeds = sizes.iter().map(|s| s.seeds).min().unwrap_or(0);
+    let decisive = wilson(1.0, seeds, Z_95).0 > wilson(0.0, seeds, Z_95).1;
     let pct = |x: f64| format!("{:.0} %", 100.0 * x);
     let ci = |s: &SizeSummary| format!("{}-{}", pct(s.ci95_low), pct(s.ci95_high));
     let summary = match at {
@@ -639,7 +644,16 @@ fn verdict(grid: &Manifest, sizes: &[SizeSummary], prediction: Prediction) -> Ve
             100.0 * (best.mean_score - p.mean_score)
         ),
     };
+    let summary = if decisive {
+        summary
+    } else {
+        format!(
+            "{summary}. NOT DECISIVE: with {seeds} seed(s) per size even 0 % and 100 % have \
+             overlapping intervals, so no size can be told from another; run at least 4 seeds"
+        )
+    };
     Verdict {
+        decisive,
         interval: INTERVAL,
         seeds: grid.seeds.len(),
         eval_runs: grid.eval_runs,
@@ -1345,6 +1359,9 @@ mod tests {
         // 10 of 10 seeds at 100 %: the lower end is 72.2 % (Newcombe's Table I style value).
         let (lo, hi) = wilson(1.0, 10, Z_95);
         assert!((lo - 0.7225).abs() < 5e-4 && hi == 1.0, "{lo} {hi}");
+        // Three seeds cannot separate 0 % from 100 %; four can.
+        assert!(wilson(1.0, 3, Z_95).0 < wilson(0.0, 3, Z_95).1);
+        assert!(wilson(1.0, 4, Z_95).0 > wilson(0.0, 4, Z_95).1);
         let (lo, hi) = wilson(0.5, 10, Z_95);
         assert!((lo - 0.2366).abs() < 5e-4 && (hi - 0.7634).abs() < 5e-4);
     }
