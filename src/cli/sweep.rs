@@ -1358,7 +1358,10 @@ mod tests {
     fn wilson_over_seeds() {
         // 10 of 10 seeds at 100 %: the lower end is 72.2 % (Newcombe's Table I style value).
         let (lo, hi) = wilson(1.0, 10, Z_95);
-        assert!((lo - 0.7225).abs() < 5e-4 && hi == 1.0, "{lo} {hi}");
+        assert!(
+            (lo - 0.7225).abs() < 5e-4 && (hi - 1.0).abs() < 1e-12,
+            "{lo} {hi}"
+        );
         // Three seeds cannot separate 0 % from 100 %; four can.
         assert!(wilson(1.0, 3, Z_95).0 < wilson(0.0, 3, Z_95).1);
         assert!(wilson(1.0, 4, Z_95).0 > wilson(0.0, 4, Z_95).1);
