@@ -37,28 +37,34 @@ fn tiny(dir: &Path, success_score: &str) -> std::path::PathBuf {
     )
 }
 
-#[test]
-fn predict_trains_runs_the_node_set_and_reports_from_the_recorded_data() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let d = dir.path();
-    let cfg = tiny(d, "0.0");
-    let out = d.join("predict");
-    let output = boxpush(
+/// `boxpush predict` on `cfg` with `seeds` seeds and `episodes` episodes each, into `out`.
+fn predict(d: &Path, cfg: &Path, seeds: u32, episodes: u32, out: &Path) -> std::process::Output {
+    let (seeds, episodes) = (seeds.to_string(), episodes.to_string());
+    boxpush(
         d,
         &[
             "predict",
             "--config",
             cfg.to_str().expect("utf-8"),
             "--seeds",
-            "2",
+            &seeds,
             "--episodes",
-            "3",
+            &episodes,
             "--domain-id",
             "78",
             "--out",
             out.to_str().expect("utf-8"),
         ],
-    );
+    )
+}
+
+#[test]
+fn predict_trains_runs_the_node_set_and_reports_from_the_recorded_data() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let cfg = tiny(d, "0.0");
+    let out = d.join("predict");
+    let output = predict(d, &cfg, 2, 3, &out);
     assert!(output.status.success(), "{}", text(&output.stderr));
     for seed in 0..2 {
         assert!(out
@@ -121,22 +127,7 @@ fn predict_stops_when_no_seed_trained_well_enough() {
     // 10 episodes never give a 100 % greedy score.
     let cfg = tiny(d, "1.0");
     let out = d.join("predict");
-    let output = boxpush(
-        d,
-        &[
-            "predict",
-            "--config",
-            cfg.to_str().expect("utf-8"),
-            "--seeds",
-            "1",
-            "--episodes",
-            "2",
-            "--domain-id",
-            "78",
-            "--out",
-            out.to_str().expect("utf-8"),
-        ],
-    );
+    let output = predict(d, &cfg, 1, 2, &out);
     assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
     assert!(
         text(&output.stderr).contains("no seed reached trainer.success_score"),

@@ -77,7 +77,8 @@ fn per_source(maps: &ActionMaps) -> Vec<Vec<RunRows>> {
     let runs = maps.counted_runs();
     let mut episodes: BTreeMap<u32, RunRows> =
         runs.source_of.keys().map(|&e| (e, Vec::new())).collect();
-    for event in maps.counted_events() {
+    // `runs` already says which episodes count; `counted_events` would work it out again.
+    for event in maps.events() {
         let Some(rows) = episodes.get_mut(&event.episode) else {
             continue;
         };
