@@ -17,6 +17,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::{Kind, Reduction, Tensor};
 
 use crate::adam::FlatAdam;
+use crate::cpu::FlushSubnormals;
 use crate::network::TeamQNetwork;
 use crate::replay::TeamReplay;
 use crate::DqnConfig;
@@ -63,6 +64,9 @@ impl TeamLearner {
     /// loss `[A]` before the step. `rngs[i]` is agent `i`'s generator.
     pub fn update(&mut self, replay: &TeamReplay, rngs: &mut [ChaCha8Rng]) -> Tensor {
         let c = &self.config;
+        // Adam's moments of dead units sit in the subnormal range; flushing
+        // them is a third less CPU and the same weights (see crate::cpu).
+        let _flush = FlushSubnormals::on_this_thread();
 
         // ALGO LOGIC: each agent samples its own minibatch from its memory.
         let batch = replay.sample(rngs, c.batch_size);

@@ -19,6 +19,7 @@
 //! - [`policy`]: a greedy agent's forward pass in plain Rust, which the evaluator
 //!   and the agent nodes share.
 //! - [`weights`], [`checkpoint`]: the files. [`rng`]: the seed streams.
+//! - [`cpu`]: the allocator and subnormal settings that make updates cheaper.
 //!
 //! What it must not do, outside [`node`]: talk to ROS, read configs (it gets parameters
 //! from the config crate through its caller), or use libtorch's global
@@ -30,6 +31,7 @@
 pub mod adam;
 pub mod checkpoint;
 mod config;
+pub mod cpu;
 pub mod epsilon;
 pub mod error;
 pub mod evaluate;

@@ -1,0 +1,121 @@
+//! Two CPU settings that make the DQN update cheaper: glibc's allocator
+//! keeps freed memory, and the update flushes subnormal floats to zero.
+//!
+//! Both come from profiling one sweep cell (20 agents, 500 episodes,
+//! `perf record`), and both are the only `unsafe` in the workspace.
+//!
+//! - **Allocator.** A team update allocates and frees the same libtorch
+//!   buffers (gradients, Adam temporaries, activations) thousands of times a
+//!   second, each a few hundred KB at 20 agents. Under glibc's defaults such
+//!   a buffer is mapped fresh, or the heap top is trimmed and regrown, so the
+//!   update page-faults its memory back in again and again. Raising the
+//!   thresholds keeps those pages. The arithmetic is untouched.
+//! - **Subnormals.** Adam's moments of a parameter whose gradient is exactly
+//!   zero (a dead ReLU unit) decay into the subnormal range and stay there:
+//!   below about 1e-38, `0.9 * m` rounds back to `m`. Every elementwise op
+//!   on such values takes the CPU's slow microcode path, and in that cell
+//!   Adam's `lerp`, `mul` and `sqrt` were 34 % of all samples. Inside
+//!   [`FlushSubnormals`] the CPU treats subnormal inputs and results as zero
+//!   (MXCSR's DAZ and FTZ bits, what `torch.set_flush_denormal(True)` sets).
+//!   That changes a value only where it is below 1.2e-38, and a step of that
+//!   size is lost against any normal parameter anyway: the trained weights
+//!   of the cells compared were bit for bit those of the unflushed update
+//!   (docs/sweep.md, "Timing").
+
+/// Buffers up to this size come from the heap, not their own mapping.
+const MMAP_THRESHOLD_BYTES: i32 = 64 << 20;
+/// Free memory at the heap top kept before it is handed back to the OS.
+const TRIM_THRESHOLD_BYTES: i32 = 256 << 20;
+
+/// Sets the allocator thresholds (see the module docs). Call it once, first
+/// thing in `main`, before libtorch allocates. A no-op off glibc.
+#[allow(unsafe_code)]
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets two of glibc's tuning parameters; it takes
+    // plain integers and may be called at any time, on any thread.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES);
+    }
+}
+
+/// While alive, the current thread flushes subnormal floats to zero (see the
+/// module docs); dropping it restores the thread's previous mode. A no-op
+/// off x86-64.
+#[derive(Debug)]
+#[must_use = "the mode is restored when the guard is dropped"]
+pub struct FlushSubnormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+/// MXCSR flush-to-zero (results) and denormals-are-zero (inputs).
+#[cfg(target_arch = "x86_64")]
+const FTZ_DAZ: u32 = 0x8000 | 0x0040;
+
+impl FlushSubnormals {
+    /// Starts flushing on this thread.
+    pub fn on_this_thread() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let saved = mxcsr::read();
+            mxcsr::write(saved | FTZ_DAZ);
+            Self { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Self {}
+    }
+}
+
+impl Drop for FlushSubnormals {
+    fn drop(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        mxcsr::write(self.saved);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod mxcsr {
+    use std::arch::asm;
+
+    pub fn read() -> u32 {
+        let mut value: u32 = 0;
+        // SAFETY: stmxcsr stores the 4-byte control register to the
+        // address given, which is a live, aligned u32 of ours.
+        unsafe { asm!("stmxcsr [{}]", in(reg) &mut value, options(nostack, preserves_flags)) };
+        value
+    }
+
+    pub fn write(value: u32) {
+        // SAFETY: ldmxcsr loads the control register from a live u32; the
+        // values written are the saved one or it with only FTZ and DAZ set,
+        // both valid modes that cannot fault.
+        unsafe {
+            asm!("ldmxcsr [{}]", in(reg) &value, options(nostack, readonly, preserves_flags))
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::hint::black_box;
+
+    fn halve_smallest_normal() -> f32 {
+        black_box(f32::MIN_POSITIVE) * black_box(0.5)
+    }
+
+    #[test]
+    fn subnormals_flush_only_inside_the_guard() {
+        let before = halve_smallest_normal();
+        assert!(before > 0.0 && !before.is_normal(), "{before}");
+        {
+            let _flush = FlushSubnormals::on_this_thread();
+            #[cfg(target_arch = "x86_64")]
+            assert_eq!(halve_smallest_normal(), 0.0);
+        }
+        assert_eq!(halve_smallest_normal(), before);
+    }
+}
