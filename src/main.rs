@@ -3,7 +3,9 @@
 //! `nodes/`. It holds no world, learning or analysis logic of its own.
 //!
 //! Exit status: 0 on success, 1 when the work failed, 2 when the arguments or
-//! the config are invalid (nothing is written in that case).
+//! the config are invalid (nothing is written in that case), 3 when a ROS 2 node
+//! never came up (`launch`'s start-up watchdog; nothing ran, so running again is
+//! safe).
 
 mod cli;
 

@@ -7,7 +7,7 @@
 //! ROS domain ids taken here: 80 (equivalence), 81 (Ctrl-C), 82 (a crashed agent), 83
 //! (hostile choices), 84 (an agent started by hand), 85 (parameters), 86 (live and offline
 //! analysis), 87 (an agent's decisions), 88 (absent, dead, stalled and restarted agents),
-//! 89 (train mode), 79 (the reset service).
+//! 89 (train mode), 79 (the reset service), 98 (a world that never comes up).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -17,7 +17,8 @@ use serde_json::{json, Value};
 
 use crate::node_procs::{
     agent_pid, agent_summary, count_after, evaluated_steps, greedy_weights, launch, node_log,
-    python, wait_for_log, wait_until_stepping, world_summary, Running, WAIT,
+    node_pid, python, signal_pid, wait_for_log, wait_until_stepping, world_summary, Running,
+    WAIT,
 };
 use crate::util::{boxpush, config, root, strong_config_edited, text};
 
@@ -105,6 +106,49 @@ fn a_crashed_agent_makes_launch_fail_naming_it() {
         agent_pid(0, 82).is_none() && agent_pid(2, 82).is_none(),
         "the others were stopped"
     );
+}
+
+#[test]
+fn a_world_that_never_comes_up_is_killed_and_launch_exits_3() {
+    // A world stopped (SIGSTOP) before it has created its topics stands for one stuck in
+    // RustDDS's start-up deadlock: it prints nothing and answers no signal but SIGKILL.
+    // It must be stopped before it prints the up line; a try that loses that race runs on.
+    const UP_LINE: &str = "box_world: up";
+    for _try in 0..3 {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path();
+        let weights = greedy_weights(d, 2);
+        let mut run = launch(d, &weights, 1, 0, 98, &["--world-up-timeout-s", "3"]);
+        let start = Instant::now();
+        let world = loop {
+            if let Some(pid) = node_pid(&["world"], 98) {
+                break pid;
+            }
+            assert!(start.elapsed() < WAIT, "no world\n{}", run.logs());
+            std::thread::sleep(Duration::from_millis(2));
+        };
+        assert!(signal_pid(world, "STOP"));
+        if node_log(d, "world").contains(UP_LINE) {
+            assert!(signal_pid(world, "CONT"));
+            let _ = run.wait(WAIT);
+            continue;
+        }
+        let status = run.wait(WAIT);
+        let stderr = run.stderr();
+        assert_eq!(status.code(), Some(3), "{}", run.logs());
+        assert!(
+            stderr.contains("did not create its topics within 3s")
+                && stderr.contains("Atostek/RustDDS#440")
+                && stderr.contains("run the same command again"),
+            "{stderr}"
+        );
+        assert!(
+            node_pid(&["world"], 98).is_none() && agent_pid(0, 98).is_none(),
+            "every node was stopped"
+        );
+        return;
+    }
+    panic!("the world printed its up line before it could be stopped, three times");
 }
 
 fn choice(agent_id: u64, episode: u64, step: u64, region: u64) -> Value {

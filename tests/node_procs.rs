@@ -331,7 +331,12 @@ pub fn wait_until_stepping(dir: &Path, launch: &mut Running) {
 
 /// The pid of the `boxpush agent --id <id>` process on `domain`, from /proc.
 pub fn agent_pid(id: u32, domain: u16) -> Option<u32> {
-    let wanted = ["agent", "--id", &id.to_string()];
+    node_pid(&["agent", "--id", &id.to_string()], domain)
+}
+
+/// The pid of the `boxpush` process whose arguments hold the run `wanted` and
+/// `--domain-id <domain>`, from /proc.
+pub fn node_pid(wanted: &[&str], domain: u16) -> Option<u32> {
     for entry in std::fs::read_dir("/proc").ok()?.flatten() {
         let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
             continue;
@@ -347,7 +352,7 @@ pub fn agent_pid(id: u32, domain: u16) -> Option<u32> {
             args.windows(seq.len())
                 .any(|w| w.iter().zip(seq).all(|(a, b)| a == b))
         };
-        if has(&wanted) && has(&["--domain-id", &domain.to_string()]) {
+        if has(wanted) && has(&["--domain-id", &domain.to_string()]) {
             return Some(pid);
         }
     }

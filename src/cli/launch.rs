@@ -10,6 +10,7 @@ use std::process::{ExitStatus, Stdio};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, Context as _};
+use boxpush_box_world::node::WORLD_UP_LINE;
 use boxpush_node::{parse_domain_id, ShutdownSignals};
 use clap::Args;
 use tokio::process::{Child, Command};
@@ -75,6 +76,17 @@ pub struct LaunchArgs {
     /// runs/launch/<config stem>__<unix seconds>].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Seconds the world gets to create its topics before launch gives up (exit 3).
+    #[arg(long, default_value_t = 30.0, hide = true)]
+    world_up_timeout_s: f64,
+}
+
+/// Why the node set stopped before the world finished.
+enum Stopped {
+    /// A node exited or died: the message names it and its log.
+    Unexpectedly(String),
+    /// The world never printed [`WORLD_UP_LINE`]; it was killed.
+    WorldNeverCameUp,
 }
 
 struct NodeProcess {
@@ -187,6 +199,15 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
         }
     }
     let domain_id = resolve_domain(args.domain_id)?;
+    let world_up_timeout = Duration::try_from_secs_f64(args.world_up_timeout_s)
+        .ok()
+        .filter(|t| !t.is_zero())
+        .ok_or_else(|| {
+            Failure::bad_input(anyhow!(
+                "--world-up-timeout-s {}: must be a number of seconds above 0",
+                args.world_up_timeout_s
+            ))
+        })?;
     let out = args.out.clone().unwrap_or_else(|| {
         let stem = config_path
             .file_stem()
@@ -309,8 +330,10 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
             logs.display()
         );
         let world = nodes.len() - 1;
+        let world_up_deadline = tokio::time::Instant::now() + world_up_timeout;
+        let mut world_up = false;
         // Wait for the world to finish, a node to exit, or a signal.
-        let outcome: Result<(), String> = loop {
+        let outcome: Result<(), Stopped> = loop {
             tokio::select! {
                 signal = signals.recv() => {
                     eprintln!("launch: {signal}: stopping every node");
@@ -328,17 +351,28 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
                     }
                 }
             }
+            if !world_up {
+                world_up = std::fs::read_to_string(&nodes[world].log)
+                    .is_ok_and(|text| text.contains(WORLD_UP_LINE));
+                if !world_up && exited.is_none() && tokio::time::Instant::now() >= world_up_deadline
+                {
+                    // Stuck in RustDDS (see WORLD_UP_LINE): SIGINT would go unanswered.
+                    let _ = nodes[world].child.kill().await;
+                    nodes[world].status = nodes[world].child.wait().await.ok();
+                    break Err(Stopped::WorldNeverCameUp);
+                }
+            }
             let Some(i) = exited else { continue };
             let (node, status) = (&nodes[i], nodes[i].status.unwrap_or_default());
             if i == world && status.success() {
                 break Ok(());
             }
-            break Err(format!(
+            break Err(Stopped::Unexpectedly(format!(
                 "{} stopped unexpectedly ({}); see {}",
                 node.name,
                 describe(status),
                 node.log.display()
-            ));
+            )));
         };
         stop_all(&mut nodes).await;
         let mut failed: Vec<String> = Vec::new();
@@ -355,7 +389,13 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
             }
         }
         match outcome {
-            Err(first) => Err(Failure::from(anyhow!(
+            Err(Stopped::WorldNeverCameUp) => Err(Failure::node_never_came_up(anyhow!(
+                "the world did not create its topics within {world_up_timeout:?} (no \"{WORLD_UP_LINE}\" \
+                 in {}), so nothing ran: RustDDS 0.15.1 can deadlock while a node creates its \
+                 endpoints during heavy discovery (Atostek/RustDDS#440); run the same command again",
+                nodes[world].log.display()
+            ))),
+            Err(Stopped::Unexpectedly(first)) => Err(Failure::from(anyhow!(
                 "{first}{}",
                 if failed.len() > 1 {
                     format!("; not clean either: {}", failed.join(", "))

@@ -61,13 +61,19 @@ pub struct Failure {
     pub error: anyhow::Error,
     /// True when the user's input (arguments, config) was at fault.
     pub bad_input: bool,
+    /// True when a node never came up (see [`launch`]'s start-up watchdog): nothing ran,
+    /// and the same command can simply run again.
+    pub node_never_came_up: bool,
 }
 
 impl Failure {
-    /// The documented exit status: 2 for bad input, 1 otherwise.
+    /// The documented exit status: 2 for bad input, 3 when a node never came up, 1
+    /// otherwise.
     pub fn exit_code(&self) -> u8 {
         if self.bad_input {
             2
+        } else if self.node_never_came_up {
+            NEVER_CAME_UP_EXIT_CODE
         } else {
             1
         }
@@ -78,15 +84,29 @@ impl Failure {
         Self {
             error: error.into(),
             bad_input: true,
+            node_never_came_up: false,
+        }
+    }
+
+    /// A node that never came up; running again is safe.
+    pub fn node_never_came_up(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            error: error.into(),
+            bad_input: false,
+            node_never_came_up: true,
         }
     }
 }
+
+/// Exit status of a command whose node never came up.
+pub const NEVER_CAME_UP_EXIT_CODE: u8 = 3;
 
 impl From<anyhow::Error> for Failure {
     fn from(error: anyhow::Error) -> Self {
         Self {
             error,
             bad_input: false,
+            node_never_came_up: false,
         }
     }
 }

@@ -26,8 +26,11 @@ use serde_json::Value;
 
 use super::nodes::resolve_domain;
 use super::train::GREEDY_SCORE_JSON;
-use super::{load_config, resolve_config, Failure};
+use super::{load_config, resolve_config, Failure, NEVER_CAME_UP_EXIT_CODE};
 use boxpush_node::{parse_domain_id, ShutdownSignal, ShutdownSignals};
+
+/// Tries per kept seed at `launch`, for a world that never comes up (exit status 3).
+const LAUNCH_ATTEMPTS: u32 = 3;
 
 /// Seeds trained by `--paper-scale` (paper, Sec. 4.2: 100 runs of the large team).
 const PAPER_SEEDS: u32 = 100;
@@ -190,11 +193,15 @@ impl Children {
         let text = std::fs::read_to_string(log).unwrap_or_default();
         let mut tail: Vec<&str> = text.lines().rev().take(5).collect();
         tail.reverse();
-        Err(Failure::from(anyhow!(
+        let error = anyhow!(
             "{what} failed ({status}); its output is in {}:\n  {}",
             log.display(),
             tail.join("\n  ")
-        )))
+        );
+        if status.code() == Some(i32::from(NEVER_CAME_UP_EXIT_CODE)) {
+            return Err(Failure::node_never_came_up(error));
+        }
+        Err(Failure::from(error))
     }
 }
 
@@ -332,32 +339,46 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     let mut bags = Vec::new();
     for (i, (seed, dir)) in kept.iter().enumerate() {
         let run_dir = out.join("runs").join(format!("seed{seed}"));
-        if run_dir.exists() {
-            std::fs::remove_dir_all(&run_dir)
-                .with_context(|| format!("removing the earlier {}", run_dir.display()))?;
-        }
-        std::fs::create_dir_all(&run_dir)
-            .with_context(|| format!("creating {}", run_dir.display()))?;
         let one = Instant::now();
-        children.run(
-            &format!("boxpush launch (seed {seed})"),
-            &[
-                "launch".into(),
-                "--weights".into(),
-                dir.display().to_string(),
-                "--episodes".into(),
-                args.episodes.to_string(),
-                "--seed".into(),
-                seed.to_string(),
-                "--record".into(),
-                "--no-analyst".into(),
-                "--domain-id".into(),
-                domain_id.to_string(),
-                "--out".into(),
-                run_dir.display().to_string(),
-            ],
-            Some(&run_dir.join("launch.log")),
-        )?;
+        for attempt in 1..=LAUNCH_ATTEMPTS {
+            if run_dir.exists() {
+                std::fs::remove_dir_all(&run_dir)
+                    .with_context(|| format!("removing the earlier {}", run_dir.display()))?;
+            }
+            std::fs::create_dir_all(&run_dir)
+                .with_context(|| format!("creating {}", run_dir.display()))?;
+            let launched = children.run(
+                &format!("boxpush launch (seed {seed})"),
+                &[
+                    "launch".into(),
+                    "--weights".into(),
+                    dir.display().to_string(),
+                    "--episodes".into(),
+                    args.episodes.to_string(),
+                    "--seed".into(),
+                    seed.to_string(),
+                    "--record".into(),
+                    "--no-analyst".into(),
+                    "--domain-id".into(),
+                    domain_id.to_string(),
+                    "--out".into(),
+                    run_dir.display().to_string(),
+                ],
+                Some(&run_dir.join("launch.log")),
+            );
+            match launched {
+                Ok(()) => break,
+                // Nothing ran (the RustDDS start-up deadlock), so a new try loses nothing.
+                Err(failure) if failure.node_never_came_up && attempt < LAUNCH_ATTEMPTS => {
+                    eprintln!(
+                        "predict:   seed {seed}: the world never came up (RustDDS start-up \
+                         deadlock, see launch.log); trying again ({}/{LAUNCH_ATTEMPTS})",
+                        attempt + 1
+                    );
+                }
+                Err(failure) => return Err(failure),
+            }
+        }
         eprintln!(
             "predict:   seed {seed} ({}/{}): {} episodes through {} nodes in {:.1} s",
             i + 1,

@@ -96,7 +96,11 @@ pub fn run(args: RecordArgs) -> Result<(), Failure> {
     let summary = summary.map_err(|err| {
         let bad_input = err.is_bad_input();
         let error = anyhow::Error::from(err).context(format!("recording into {}", out.display()));
-        Failure { error, bad_input }
+        Failure {
+            error,
+            bad_input,
+            node_never_came_up: false,
+        }
     })?;
     print_summary(&summary);
     let rejected = summary.rejected();

@@ -41,6 +41,12 @@ use crate::{BoxWorld, Observation, StepOutcome, WorldError, WorldParams};
 /// The node's name (no namespace: `/box_world`).
 pub const NODE_NAME: &str = "box_world";
 
+/// The line the world prints on stderr once its topics and service exist, before it waits
+/// for the team. `boxpush launch` waits for it: RustDDS 0.15.1 can deadlock while a node
+/// creates its endpoints during heavy discovery (Atostek/RustDDS#440), and a world stuck
+/// there prints nothing and never times out.
+pub const WORLD_UP_LINE: &str = "box_world: up";
+
 /// How the node is run.
 #[derive(Debug, Clone)]
 pub struct WorldNodeOptions {
@@ -293,6 +299,11 @@ pub async fn run<F: Future<Output = ()>>(
             service_qos,
         )
         .map_err(|err| NodeError::dds(format!("creating the service {RESET_SERVICE}"), err))?;
+    // Plain stderr, not the log: it must show whatever RUST_LOG filters out.
+    eprintln!(
+        "{WORLD_UP_LINE} on ROS domain {}: topics and service created, waiting for the team",
+        options.domain_id
+    );
 
     let mut stop = std::pin::pin!(stop);
     let mut choice_stream = Box::pin(choices.async_stream());
