@@ -113,7 +113,7 @@ fn a_world_that_never_comes_up_is_killed_and_launch_exits_3() {
     // A world stopped (SIGSTOP) before it has created its topics stands for one stuck in
     // RustDDS's start-up deadlock: it prints nothing and answers no signal but SIGKILL.
     // It must be stopped before it prints the up line; a try that loses that race runs on.
-    const UP_LINE: &str = "box_world: up";
+    const UP_LINE: &str = "box_world is up";
     for _try in 0..3 {
         let dir = tempfile::tempdir().expect("tempdir");
         let d = dir.path();

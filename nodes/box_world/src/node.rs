@@ -45,7 +45,7 @@ pub const NODE_NAME: &str = "box_world";
 /// for the team. `boxpush launch` waits for it: RustDDS 0.15.1 can deadlock while a node
 /// creates its endpoints during heavy discovery (Atostek/RustDDS#440), and a world stuck
 /// there prints nothing and never times out.
-pub const WORLD_UP_LINE: &str = "box_world: up";
+pub const WORLD_UP_LINE: &str = "box_world is up";
 
 /// How the node is run.
 #[derive(Debug, Clone)]
