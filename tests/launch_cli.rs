@@ -17,8 +17,7 @@ use serde_json::{json, Value};
 
 use crate::node_procs::{
     agent_pid, agent_summary, count_after, evaluated_steps, greedy_weights, launch, node_log,
-    node_pid, python, signal_pid, wait_for_log, wait_until_stepping, world_summary, Running,
-    WAIT,
+    node_pid, python, signal_pid, wait_for_log, wait_until_stepping, world_summary, Running, WAIT,
 };
 use crate::util::{boxpush, config, root, strong_config_edited, text};
 
