@@ -1,11 +1,11 @@
 //! `boxpush predict` end to end on a tiny task: train two seeds, keep them by
 //! `trainer.success_score`, run each through the ROS 2 node set while recording, analyse
-//! the bags together; `--paper-scale`, and SIGTERM passed on to the running phase. ROS
-//! domain 78.
+//! the bags together; `--paper-scale`, SIGTERM passed on to the running phase, and a
+//! world that never comes up tried again. ROS domains 78 and 99.
 
 use std::path::Path;
 
-use crate::node_procs::{exe, Running, WAIT};
+use crate::node_procs::{exe, node_pid, signal_pid, Running, WAIT};
 use crate::util::{boxpush, strong_config_edited, text};
 
 /// strong.yaml shrunk to seconds: a team of 3, 10 training episodes, every episode
@@ -211,4 +211,58 @@ fn paper_scale_trains_100_seeds_and_sigterm_stops_the_phase_it_is_in() {
     let left = processes_mentioning(out_text);
     assert!(left.is_empty(), "still running: {left:?}");
     assert!(!out.join("runs").exists(), "no node-set run was started");
+}
+
+#[test]
+fn a_seed_whose_world_never_comes_up_is_launched_again() {
+    // The first world is stopped (SIGSTOP) before it creates its topics, as one stuck in
+    // RustDDS's start-up deadlock would be; launch kills it and exits 3, and predict
+    // launches that seed again. A try in which the world printed its up line first (it
+    // lost the race) is let go and made again.
+    for _try in 0..3 {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let d = dir.path();
+        let cfg = tiny(d, "0.0");
+        let out = d.join("predict");
+        let mut command = std::process::Command::new(exe());
+        command
+            .args(["predict", "--config"])
+            .arg(&cfg)
+            .args(["--seeds", "1", "--episodes", "1", "--bootstrap", "0"])
+            .args(["--domain-id", "99", "--world-up-timeout-s", "3", "--out"])
+            .arg(&out)
+            .current_dir(d);
+        let mut run = Running::spawn("predict", command, d);
+        let start = std::time::Instant::now();
+        let world = loop {
+            if let Some(pid) = node_pid(&["world"], 99) {
+                break pid;
+            }
+            assert!(start.elapsed() < WAIT * 2, "no world\n{}", run.logs());
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        };
+        assert!(signal_pid(world, "STOP"));
+        let world_log = out.join("runs/seed0/logs/world.log");
+        let raced = std::fs::read_to_string(&world_log)
+            .unwrap_or_default()
+            .contains("box_world is up");
+        if raced {
+            assert!(signal_pid(world, "CONT"));
+        }
+        let status = run.wait(WAIT * 2);
+        assert!(status.success(), "{}", run.logs());
+        if raced {
+            continue;
+        }
+        let stderr = run.stderr();
+        assert!(
+            stderr.contains("seed 0: the world never came up") && stderr.contains("(2/3)"),
+            "{stderr}"
+        );
+        assert!(stderr.contains("seed 0 (1/1): 1 episodes"), "{stderr}");
+        assert!(out.join("runs/seed0/bag/metadata.yaml").exists());
+        assert!(out.join("report/report.json").exists());
+        return;
+    }
+    panic!("the world printed its up line before it could be stopped, three times");
 }

@@ -74,6 +74,9 @@ pub struct PredictArgs {
     /// --paper-scale].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Passed to each `launch`: seconds its world gets to come up.
+    #[arg(long, default_value_t = 30.0, hide = true)]
+    world_up_timeout_s: f64,
 }
 
 /// A trained seed's greedy score, and whether it met `trainer.success_score`.
@@ -363,6 +366,8 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
                     domain_id.to_string(),
                     "--out".into(),
                     run_dir.display().to_string(),
+                    "--world-up-timeout-s".into(),
+                    args.world_up_timeout_s.to_string(),
                 ],
                 Some(&run_dir.join("launch.log")),
             );
