@@ -374,11 +374,13 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
             match launched {
                 Ok(()) => break,
                 // Nothing ran (the RustDDS start-up deadlock), so a new try loses nothing.
+                // The next try replaces run_dir and its launch.log, so say here what it said.
                 Err(failure) if failure.node_never_came_up && attempt < LAUNCH_ATTEMPTS => {
                     eprintln!(
-                        "predict:   seed {seed}: the world never came up (RustDDS start-up \
-                         deadlock, see launch.log); trying again ({}/{LAUNCH_ATTEMPTS})",
-                        attempt + 1
+                        "predict:   seed {seed}: the world never came up, so nothing ran; trying \
+                         again ({}/{LAUNCH_ATTEMPTS}). {:#}",
+                        attempt + 1,
+                        failure.error
                     );
                 }
                 Err(failure) => return Err(failure),
