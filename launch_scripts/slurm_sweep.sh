@@ -21,6 +21,10 @@
 # every task gets a mix of small and large teams. A task that is killed or
 # pre-empted can simply be run again (`scontrol requeue`, or the same sbatch):
 # finished cells are kept, a half-trained cell continues from its checkpoint.
+# (--requeue lets `scontrol requeue` and pre-emption requeue a task even where
+# the cluster's JobRequeue is 0; --open-mode=append keeps every try's output.)
+# A task ended by `scancel` fails the merge's afterok dependency for good, even
+# once requeued: cancel the merge and submit it again (docs/cluster.md).
 # Every task writes only its own cells (atomically), so tasks never clash;
 # shards may also write to separate folders and be merged with
 # `boxpush sweep merge DIR1 DIR2 ... --out-dir DIR`.
@@ -29,6 +33,8 @@
 #SBATCH --cpus-per-task=2
 #SBATCH --mem=2G
 #SBATCH --time=02:00:00
+#SBATCH --requeue
+#SBATCH --open-mode=append
 #SBATCH --output=slurm-%x-%A_%a.out
 set -euo pipefail
 
