@@ -24,7 +24,8 @@
 # (--requeue lets `scontrol requeue` and pre-emption requeue a task even where
 # the cluster's JobRequeue is 0; --open-mode=append keeps every try's output.)
 # A task ended by `scancel` fails the merge's afterok dependency for good, even
-# once requeued: cancel the merge and submit it again (docs/cluster.md).
+# once requeued: `scontrol update JobId=<merge> Dependency=afterok:<A>_0:<A>_1:...`
+# (docs/cluster.md).
 # Every task writes only its own cells (atomically), so tasks never clash;
 # shards may also write to separate folders and be merged with
 # `boxpush sweep merge DIR1 DIR2 ... --out-dir DIR`.
