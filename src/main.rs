@@ -12,6 +12,8 @@ mod cli;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // Before anything starts libtorch or a second thread (see the cpu module).
+    boxpush_agent::cpu::pin_kernels();
     boxpush_agent::cpu::keep_freed_memory();
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,

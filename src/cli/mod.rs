@@ -192,6 +192,47 @@ pub fn load_config(path: &Path) -> Result<TaskConfig, Failure> {
     TaskConfig::load(path).map_err(Failure::bad_input)
 }
 
+/// The memory this machine has free for new work (`MemAvailable`), if it
+/// says.
+fn available_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Refuses, before any training, `jobs` stacks of `stack` teams that would
+/// not fit in this machine's available memory, with the estimate
+/// ([`boxpush_agent::trainer::estimate_stack_bytes`]).
+pub fn check_stack_memory(
+    dqn: &boxpush_agent::DqnConfig,
+    trainer: &boxpush_agent::TrainerParams,
+    stack: usize,
+    jobs: usize,
+) -> Result<(), Failure> {
+    let per_stack = boxpush_agent::trainer::estimate_stack_bytes(dqn, trainer, stack);
+    let need = per_stack.saturating_mul(jobs.max(1) as u64);
+    let Some(available) = available_memory_bytes() else {
+        return Ok(());
+    };
+    if need > available {
+        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+        return Err(Failure::bad_input(anyhow::anyhow!(
+            "training would need about {:.1} GiB ({} job(s) x a stack of {stack} team(s) of {} \
+             agents, {:.2} GiB each: networks, Adam state, replay of {} transitions and update \
+             buffers), but only {:.1} GiB is available; use fewer agents, a smaller --stack or \
+             fewer --jobs",
+            gib(need),
+            jobs.max(1),
+            trainer.team_size,
+            gib(per_stack),
+            dqn.replay_capacity,
+            gib(available)
+        )));
+    }
+    Ok(())
+}
+
 /// `runs/<command>/<config stem>`, the default output folder of a command.
 pub fn default_out_dir(command: &str, config: &Path) -> PathBuf {
     let stem = config

@@ -7,9 +7,9 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
-use boxpush_agent::trainer::{preflight, run_dir_name};
+use boxpush_agent::trainer::{preflight, run_dir_name, train_stack};
 use boxpush_agent::{
-    agent_file_name, evaluate_greedy, train_run, AgentError, RunSpec, Score, CHECKPOINT_FILE,
+    agent_file_name, evaluate_greedy, AgentError, RunOutcome, RunSpec, Score, CHECKPOINT_FILE,
     EPISODES_CSV, Z_95,
 };
 use boxpush_analyst::{plot_learning_curve, write_bytes_atomically};
@@ -26,8 +26,10 @@ use super::{load_config, resolve_config, Failure};
 /// and team reward) for the config's `trainer.episodes`, in
 /// `trainer.envs_per_seed` box worlds side by side, writing an atomic
 /// checkpoint every `trainer.checkpoint_every_episodes`. Seeds run in
-/// parallel, one libtorch thread each; a seed's results do not depend on
-/// --jobs. Each run writes, into
+/// stacks (--stack), the stacks over threads (--jobs), one libtorch thread
+/// each; a seed's results depend on neither. libtorch's and MKL's kernels
+/// are pinned, so the same seed gives the same bits on any x86-64 CPU
+/// (`BOXPUSH_NATIVE_KERNELS=1` opts out, for speed, at the cost of that). Each run writes, into
 /// `<out-dir>/<config stem>__team<N>__seed<S>/`: agent_<i>.safetensors,
 /// config.yaml (the resolved config), episodes.csv, learning_curve.png and
 /// checkpoint.safetensors. Afterwards every team is run greedily from
@@ -49,9 +51,15 @@ pub struct TrainArgs {
     /// Training episodes per seed [default: the config's trainer.episodes].
     #[arg(long)]
     episodes: Option<u32>,
-    /// Seeds trained at once, one thread each [default: available cores].
+    /// Threads, each training its stacks one after the other [default:
+    /// available cores].
     #[arg(long)]
     jobs: Option<usize>,
+    /// Seeds trained together as one stack: one libtorch call serves every
+    /// agent of every seed in it, and a seed's results do not depend on its
+    /// stack [default: the seeds split evenly over the jobs].
+    #[arg(long)]
+    stack: Option<usize>,
     /// Folder that receives one folder per seed [default: runs/train].
     #[arg(long)]
     out_dir: Option<PathBuf>,
@@ -240,7 +248,18 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         });
     }
 
-    // Work: seeds over threads, each taking the next seed when free.
+    // Work: seeds in stacks, stacks over threads, each thread taking the
+    // next stack when free.
+    let stack_size = match args.stack {
+        Some(0) => return Err(bad(anyhow!("--stack must be at least 1"))),
+        Some(size) => size,
+        None => runs.len().div_ceil(jobs),
+    }
+    .min(runs.len())
+    .max(1);
+    super::check_stack_memory(config.dqn(), &trainer, stack_size, jobs)?;
+    let stacks: Vec<&[SeedRun]> = runs.chunks(stack_size).collect();
+    let jobs = jobs.min(stacks.len());
     let total: u64 = runs
         .iter()
         .map(|r| u64::from(trainer.episodes - r.resume_from.unwrap_or(0)))
@@ -253,10 +272,13 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     println!(
-        "training {} seed(s) of a {team}-agent team, {} episodes each, {} worlds per seed, {jobs} job(s)",
+        "training {} seed(s) of a {team}-agent team, {} episodes each, {} worlds per seed, \
+         {} stack(s) of up to {stack_size} seed(s), {jobs} job(s), kernels {}",
         runs.len(),
         trainer.episodes,
-        trainer.envs_per_seed
+        trainer.envs_per_seed,
+        stacks.len(),
+        boxpush_agent::cpu::kernel_mode().label()
     );
     let started = Instant::now();
     let next = AtomicUsize::new(0);
@@ -264,20 +286,24 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
-                // One intra-op thread per seed: the cores go to seeds, and
+                // One intra-op thread per stack: the cores go to stacks, and
                 // one-thread libtorch gives the same bits on every run.
                 tch::set_num_threads(1);
                 loop {
                     let index = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(run) = runs.get(index) else { break };
-                    let result = train_seed(run, &bar, args.eval_runs, args.eval_seed);
-                    if let Ok(r) = &result {
-                        bar.suspend(|| println!("{}", seed_line(r)));
+                    let Some(stack) = stacks.get(index) else {
+                        break;
+                    };
+                    let trained = train_seeds(stack, &bar, args.eval_runs, args.eval_seed);
+                    for (run, result) in stack.iter().zip(trained) {
+                        if let Ok(r) = &result {
+                            bar.suspend(|| println!("{}", seed_line(r)));
+                        }
+                        // A poisoned lock means another thread panicked, which
+                        // the scope reports anyway; keep the results we have.
+                        let mut all = results.lock().unwrap_or_else(|e| e.into_inner());
+                        all.push((run.seed, result));
                     }
-                    // A poisoned lock means another thread panicked, which
-                    // the scope reports anyway; keep the results we have.
-                    let mut all = results.lock().unwrap_or_else(|e| e.into_inner());
-                    all.push((run.seed, result));
                 }
             });
         }
@@ -321,28 +347,64 @@ fn agent_failure(error: AgentError) -> Failure {
     }
 }
 
-fn train_seed(
-    run: &SeedRun,
+/// Trains `stack` as one stack, then scores each seed.
+fn train_seeds(
+    stack: &[SeedRun],
     bar: &ProgressBar,
+    eval_runs: u32,
+    eval_seed: u64,
+) -> Vec<Result<SeedResult, AgentError>> {
+    let mut specs = Vec::with_capacity(stack.len());
+    let mut ready = Vec::with_capacity(stack.len());
+    for run in stack {
+        let prepared = std::fs::create_dir_all(&run.dir)
+            .map_err(|source| AgentError::Read {
+                path: run.dir.clone(),
+                source,
+            })
+            .and_then(|()| {
+                write_bytes_atomically(&run.dir.join("config.yaml"), run.config_yaml.as_bytes())
+                    .map_err(AgentError::from)
+            });
+        ready.push(prepared);
+        specs.push(RunSpec {
+            world: run.config.world(),
+            dqn: run.config.dqn(),
+            trainer: run.config.trainer(),
+            seed: run.seed,
+            run_dir: &run.dir,
+            config_yaml: &run.config_yaml,
+            resume: run.resume_from.is_some(),
+        });
+    }
+    if let Some(Err(_)) = ready.iter().find(|r| r.is_err()) {
+        return ready
+            .into_iter()
+            .map(|r| {
+                r.and_then(|()| {
+                    Err(AgentError::Stack(
+                        "not trained: another seed of its stack could not start".to_owned(),
+                    ))
+                })
+            })
+            .collect();
+    }
+    let outcomes = train_stack(&specs, &|| bar.inc(1));
+    stack
+        .iter()
+        .zip(outcomes)
+        .map(|(run, outcome)| score_seed(run, outcome?, eval_runs, eval_seed))
+        .collect()
+}
+
+/// A trained seed's learning curve, greedy score and summary.
+fn score_seed(
+    run: &SeedRun,
+    outcome: RunOutcome,
     eval_runs: u32,
     eval_seed: u64,
 ) -> Result<SeedResult, AgentError> {
     let config = &run.config;
-    std::fs::create_dir_all(&run.dir).map_err(|source| AgentError::Read {
-        path: run.dir.clone(),
-        source,
-    })?;
-    write_bytes_atomically(&run.dir.join("config.yaml"), run.config_yaml.as_bytes())?;
-    let spec = RunSpec {
-        world: config.world(),
-        dqn: config.dqn(),
-        trainer: config.trainer(),
-        seed: run.seed,
-        run_dir: &run.dir,
-        config_yaml: &run.config_yaml,
-        resume: run.resume_from.is_some(),
-    };
-    let outcome = train_run(&spec, &|| bar.inc(1))?;
     let returns: Vec<f64> = outcome.episodes.iter().map(|e| e.episode_return).collect();
     let successes: Vec<bool> = outcome.episodes.iter().map(|e| e.success).collect();
     plot_learning_curve(

@@ -1,19 +1,22 @@
-//! Adam (Kingma & Ba 2015) over a team's flat parameter buffer.
+//! Adam (Kingma & Ba 2015) over a stack's flat parameter buffer, one
+//! member (one seed's team) at a time.
 //!
 //! Adam is elementwise: every parameter's step depends only on its own
-//! gradient history. Run over the team's stacked parameters it is exactly
-//! one Adam per agent, as long as the gradients of agent `i`'s slice come
-//! from agent `i`'s loss alone (the learner sums the agents' losses, so
-//! they do) and nothing couples the elements (no global gradient-norm
-//! clipping, no weight decay across agents). The step counter is shared
-//! because every agent steps at the same time. Keeping the moments as
-//! plain tensors, rather than inside libtorch's optimiser, is what lets a
-//! checkpoint save and restore them.
+//! gradient history. Run over a member's parameters it is exactly one Adam
+//! per agent, as long as the gradients of agent `i`'s slice come from agent
+//! `i`'s loss alone (the learner sums the agents' losses, so they do) and
+//! nothing couples the elements (no global gradient-norm clipping, no
+//! weight decay across agents). Each member keeps its own step count and
+//! learning rate (the learner holds them), because members of a stack take
+//! their gradient steps on their own schedules.
 //!
-//! The update is PyTorch's `torch.optim.Adam` with its defaults
-//! (betas 0.9 and 0.999, eps 1e-8, no weight decay, no amsgrad).
+//! The update is PyTorch's `torch.optim.Adam` with its defaults (betas 0.9
+//! and 0.999, eps 1e-8, no weight decay, no amsgrad), written as a plain
+//! loop in float32: the same operations in the same order as libtorch's
+//! kernels, with no fused multiply-add, so the bits depend on neither the
+//! CPU nor where a member sits in the stack.
 
-use tch::{Kind, Tensor};
+use std::ops::Range;
 
 /// First-moment decay, PyTorch's default.
 pub const BETA1: f64 = 0.9;
@@ -22,75 +25,70 @@ pub const BETA2: f64 = 0.999;
 /// Denominator term, PyTorch's default.
 pub const EPS: f64 = 1e-8;
 
-/// Adam state for one flat parameter buffer.
-#[derive(Debug)]
+/// Adam's moments for one flat parameter buffer.
+#[derive(Debug, Clone, PartialEq)]
 pub struct FlatAdam {
-    learning_rate: f64,
-    steps: u64,
     /// First moments, one per parameter.
-    exp_avg: Tensor,
+    exp_avg: Vec<f32>,
     /// Second moments, one per parameter.
-    exp_avg_sq: Tensor,
+    exp_avg_sq: Vec<f32>,
 }
 
 impl FlatAdam {
-    /// Fresh state for `numel` parameters.
-    pub fn new(numel: i64, learning_rate: f64) -> Self {
-        let zeros = || Tensor::zeros([numel], (Kind::Float, tch::Device::Cpu));
+    /// Zero moments for `numel` parameters.
+    pub fn new(numel: usize) -> Self {
         Self {
-            learning_rate,
-            steps: 0,
-            exp_avg: zeros(),
-            exp_avg_sq: zeros(),
+            exp_avg: vec![0.0; numel],
+            exp_avg_sq: vec![0.0; numel],
         }
     }
 
-    /// One step: `params -= lr * m_hat / (sqrt(v_hat) + eps)`, in place.
-    pub fn step(&mut self, params: &mut Tensor, grads: &Tensor) {
-        tch::no_grad(|| {
-            self.steps += 1;
-            let t = self.steps as i32;
-            let bias1 = 1.0 - BETA1.powi(t);
-            let bias2 = 1.0 - BETA2.powi(t);
-            // m = b1 m + (1 - b1) g;  v = b2 v + (1 - b2) g^2
-            let _ = self.exp_avg.lerp_(grads, 1.0 - BETA1);
-            let _ = self.exp_avg_sq.g_mul_scalar_(BETA2);
-            let _ = self.exp_avg_sq.addcmul_(grads, &(grads * (1.0 - BETA2)));
-            // p -= (lr / bias1) m / (sqrt(v) / sqrt(bias2) + eps)
-            let mut denom = &self.exp_avg_sq / bias2;
-            let _ = denom.sqrt_().g_add_scalar_(EPS);
-            let _ = params.addcdiv_(&(&self.exp_avg * (-self.learning_rate / bias1)), &denom);
-        });
+    /// Step number `step` (1-based) of the parameters `params[range]`, whose
+    /// gradients are `grads` (of the range's length):
+    /// `p -= lr * m_hat / (sqrt(v_hat) + eps)`, in place.
+    pub fn step(
+        &mut self,
+        params: &mut [f32],
+        grads: &[f32],
+        range: Range<usize>,
+        step: u64,
+        learning_rate: f64,
+    ) {
+        let t = i32::try_from(step).unwrap_or(i32::MAX);
+        let bias1 = 1.0 - BETA1.powi(t);
+        let bias2 = 1.0 - BETA2.powi(t);
+        // The scalars as libtorch casts them for a float tensor.
+        let lerp_weight = (1.0 - BETA1) as f32;
+        let (beta2, one_minus_beta2) = (BETA2 as f32, (1.0 - BETA2) as f32);
+        let (bias2, eps) = (bias2 as f32, EPS as f32);
+        let step_size = (-learning_rate / bias1) as f32;
+        let p = &mut params[range.clone()];
+        let m = &mut self.exp_avg[range.clone()];
+        let v = &mut self.exp_avg_sq[range];
+        for (((p, m), v), &g) in p.iter_mut().zip(m).zip(v).zip(grads) {
+            // m = lerp(m, g, 1 - b1); v = b2 v + g (g (1 - b2))
+            *m += lerp_weight * (g - *m);
+            *v = *v * beta2 + g * (g * one_minus_beta2);
+            // p += (m * -lr / bias1) / (sqrt(v / bias2) + eps)
+            let denom = (*v / bias2).sqrt() + eps;
+            *p += (*m * step_size) / denom;
+        }
     }
 
-    /// Changes the learning rate of the following steps.
-    pub fn set_learning_rate(&mut self, learning_rate: f64) {
-        self.learning_rate = learning_rate;
-    }
-
-    /// The current learning rate.
-    pub fn learning_rate(&self) -> f64 {
-        self.learning_rate
-    }
-
-    /// Steps taken so far.
-    pub fn steps(&self) -> u64 {
-        self.steps
-    }
-
-    /// The moments `(m, v)`, for a checkpoint.
-    pub fn moments(&self) -> (&Tensor, &Tensor) {
+    /// The moments `(m, v)` of the whole buffer.
+    pub fn moments(&self) -> (&[f32], &[f32]) {
         (&self.exp_avg, &self.exp_avg_sq)
     }
 
-    /// Restores the state a checkpoint saved; `m` and `v` must have the
-    /// buffer's length.
-    pub fn restore(&mut self, steps: u64, m: &[f32], v: &[f32]) {
-        self.steps = steps;
-        tch::no_grad(|| {
-            self.exp_avg.copy_(&Tensor::from_slice(m));
-            self.exp_avg_sq.copy_(&Tensor::from_slice(v));
-        });
+    /// The moments of `range`, for a member's checkpoint.
+    pub fn moments_of(&self, range: Range<usize>) -> (&[f32], &[f32]) {
+        (&self.exp_avg[range.clone()], &self.exp_avg_sq[range])
+    }
+
+    /// Puts back the moments of `range` (slices of its length).
+    pub fn restore(&mut self, range: Range<usize>, m: &[f32], v: &[f32]) {
+        self.exp_avg[range.clone()].copy_from_slice(m);
+        self.exp_avg_sq[range].copy_from_slice(v);
     }
 }
 
@@ -98,7 +96,7 @@ impl FlatAdam {
 mod tests {
     use super::*;
     use tch::nn::{self, OptimizerConfig};
-    use tch::Device;
+    use tch::{Device, Kind, Tensor};
 
     #[test]
     fn matches_libtorch_adam() {
@@ -106,17 +104,34 @@ mod tests {
         let vs = nn::VarStore::new(Device::Cpu);
         let w = vs.root().randn("w", &[50], 0.0, 1.0);
         let mut theirs = nn::Adam::default().build(&vs, 3e-3).expect("adam");
-        let mut ours_params = w.detach().copy();
-        let mut ours = FlatAdam::new(50, 3e-3);
+        let mut ours_params = Vec::<f32>::try_from(&w.detach()).expect("w");
+        let mut ours = FlatAdam::new(50);
         let target = Tensor::randn([50], (Kind::Float, Device::Cpu));
-        for _ in 0..20 {
+        let target_values = Vec::<f32>::try_from(&target).expect("target");
+        for step in 1..=20 {
             let loss = (&w - &target).square().sum(Kind::Float);
             theirs.backward_step(&loss);
-            let grads = tch::no_grad(|| (&ours_params - &target) * 2.0);
-            ours.step(&mut ours_params, &grads);
+            let grads: Vec<f32> = ours_params
+                .iter()
+                .zip(&target_values)
+                .map(|(p, t)| (p - t) * 2.0)
+                .collect();
+            ours.step(&mut ours_params, &grads, 0..50, step, 3e-3);
         }
-        let diff = (&ours_params - &w).abs().max().double_value(&[]);
-        assert!(diff < 1e-5, "max difference {diff}");
-        assert_eq!(ours.steps(), 20);
+        let theirs_values = Vec::<f32>::try_from(&w.detach()).expect("w");
+        for (a, b) in ours_params.iter().zip(&theirs_values) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn a_step_touches_its_range_only() {
+        let mut params = vec![1.0f32; 10];
+        let mut adam = FlatAdam::new(10);
+        adam.step(&mut params, &[0.5; 4], 3..7, 1, 0.1);
+        assert!(params[3..7].iter().all(|&p| p < 1.0));
+        assert!(params[..3].iter().chain(&params[7..]).all(|&p| p == 1.0));
+        let (m, v) = adam.moments();
+        assert!(m[..3].iter().chain(&v[7..]).all(|&x| x == 0.0));
     }
 }

@@ -1,8 +1,22 @@
-//! Two CPU settings that make the DQN update cheaper: glibc's allocator
-//! keeps freed memory, and the update flushes subnormal floats to zero.
+//! The CPU settings training runs under: libtorch's and MKL's kernels pinned
+//! to one code path, so the same seed gives the same bits on any x86-64 CPU;
+//! glibc's allocator keeping freed memory; and subnormal floats flushed to
+//! zero during the update. Also the raw views of tensor memory that the
+//! optimiser works on. This is the only `unsafe` in the workspace.
 //!
-//! Both come from profiling one sweep cell (20 agents, 500 episodes,
-//! `perf record`), and both are the only `unsafe` in the workspace.
+//! - **Pinned kernels** ([`pin_kernels`]). libtorch picks its elementwise
+//!   kernels by the CPU it finds (`ATEN_CPU_CAPABILITY`: default, avx2,
+//!   avx512), and MKL its GEMM kernels likewise; the AVX2 and AVX-512 paths
+//!   fuse multiply-adds and reorder sums, so trained weights differed
+//!   between an AVX-512 Intel and an AVX2 AMD machine, and one seed passed
+//!   on one and failed on the other. Pinned, libtorch runs its baseline
+//!   (SSE2) kernels and MKL its `COMPATIBLE` path in strict mode, which
+//!   every x86-64 CPU runs the same way (docs/reproducibility.md).
+//!   `BOXPUSH_NATIVE_KERNELS=1` opts out: faster on big teams, and NOT
+//!   reproducible across machines.
+//!
+//! The other two come from profiling one sweep cell (20 agents, 500
+//! episodes, `perf record`).
 //!
 //! - **Allocator.** A team update allocates and frees the same libtorch
 //!   buffers (gradients, Adam temporaries, activations) thousands of times a
@@ -21,6 +35,99 @@
 //!   size is lost against any normal parameter anyway: the trained weights
 //!   of the cells compared were bit for bit those of the unflushed update
 //!   (docs/sweep.md, "Timing").
+
+/// The environment variable that opts out of [`pin_kernels`].
+pub const NATIVE_KERNELS_ENV: &str = "BOXPUSH_NATIVE_KERNELS";
+
+/// What [`pin_kernels`] sets: libtorch's baseline kernels, MKL's
+/// conditional-numerical-reproducibility mode for any x86-64 CPU (strict:
+/// also independent of memory alignment), oneDNN capped at SSE4.1 (not on
+/// the DQN's path, pinned in case a future op reaches it), and one MKL and
+/// OpenMP thread (our threads are the seeds' stacks).
+pub const PINNED_KERNEL_ENV: [(&str, &str); 6] = [
+    ("ATEN_CPU_CAPABILITY", "default"),
+    ("MKL_CBWR", "COMPATIBLE,STRICT"),
+    ("ONEDNN_MAX_CPU_ISA", "SSE41"),
+    ("MKL_NUM_THREADS", "1"),
+    ("MKL_DYNAMIC", "FALSE"),
+    ("OMP_NUM_THREADS", "1"),
+];
+
+/// Which kernels this process runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KernelMode {
+    /// One code path on every x86-64 CPU: the same seed, the same bits.
+    Pinned,
+    /// libtorch and MKL pick by CPU (`BOXPUSH_NATIVE_KERNELS=1`): results
+    /// depend on the machine.
+    Native,
+}
+
+impl KernelMode {
+    /// `pinned` or `native`, as the run summaries print it.
+    pub fn label(self) -> &'static str {
+        match self {
+            KernelMode::Pinned => "pinned (reproducible on any x86-64 CPU)",
+            KernelMode::Native => {
+                "native (BOXPUSH_NATIVE_KERNELS=1: NOT reproducible across machines)"
+            }
+        }
+    }
+}
+
+/// The mode of this process: [`KernelMode::Native`] when
+/// `BOXPUSH_NATIVE_KERNELS` is set to anything but empty or `0`.
+pub fn kernel_mode() -> KernelMode {
+    match std::env::var(NATIVE_KERNELS_ENV) {
+        Ok(v) if !v.is_empty() && v != "0" => KernelMode::Native,
+        _ => KernelMode::Pinned,
+    }
+}
+
+/// Pins libtorch's and MKL's code paths (see the module docs) unless
+/// [`kernel_mode`] is native, overriding what the environment says: a
+/// variable that would pick a CPU-specific path must not decide the bits.
+/// Call it first thing in `main`, while the process has one thread and
+/// before libtorch or MKL have run: both read these variables once, at
+/// their first use. Child processes inherit the settings.
+pub fn pin_kernels() -> KernelMode {
+    let mode = kernel_mode();
+    if mode == KernelMode::Pinned {
+        for (key, value) in PINNED_KERNEL_ENV {
+            std::env::set_var(key, value);
+        }
+    }
+    mode
+}
+
+/// The environment variable that caps the vector unit of the DQN kernels
+/// (`baseline`: the x86-64 baseline, as the oldest CPUs run it).
+pub const SIMD_ENV: &str = "BOXPUSH_SIMD";
+
+/// The vector unit the DQN kernels ([`crate::kernels`]) run on. Every level
+/// computes the same bits; the wider is faster.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimdLevel {
+    /// The x86-64 baseline (SSE2), which every x86-64 CPU has.
+    Baseline,
+    /// 256-bit AVX2 (without FMA, which would change the bits).
+    Avx2,
+}
+
+/// This process's level: AVX2 where the CPU has it, unless
+/// `BOXPUSH_SIMD=baseline`. Decided once.
+pub fn simd_level() -> SimdLevel {
+    static LEVEL: std::sync::OnceLock<SimdLevel> = std::sync::OnceLock::new();
+    *LEVEL.get_or_init(|| {
+        let capped = std::env::var(SIMD_ENV).is_ok_and(|v| v == "baseline");
+        #[cfg(target_arch = "x86_64")]
+        if !capped && std::arch::is_x86_feature_detected!("avx2") {
+            return SimdLevel::Avx2;
+        }
+        let _ = capped;
+        SimdLevel::Baseline
+    })
+}
 
 /// Buffers up to this size come from the heap, not their own mapping.
 const MMAP_THRESHOLD_BYTES: i32 = 64 << 20;
@@ -73,6 +180,47 @@ impl Drop for FlushSubnormals {
         #[cfg(target_arch = "x86_64")]
         mxcsr::write(self.saved);
     }
+}
+
+/// The elements of a contiguous float32 CPU tensor, to read. `None` for
+/// any other tensor.
+#[allow(unsafe_code)]
+pub fn f32_slice(tensor: &tch::Tensor) -> Option<&[f32]> {
+    let ok = tensor.kind() == tch::Kind::Float
+        && tensor.device() == tch::Device::Cpu
+        && tensor.is_contiguous();
+    if !ok {
+        return None;
+    }
+    let n = tensor.numel();
+    if n == 0 {
+        return Some(&[]);
+    }
+    // SAFETY: a contiguous float CPU tensor's data pointer addresses
+    // `numel` initialised, aligned f32s that live as long as the tensor's
+    // storage, which `tensor` keeps alive for the borrow.
+    Some(unsafe { std::slice::from_raw_parts(tensor.data_ptr() as *const f32, n) })
+}
+
+/// The elements of a contiguous float32 CPU tensor, to write in place.
+/// `None` for any other tensor. The caller must hold no other view of the
+/// storage while writing (the optimiser owns its buffers).
+#[allow(unsafe_code)]
+pub fn f32_slice_mut(tensor: &mut tch::Tensor) -> Option<&mut [f32]> {
+    let ok = tensor.kind() == tch::Kind::Float
+        && tensor.device() == tch::Device::Cpu
+        && tensor.is_contiguous();
+    if !ok {
+        return None;
+    }
+    let n = tensor.numel();
+    if n == 0 {
+        return Some(&mut []);
+    }
+    // SAFETY: as in `f32_slice`; the exclusive borrow of the tensor stands
+    // for exclusive use of its storage, which is how the learner uses its
+    // flat buffers (no libtorch op runs on them while the slice lives).
+    Some(unsafe { std::slice::from_raw_parts_mut(tensor.data_ptr() as *mut f32, n) })
 }
 
 #[cfg(target_arch = "x86_64")]

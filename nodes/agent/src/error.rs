@@ -49,6 +49,9 @@ pub enum AgentError {
     /// The box world refused its parameters or team.
     #[error("the box world refused: {0}")]
     World(#[from] WorldError),
+    /// The runs given to one stack cannot share it (a bug in the caller).
+    #[error("{0}")]
+    Stack(String),
     /// The box world refused a step (a bug in the caller).
     #[error("the box world refused a step: {0}")]
     Step(#[from] StepError),

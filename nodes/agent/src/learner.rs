@@ -1,25 +1,39 @@
-//! Independent deep Q-learning for a whole team, one gradient step at a time.
+//! Independent deep Q-learning for a stack of teams, one gradient step at a
+//! time.
 //!
-//! [`TeamLearner::update`] is the whole algorithm, top to bottom (cleanrl's
-//! `dqn.py` in one function): sample, target under `no_grad`, gather, Huber
-//! loss, Adam step, target sync. It runs every agent's update in the same
-//! libtorch calls, and each agent's update is still its own:
-//! - its minibatch comes from its own indices (see [`crate::replay`]);
+//! A stack holds S members (the teams of S seeds, of one size n), whose S x
+//! n networks live in one flat buffer per role (online, target, Adam's
+//! moments). [`TeamLearner::update_members`] is the
+//! whole algorithm, top to bottom (cleanrl's `dqn.py` in one function):
+//! sample, target under `no_grad`, gather, Huber loss, Adam step, target
+//! sync. Each agent's update is still its own:
+//! - its minibatch comes from its own indices in its own team's memory (see
+//!   [`crate::replay`]);
 //! - its Q-values and targets come from its own slices of the stacked
 //!   online and target networks (see [`crate::network`]);
 //! - the loss is the SUM over agents of each agent's MEAN Huber loss, so
 //!   the gradient of agent `i`'s parameters is the gradient of agent `i`'s
-//!   own loss, never mixed with a teammate's;
-//! - Adam is elementwise (see [`crate::adam`]); there is no gradient
-//!   clipping, which, taken over the whole team, would couple the agents.
+//!   own loss, never mixed with a teammate's or another seed's;
+//! - Adam is elementwise (see [`crate::adam`]), with each member's own step
+//!   count and learning rate; there is no gradient clipping, which, taken
+//!   over the whole stack, would couple the agents.
+//!
+//! Members step on their own schedules: an update names the members that
+//! take a step, and only those draw minibatches, move their parameters and
+//! count a step. The arithmetic is [`crate::kernels`], agent by agent in a
+//! fixed order, so a member's result does not depend on which members
+//! share its stack, nor on the CPU (tested in [`crate::trainer`] and
+//! `tests/train_cli.rs`).
+
+use std::ops::Range;
 
 use rand_chacha::ChaCha8Rng;
-use tch::{Kind, Reduction, Tensor};
 
 use crate::adam::FlatAdam;
 use crate::cpu::FlushSubnormals;
-use crate::network::TeamQNetwork;
-use crate::replay::TeamReplay;
+use crate::kernels::{self, agent_gradient, StackShape, Workspace};
+use crate::network::{layer_specs, TeamQNetwork, STATE_DIM};
+use crate::replay::{BatchRows, TeamReplay};
 use crate::DqnConfig;
 
 /// The learning rate for episode `episode` (0-based) of a run of
@@ -35,102 +49,245 @@ pub fn learning_rate(config: &DqnConfig, episode: u64, episodes: u32) -> f64 {
     config.learning_rate + (config.learning_rate_end - config.learning_rate) * t
 }
 
-/// A team of independent DQN learners: online networks, target networks and
-/// Adam state, all stacked on the agent axis.
+/// One member's counters and where its parameters sit.
+#[derive(Debug, Clone)]
+struct Member {
+    gradient_steps: u64,
+    adam_steps: u64,
+    learning_rate: f64,
+    /// Its flat ranges, in its own order (see [`TeamQNetwork::member_ranges`]).
+    ranges: Vec<Range<usize>>,
+}
+
+/// One member's whole learning state, in its own team's flat layout: what
+/// its checkpoint saves.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MemberState {
+    /// Online network parameters.
+    pub online: Vec<f32>,
+    /// Target network parameters.
+    pub target: Vec<f32>,
+    /// Adam's first moments.
+    pub adam_m: Vec<f32>,
+    /// Adam's second moments.
+    pub adam_v: Vec<f32>,
+    /// Adam steps taken.
+    pub adam_steps: u64,
+    /// Gradient steps taken.
+    pub gradient_steps: u64,
+}
+
+/// A member's share of one update: its memory and its agents' generators.
+#[derive(Debug)]
+pub struct MemberUpdate<'a> {
+    /// Which member (0-based).
+    pub member: usize,
+    /// Its team's replay memory.
+    pub replay: &'a TeamReplay,
+    /// Its agents' generators, agent 0 first.
+    pub rngs: &'a mut [ChaCha8Rng],
+}
+
+/// A stack of teams of independent DQN learners: online networks, target
+/// networks and Adam state, all stacked on the agent axis.
 #[derive(Debug)]
 pub struct TeamLearner {
     config: DqnConfig,
+    team_size: usize,
     online: TeamQNetwork,
     target: TeamQNetwork,
     adam: FlatAdam,
-    gradient_steps: u64,
+    members: Vec<Member>,
+    rows: BatchRows,
+    shape: StackShape,
+    workspace: Workspace,
+    /// Gradients, in the stack's flat layout; each update overwrites the
+    /// places of the agents it steps.
+    grads: Vec<f32>,
 }
 
 impl TeamLearner {
-    /// A learner starting from `online` (the target network starts as a copy).
+    /// A learner of one team starting from `online` (the target network
+    /// starts as a copy).
     pub fn new(config: &DqnConfig, online: TeamQNetwork) -> Self {
+        Self::stacked(config, &[online])
+    }
+
+    /// A stack of the teams `members`, all of one size, each starting from
+    /// its network (its target network starts as a copy).
+    pub fn stacked(config: &DqnConfig, members: &[TeamQNetwork]) -> Self {
+        let team_size = members.first().map_or(0, TeamQNetwork::team_size);
+        let refs: Vec<&TeamQNetwork> = members.iter().collect();
+        let online = TeamQNetwork::stack(config, &refs, true);
         let target = online.duplicate(config, false);
-        let adam = FlatAdam::new(online.numel(), config.learning_rate);
+        let adam = FlatAdam::new(online.numel() as usize);
+        let members = (0..members.len())
+            .map(|m| Member {
+                gradient_steps: 0,
+                adam_steps: 0,
+                learning_rate: config.learning_rate,
+                ranges: online.member_ranges(m * team_size, team_size),
+            })
+            .collect();
+        let rows = BatchRows::zeros(online.team_size(), config.batch_size);
+        let shape = StackShape::new(
+            &layer_specs(config),
+            config.hidden_sizes.len(),
+            config.dueling,
+            online.team_size(),
+        );
+        let grads = vec![0.0; online.numel() as usize];
         Self {
             config: config.clone(),
+            team_size,
             online,
             target,
             adam,
-            gradient_steps: 0,
+            members,
+            rows,
+            shape,
+            workspace: Workspace::default(),
+            grads,
         }
     }
 
-    /// One DQN gradient step for every agent; returns each agent's Huber
-    /// loss `[A]` before the step. `rngs[i]` is agent `i`'s generator.
-    pub fn update(&mut self, replay: &TeamReplay, rngs: &mut [ChaCha8Rng]) -> Tensor {
+    /// One DQN gradient step for every agent of a one-member learner;
+    /// returns each agent's Huber loss before the step. `rngs[i]` is agent
+    /// `i`'s generator.
+    pub fn update(&mut self, replay: &TeamReplay, rngs: &mut [ChaCha8Rng]) -> Vec<f32> {
+        self.update_members(&mut [MemberUpdate {
+            member: 0,
+            replay,
+            rngs,
+        }])
+    }
+
+    /// One DQN gradient step for every agent of the members in `work`
+    /// (distinct members, each with a non-empty memory); the others are not
+    /// touched and draw nothing. Returns the Huber loss of each agent of
+    /// `work`, in its order, before the step.
+    pub fn update_members(&mut self, work: &mut [MemberUpdate<'_>]) -> Vec<f32> {
         let c = &self.config;
+        let n = self.team_size;
         // Adam's moments of dead units sit in the subnormal range; flushing
         // them is a third less CPU and the same weights (see crate::cpu).
         let _flush = FlushSubnormals::on_this_thread();
 
-        // ALGO LOGIC: each agent samples its own minibatch from its memory.
-        let batch = replay.sample(rngs, c.batch_size);
-
-        // TD target r + gamma * max_a' Q_target(s', a'), no bootstrap past
-        // the goal, from each agent's own target network.
-        let td_target = tch::no_grad(|| {
-            let next_q = self.target.q_values(&batch.next_states).amax(-1, false);
-            &batch.rewards + next_q * &batch.continues * c.gamma
-        });
-
-        // Q(s, a) of the action each agent itself took.
-        let q_taken = self
-            .online
-            .q_values(&batch.states)
-            .gather(-1, &batch.actions.unsqueeze(-1), false)
-            .squeeze_dim(-1);
-
-        // Each agent's mean Huber loss; their sum keeps gradients per agent.
-        let agent_losses = q_taken
-            .huber_loss(&td_target, Reduction::None, c.huber_delta)
-            .mean_dim(-1, false, Kind::Float);
-        let loss = agent_losses.sum(Kind::Float);
-
-        // Adam step on the flat buffer of every agent's parameters.
-        let grads = Tensor::run_backward(&[&loss], &self.online.parameters(), false, false);
-        let flat_grads = Tensor::cat(&grads.iter().map(|g| g.view([-1])).collect::<Vec<_>>(), 0);
-        self.adam.step(self.online.flat_mut(), &flat_grads);
-
-        // Hard target sync every `target_update_steps` gradient steps.
-        self.gradient_steps += 1;
-        if self
-            .gradient_steps
-            .is_multiple_of(u64::from(c.target_update_steps))
-        {
-            self.target.copy_from(&self.online);
+        // ALGO LOGIC: each agent samples its own minibatch from its team's memory.
+        for w in work.iter_mut() {
+            w.replay.sample_into(w.rngs, &mut self.rows, w.member * n);
         }
-        agent_losses.detach()
+
+        // Each agent's gradient of its own mean Huber loss against the TD
+        // target r + gamma * max_a' Q_target(s', a'), no bootstrap past the
+        // goal, from its own online and target networks (crate::kernels).
+        let mut losses = Vec::with_capacity(work.len() * n);
+        let (online, target) = (self.online.flat_slice(), self.target.flat_slice());
+        for w in work.iter() {
+            for agent in w.member * n..(w.member + 1) * n {
+                losses.push(agent_gradient(
+                    &self.shape,
+                    online,
+                    target,
+                    agent,
+                    self.rows.agent(agent),
+                    c.gamma as f32,
+                    c.huber_delta as f32,
+                    &mut self.workspace,
+                    &mut self.grads,
+                ));
+            }
+        }
+
+        // Adam step of each stepping member, on its own ranges, and its
+        // hard target sync every `target_update_steps` of its steps.
+        let sync_every = u64::from(c.target_update_steps);
+        for w in work.iter() {
+            let member = &mut self.members[w.member];
+            member.adam_steps += 1;
+            member.gradient_steps += 1;
+            let params = self.online.flat_slice_mut();
+            for range in &member.ranges {
+                self.adam.step(
+                    params,
+                    &self.grads[range.clone()],
+                    range.clone(),
+                    member.adam_steps,
+                    member.learning_rate,
+                );
+            }
+            if member.gradient_steps.is_multiple_of(sync_every) {
+                let online = self.online.flat_slice();
+                let target = self.target.flat_slice_mut();
+                for range in &member.ranges {
+                    target[range.clone()].copy_from_slice(&online[range.clone()]);
+                }
+            }
+        }
+        losses
     }
 
-    /// Sets the Adam learning rate of the following updates (see
+    /// Greedy actions of `member`'s agents for states shared by its team,
+    /// `[A][B]` flattened agent-major (the lowest action wins a tie); the
+    /// same arithmetic as [`crate::policy::GreedyPolicy`].
+    pub fn greedy_actions(&mut self, member: usize, states: &[f32]) -> Vec<i64> {
+        let n = self.team_size;
+        let mut actions = Vec::with_capacity(n * states.len() / STATE_DIM as usize);
+        let params = self.online.flat_slice();
+        for agent in member * n..(member + 1) * n {
+            kernels::greedy_actions(
+                &self.shape,
+                params,
+                agent,
+                states,
+                &mut self.workspace,
+                &mut actions,
+            );
+        }
+        actions
+    }
+
+    /// Sets `member`'s Adam learning rate for its following updates (see
     /// [`learning_rate`]).
-    pub fn set_learning_rate(&mut self, learning_rate: f64) {
-        self.adam.set_learning_rate(learning_rate);
+    pub fn set_member_learning_rate(&mut self, member: usize, learning_rate: f64) {
+        self.members[member].learning_rate = learning_rate;
     }
 
-    /// The online networks (what acts and what is saved).
+    /// Sets the learning rate of every member.
+    pub fn set_learning_rate(&mut self, learning_rate: f64) {
+        for member in &mut self.members {
+            member.learning_rate = learning_rate;
+        }
+    }
+
+    /// The online networks of the whole stack (what acts and what is saved).
     pub fn online(&self) -> &TeamQNetwork {
         &self.online
     }
 
-    /// The target networks.
+    /// The target networks of the whole stack.
     pub fn target(&self) -> &TeamQNetwork {
         &self.target
     }
 
-    /// The optimiser state.
-    pub fn adam(&self) -> &FlatAdam {
-        &self.adam
+    /// Gradient steps taken by member 0 (a one-member learner's count).
+    pub fn gradient_steps(&self) -> u64 {
+        self.member_gradient_steps(0)
     }
 
-    /// Gradient steps taken.
-    pub fn gradient_steps(&self) -> u64 {
-        self.gradient_steps
+    /// Gradient steps taken by `member`.
+    pub fn member_gradient_steps(&self, member: usize) -> u64 {
+        self.members.get(member).map_or(0, |m| m.gradient_steps)
+    }
+
+    /// Members in the stack.
+    pub fn member_count(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Agents per member.
+    pub fn team_size(&self) -> usize {
+        self.team_size
     }
 
     /// The learner's hyperparameters.
@@ -138,21 +295,63 @@ impl TeamLearner {
         &self.config
     }
 
-    /// Puts back what a checkpoint saved. The slices must have the team's
-    /// parameter count (the checkpoint reader checks).
-    pub fn restore(
-        &mut self,
-        online: &[f32],
-        target: &[f32],
-        adam_m: &[f32],
-        adam_v: &[f32],
-        adam_steps: u64,
-        gradient_steps: u64,
-    ) {
-        self.online.load_flat(online);
-        self.target.load_flat(target);
-        self.adam.restore(adam_steps, adam_m, adam_v);
-        self.gradient_steps = gradient_steps;
+    /// `member`'s trained team on its own (not trainable).
+    pub fn member_network(&self, member: usize) -> TeamQNetwork {
+        let values = gather(self.online.flat_slice(), &self.members[member].ranges);
+        TeamQNetwork::from_values(&self.config, self.team_size, &values, false)
+    }
+
+    /// `member`'s whole learning state, for its checkpoint.
+    pub fn member_state(&self, member: usize) -> MemberState {
+        let m = &self.members[member];
+        let (exp_avg, exp_avg_sq) = self.adam.moments();
+        MemberState {
+            online: gather(self.online.flat_slice(), &m.ranges),
+            target: gather(self.target.flat_slice(), &m.ranges),
+            adam_m: gather(exp_avg, &m.ranges),
+            adam_v: gather(exp_avg_sq, &m.ranges),
+            adam_steps: m.adam_steps,
+            gradient_steps: m.gradient_steps,
+        }
+    }
+
+    /// Puts back what `member`'s checkpoint saved. The vectors must have the
+    /// team's parameter count (the checkpoint reader checks).
+    pub fn restore_member(&mut self, member: usize, state: &MemberState) {
+        let m = &mut self.members[member];
+        m.adam_steps = state.adam_steps;
+        m.gradient_steps = state.gradient_steps;
+        scatter(self.online.flat_slice_mut(), &m.ranges, &state.online);
+        scatter(self.target.flat_slice_mut(), &m.ranges, &state.target);
+        let mut offset = 0;
+        for range in &m.ranges {
+            let len = range.len();
+            self.adam.restore(
+                range.clone(),
+                &state.adam_m[offset..offset + len],
+                &state.adam_v[offset..offset + len],
+            );
+            offset += len;
+        }
+    }
+}
+
+/// The elements of `ranges`, concatenated.
+fn gather(flat: &[f32], ranges: &[Range<usize>]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(ranges.iter().map(Range::len).sum());
+    for range in ranges {
+        out.extend_from_slice(&flat[range.clone()]);
+    }
+    out
+}
+
+/// Writes `values` (concatenated ranges) back into `ranges` of `flat`.
+fn scatter(flat: &mut [f32], ranges: &[Range<usize>], values: &[f32]) {
+    let mut offset = 0;
+    for range in ranges {
+        let len = range.len();
+        flat[range.clone()].copy_from_slice(&values[offset..offset + len]);
+        offset += len;
     }
 }
 
@@ -313,7 +512,7 @@ mod tests {
         let mut l = learner(&config, 2, 2);
         let memory = replay(2, 1.0);
         let mut rngs = team_rngs(2, 2);
-        let mean = |t: Tensor| t.mean(Kind::Float).double_value(&[]);
+        let mean = |t: Vec<f32>| t.iter().map(|&v| f64::from(v)).sum::<f64>() / t.len() as f64;
         let first: f64 = (0..5).map(|_| mean(l.update(&memory, &mut rngs))).sum();
         for _ in 0..200 {
             let _ = l.update(&memory, &mut rngs);

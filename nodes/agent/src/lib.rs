@@ -35,6 +35,7 @@ pub mod cpu;
 pub mod epsilon;
 pub mod error;
 pub mod evaluate;
+pub mod kernels;
 pub mod learner;
 pub mod lone;
 pub mod network;

@@ -174,6 +174,73 @@ impl TeamQNetwork {
         Self::from_flat(config, team as i64, Tensor::from_slice(&flat), trainable)
     }
 
+    /// A stack of several teams of one size: `members[m]`'s agent `i` is
+    /// agent `m * n + i` of the result. Each member's parameters occupy the
+    /// ranges [`Self::member_ranges`] gives, in its own flat order.
+    pub fn stack(config: &DqnConfig, members: &[&TeamQNetwork], trainable: bool) -> Self {
+        let specs = layer_specs(config);
+        let team: i64 = members.iter().map(|m| m.team_size).sum();
+        let total: usize = members.iter().map(|m| m.numel() as usize).sum();
+        let values: Vec<Vec<f32>> = members.iter().map(|m| m.flat_values()).collect();
+        let mut flat = Vec::with_capacity(total);
+        let mut offsets = vec![0usize; members.len()];
+        for spec in &specs {
+            for part in [spec.fan_in * spec.fan_out, spec.fan_out] {
+                for (m, member) in members.iter().enumerate() {
+                    let n = (member.team_size * part) as usize;
+                    flat.extend_from_slice(&values[m][offsets[m]..offsets[m] + n]);
+                    offsets[m] += n;
+                }
+            }
+        }
+        Self::from_flat(config, team, Tensor::from_slice(&flat), trainable)
+    }
+
+    /// The flat ranges of agents `first .. first + k` (a member of a stack),
+    /// in that member's own flat order: for each layer its weights, then its
+    /// biases. Concatenated, they are the member's team on its own.
+    pub fn member_ranges(&self, first: usize, k: usize) -> Vec<std::ops::Range<usize>> {
+        let team = self.team_size as usize;
+        let mut ranges = Vec::with_capacity(2 * self.specs.len());
+        let mut offset = 0usize;
+        for spec in &self.specs {
+            for part in [spec.fan_in * spec.fan_out, spec.fan_out] {
+                let part = part as usize;
+                ranges.push(offset + first * part..offset + (first + k) * part);
+                offset += team * part;
+            }
+        }
+        ranges
+    }
+
+    /// The team of `k` agents from flat values in its own layout (a
+    /// member's parameters, concatenated from [`Self::member_ranges`]).
+    pub fn from_values(config: &DqnConfig, k: usize, values: &[f32], trainable: bool) -> Self {
+        Self::from_flat(config, k as i64, Tensor::from_slice(values), trainable)
+    }
+
+    /// The flat buffer's elements, to read without a copy.
+    pub fn flat_slice(&self) -> &[f32] {
+        crate::cpu::f32_slice(&self.flat).unwrap_or(&[])
+    }
+
+    /// The flat buffer's elements, to write in place. Only the optimiser
+    /// and the target sync write here, outside any autograd graph.
+    pub fn flat_slice_mut(&mut self) -> &mut [f32] {
+        crate::cpu::f32_slice_mut(&mut self.flat).unwrap_or(&mut [])
+    }
+
+    /// The weight and bias leaves of every layer, narrowed to agents
+    /// `first .. first + k`, in flat order: what the update differentiates.
+    pub fn parameters_of(&self, first: usize, k: usize) -> Vec<Tensor> {
+        self.weights
+            .iter()
+            .zip(&self.biases)
+            .flat_map(|(w, b)| [w, b])
+            .map(|t| t.narrow(0, first as i64, k as i64))
+            .collect()
+    }
+
     /// Wraps a flat parameter buffer in the stacked layout (see `flat`).
     fn from_flat(config: &DqnConfig, team_size: i64, flat: Tensor, trainable: bool) -> Self {
         let specs = layer_specs(config);
@@ -224,8 +291,31 @@ impl TeamQNetwork {
     /// own network on row `i` of the states. For states shared by all
     /// agents, pass `[1, B, 9]` expanded to `[A, B, 9]`.
     pub fn q_values(&self, states: &Tensor) -> Tensor {
+        self.q_values_of(0, self.team_size as usize, states)
+    }
+
+    /// Q-values `[k, B, 6]` of agents `first .. first + k` for states
+    /// `[k, B, 9]`: the same layers narrowed to those agents' slices, so a
+    /// part of a stack costs only its own arithmetic.
+    pub fn q_values_of(&self, first: usize, k: usize, states: &Tensor) -> Tensor {
+        if first == 0 && k as i64 == self.team_size {
+            let whole: Vec<Tensor> = self
+                .parameters()
+                .into_iter()
+                .map(Tensor::shallow_clone)
+                .collect();
+            return self.q_values_with(&whole, states);
+        }
+        self.q_values_with(&self.parameters_of(first, k), states)
+    }
+
+    /// Q-values for states `[k, B, 9]` from `params` (weight, bias, layer
+    /// by layer, each `[k, ..]`: [`Self::parameters_of`] or
+    /// [`Self::parameters`]), so the caller can differentiate with respect
+    /// to exactly those tensors.
+    pub fn q_values_with(&self, params: &[Tensor], states: &Tensor) -> Tensor {
         let affine = |layer: usize, x: &Tensor| {
-            self.biases[layer].baddbmm(x, &self.weights[layer], 1.0, 1.0)
+            params[2 * layer + 1].baddbmm(x, &params[2 * layer], 1.0, 1.0)
         };
         let mut x = states.shallow_clone();
         for layer in 0..self.hidden_layers {
@@ -240,12 +330,18 @@ impl TeamQNetwork {
     /// `[B, 9]` row-major, the result `[A][B]` flattened agent-major (the
     /// first action of the lowest index wins a tie).
     pub fn greedy_actions(&self, states: &[f32]) -> Vec<i64> {
+        self.greedy_actions_of(0, self.team_size as usize, states)
+    }
+
+    /// [`Self::greedy_actions`] of agents `first .. first + k` only (one
+    /// member of a stack).
+    pub fn greedy_actions_of(&self, first: usize, k: usize, states: &[f32]) -> Vec<i64> {
         let batch = (states.len() as i64) / STATE_DIM;
         tch::no_grad(|| {
             let x = Tensor::from_slice(states)
                 .view([1, batch, STATE_DIM])
-                .expand([self.team_size, batch, STATE_DIM], false);
-            let actions = self.q_values(&x).argmax(-1, false);
+                .expand([k as i64, batch, STATE_DIM], false);
+            let actions = self.q_values_of(first, k, &x).argmax(-1, false);
             // A freshly computed [A, B] i64 tensor converts without failure.
             Vec::<i64>::try_from(&actions.view([-1])).unwrap_or_default()
         })

@@ -36,6 +36,64 @@ pub struct TeamBatch {
     pub continues: Tensor,
 }
 
+/// Minibatch rows of a whole stack of agents, agent-major, as plain
+/// buffers: what [`TeamReplay::sample_into`] fills and [`TeamBatch`] wraps.
+/// Rows of an agent that draws nothing this step stay as they are: the
+/// learner ignores that agent's gradients.
+#[derive(Debug, Clone)]
+pub struct BatchRows {
+    batch_size: usize,
+    states: Vec<f32>,
+    next_states: Vec<f32>,
+    rewards: Vec<f32>,
+    continues: Vec<f32>,
+    actions: Vec<i64>,
+}
+
+impl BatchRows {
+    /// Zero rows for `agents` agents of `batch_size` samples each.
+    pub fn zeros(agents: usize, batch_size: usize) -> Self {
+        let rows = agents * batch_size;
+        Self {
+            batch_size,
+            states: vec![0.0; rows * STATE],
+            next_states: vec![0.0; rows * STATE],
+            rewards: vec![0.0; rows],
+            continues: vec![0.0; rows],
+            actions: vec![0; rows],
+        }
+    }
+
+    /// Agent `agent`'s rows.
+    pub fn agent(&self, agent: usize) -> crate::kernels::AgentBatch<'_> {
+        let b = self.batch_size;
+        let (lo, hi) = (agent * b, (agent + 1) * b);
+        crate::kernels::AgentBatch {
+            states: &self.states[lo * STATE..hi * STATE],
+            next_states: &self.next_states[lo * STATE..hi * STATE],
+            actions: &self.actions[lo..hi],
+            rewards: &self.rewards[lo..hi],
+            continues: &self.continues[lo..hi],
+        }
+    }
+
+    /// The rows of agents `first .. first + agents` as tensors.
+    pub fn to_batch(&self, first: usize, agents: usize) -> TeamBatch {
+        let b = self.batch_size;
+        let (lo, hi) = (first * b, (first + agents) * b);
+        let (a, bt) = (agents as i64, b as i64);
+        TeamBatch {
+            states: Tensor::from_slice(&self.states[lo * STATE..hi * STATE])
+                .view([a, bt, STATE_DIM]),
+            actions: Tensor::from_slice(&self.actions[lo..hi]).view([a, bt]),
+            rewards: Tensor::from_slice(&self.rewards[lo..hi]).view([a, bt]),
+            next_states: Tensor::from_slice(&self.next_states[lo * STATE..hi * STATE])
+                .view([a, bt, STATE_DIM]),
+            continues: Tensor::from_slice(&self.continues[lo..hi]).view([a, bt]),
+        }
+    }
+}
+
 /// The replay memories of a team (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TeamReplay {
@@ -129,29 +187,28 @@ impl TeamReplay {
     /// One minibatch per agent, agent `i` sampling with `rngs[i]`. Needs a
     /// non-empty memory.
     pub fn sample(&self, rngs: &mut [ChaCha8Rng], batch_size: usize) -> TeamBatch {
-        let team = rngs.len();
-        let rows = team * batch_size;
-        let mut states = Vec::with_capacity(rows * STATE);
-        let mut next_states = Vec::with_capacity(rows * STATE);
-        let mut rewards = Vec::with_capacity(rows);
-        let mut continues = Vec::with_capacity(rows);
-        let mut actions = Vec::with_capacity(rows);
-        for (agent, rng) in rngs.iter_mut().enumerate() {
-            for k in self.sample_indices(rng, batch_size) {
-                states.extend_from_slice(&self.states[k * STATE..(k + 1) * STATE]);
-                next_states.extend_from_slice(&self.next_states[k * STATE..(k + 1) * STATE]);
-                rewards.push(self.rewards[k]);
-                continues.push(1.0 - self.terminals[k]);
-                actions.push(i64::from(self.actions[k * self.team_size + agent]));
+        let mut rows = BatchRows::zeros(rngs.len(), batch_size);
+        self.sample_into(rngs, &mut rows, 0);
+        rows.to_batch(0, rngs.len())
+    }
+
+    /// Writes agent `i`'s minibatch, drawn with `rngs[i]`, into rows of
+    /// agent `first_agent + i` of `rows` (a stack's buffer). Needs a
+    /// non-empty memory.
+    pub fn sample_into(&self, rngs: &mut [ChaCha8Rng], rows: &mut BatchRows, first_agent: usize) {
+        let b = rows.batch_size;
+        for (i, rng) in rngs.iter_mut().enumerate() {
+            let agent = first_agent + i;
+            for (j, k) in self.sample_indices(rng, b).into_iter().enumerate() {
+                let row = agent * b + j;
+                rows.states[row * STATE..(row + 1) * STATE]
+                    .copy_from_slice(&self.states[k * STATE..(k + 1) * STATE]);
+                rows.next_states[row * STATE..(row + 1) * STATE]
+                    .copy_from_slice(&self.next_states[k * STATE..(k + 1) * STATE]);
+                rows.rewards[row] = self.rewards[k];
+                rows.continues[row] = 1.0 - self.terminals[k];
+                rows.actions[row] = i64::from(self.actions[k * self.team_size + i]);
             }
-        }
-        let (a, b) = (team as i64, batch_size as i64);
-        TeamBatch {
-            states: Tensor::from_slice(&states).view([a, b, STATE_DIM]),
-            actions: Tensor::from_slice(&actions).view([a, b]),
-            rewards: Tensor::from_slice(&rewards).view([a, b]),
-            next_states: Tensor::from_slice(&next_states).view([a, b, STATE_DIM]),
-            continues: Tensor::from_slice(&continues).view([a, b]),
         }
     }
 

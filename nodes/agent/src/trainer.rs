@@ -1,25 +1,35 @@
-//! The in-process trainer: one seed's team trained in E box worlds side by
-//! side, with checkpoints.
+//! The in-process trainer: the teams of S seeds trained as one stack, each
+//! in E box worlds side by side, with a checkpoint per seed.
 //!
-//! A run goes in rounds. A round starts `min(E, episodes left)` episodes
-//! together, one per world, each from initial regions drawn from the run's
-//! regions stream; every step, ONE forward pass of the stacked networks
-//! gives the greedy actions of every agent in every world still running,
-//! each agent explores with its own generator, each world steps, and each
-//! transition goes to the team's replay memories. Gradient steps follow
-//! the transitions: one per `train_every_steps` transitions, over all
-//! worlds, once the memories hold `learning_starts`, at the learning rate
+//! Each seed (a *member* of the stack) goes in rounds. A round starts
+//! `min(E, episodes left)` episodes together, one per world, each from
+//! initial regions drawn from the seed's regions stream; every step, a
+//! forward pass of the member's slice of the stacked networks gives the
+//! greedy actions of its agents in every world still running, each agent
+//! explores with its own generator, each world steps, and each transition
+//! goes to the member's replay memories. Gradient steps follow the
+//! transitions: one per `train_every_steps` transitions, over the member's
+//! worlds, once its memories hold `learning_starts`, at the learning rate
 //! of the round's first episode (see [`crate::learner::learning_rate`]);
-//! exploration uses each episode's own epsilon. The round ends when
-//! its last episode ends. Between rounds, when the episode count has
-//! reached the next multiple of `checkpoint_every_episodes` (or the end),
-//! the run writes its checkpoint and `episodes.csv`.
+//! exploration uses each episode's own epsilon. The round ends when its
+//! last episode ends. Between its rounds, when the member's episode count
+//! has reached the next multiple of `checkpoint_every_episodes` (or the
+//! end), it writes its checkpoint and `episodes.csv`.
+//!
+//! The members run in lockstep: one tick steps every running world of
+//! every member, then runs the gradient steps they owe as stacked updates,
+//! the j-th update of a tick serving every member that owes at least j + 1.
+//! Each member sees exactly the sequence of draws, transitions and updates
+//! it would see alone, and the learner keeps members' arithmetic apart (see
+//! [`crate::learner`]), so a seed's files are the same bits whichever seeds
+//! share its stack, and however many (tested below and in
+//! `tests/train_cli.rs`). A member that finishes leaves the stack's work;
+//! the others go on.
 //!
 //! Episodes end at the goal (a terminal transition: no bootstrap) or at
 //! the step limit (a truncation: the state has no clock, so the target
-//! still bootstraps). Nothing in a run depends on the thread it runs on or
-//! on other runs: with libtorch on one thread, the same inputs give the
-//! same bits.
+//! still bootstraps). With libtorch on one thread and its kernels pinned
+//! (see [`crate::cpu`]), the same inputs give the same bits.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -36,8 +46,8 @@ use crate::checkpoint::{
 };
 use crate::epsilon::{epsilon, epsilon_greedy};
 use crate::error::AgentError;
-use crate::learner::{learning_rate, TeamLearner};
-use crate::network::{TeamQNetwork, STATE_DIM};
+use crate::learner::{learning_rate, MemberState, MemberUpdate, TeamLearner};
+use crate::network::{layer_specs, TeamQNetwork, STATE_DIM};
 use crate::replay::TeamReplay;
 use crate::rng::{stream_rng, team_rngs, REGIONS_STREAM};
 use crate::weights::save_team;
@@ -78,17 +88,40 @@ pub struct RunOutcome {
     pub team: TeamQNetwork,
     /// The episode count the run resumed from, if it resumed.
     pub resumed_from: Option<u32>,
-    /// Seconds of training in this session.
+    /// Seconds of training in this session: the seed's share of its
+    /// stack's time (the stack's time divided by its members).
     pub session_secs: f64,
-    /// Seconds of training over all sessions.
+    /// Seconds of training over all sessions, counted the same way.
     pub total_train_secs: f64,
     /// Gradient steps taken, over all sessions.
     pub gradient_steps: u64,
 }
 
-/// Everything that evolves during a run; what a checkpoint saves.
-struct RunState {
-    learner: TeamLearner,
+/// Bytes a stack of `members` teams of `team_size` agents needs while it
+/// trains: per agent its parameters five times over (online, target, two
+/// Adam moments, gradients), the activations of an update (online and
+/// target passes over a minibatch, and their gradients: six copies of every
+/// layer's outputs) and of a greedy step over E worlds, and its action
+/// column in the replay memory; per member the memory's shared columns.
+/// An estimate, within tens of percent of the measured peak, for refusing a
+/// run that cannot fit before it starts.
+pub fn estimate_stack_bytes(dqn: &DqnConfig, trainer: &TrainerParams, members: usize) -> u64 {
+    let specs = layer_specs(dqn);
+    let params: u64 = specs.iter().map(|s| s.numel() as u64).sum();
+    let widths: u64 = specs.iter().map(|s| s.fan_out as u64).sum::<u64>() + STATE_DIM as u64;
+    let batch = dqn.batch_size as u64;
+    let envs = u64::from(trainer.envs_per_seed.get());
+    let capacity = dqn.replay_capacity as u64;
+    let per_agent = 4 * (5 * params + 6 * batch * widths + 2 * envs * widths) + capacity;
+    let per_member = 4 * capacity * (2 * STATE_DIM as u64 + 2);
+    let team = u64::from(trainer.team_size);
+    members as u64 * (team * per_agent + per_member)
+}
+
+/// Everything that evolves during one member's run; what its checkpoint
+/// saves, with its share of the learner.
+struct Member<'s, 'a> {
+    spec: &'s RunSpec<'a>,
     replay: TeamReplay,
     agent_rngs: Vec<ChaCha8Rng>,
     regions_rng: ChaCha8Rng,
@@ -96,6 +129,24 @@ struct RunState {
     env_steps: u64,
     steps_owed: u64,
     train_secs_before: f64,
+    resumed_from: Option<u32>,
+    slots: Vec<Slot>,
+    /// Worlds of the round in flight (0: between rounds).
+    round: usize,
+    next_checkpoint: u64,
+    /// Set when the member has stopped: finished, or failed.
+    finished: Option<Result<(), AgentError>>,
+}
+
+/// One world of a round and its running episode.
+struct Slot {
+    world: BoxWorld,
+    episode: u64,
+    epsilon: f64,
+    state: [f32; STATE_DIM as usize],
+    episode_return: f64,
+    running: bool,
+    record: Option<EpisodeRecord>,
 }
 
 fn parse_word(path: &Path, text: &str) -> Result<u128, AgentError> {
@@ -105,13 +156,86 @@ fn parse_word(path: &Path, text: &str) -> Result<u128, AgentError> {
     })
 }
 
-impl RunState {
-    fn fresh(spec: &RunSpec<'_>) -> Self {
+/// A member's fresh start: its agents' initial networks and generators.
+fn fresh_network(spec: &RunSpec<'_>) -> (TeamQNetwork, Vec<ChaCha8Rng>) {
+    let mut agent_rngs = team_rngs(spec.seed, spec.trainer.team_size as usize);
+    let online = TeamQNetwork::new_random(spec.dqn, &mut agent_rngs, true);
+    (online, agent_rngs)
+}
+
+/// Reads and checks `spec`'s checkpoint at `path`.
+fn read_member_checkpoint(spec: &RunSpec<'_>, path: &Path) -> Result<Checkpoint, AgentError> {
+    let team = spec.trainer.team_size as usize;
+    let numel = team
+        * layer_specs(spec.dqn)
+            .iter()
+            .map(|s| s.numel() as usize)
+            .sum::<usize>();
+    let saved = read_checkpoint(path, numel)?;
+    let c = &saved.counters;
+    let mismatch = |reason: String| AgentError::Mismatch {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if saved.config_yaml != spec.config_yaml {
+        return Err(mismatch(
+            "was written under another config (or team size or episode count) than this \
+             run's; resume with the same config and arguments, or start again"
+                .to_owned(),
+        ));
+    }
+    if c.seed != spec.seed || c.team_size != team {
+        return Err(mismatch(format!(
+            "belongs to seed {} with {} agents, not seed {} with {team}",
+            c.seed, c.team_size, spec.seed
+        )));
+    }
+    if c.agent_rng_words.len() != team {
+        return Err(mismatch(format!(
+            "holds {} agent generators for a team of {team}",
+            c.agent_rng_words.len()
+        )));
+    }
+    if saved.episodes.len() as u32 > spec.trainer.episodes {
+        return Err(mismatch(format!(
+            "holds {} episodes, more than the {} planned",
+            saved.episodes.len(),
+            spec.trainer.episodes
+        )));
+    }
+    Ok(saved)
+}
+
+impl<'s, 'a> Member<'s, 'a> {
+    /// The member's state and its network to stack: fresh, or from its
+    /// checkpoint when resuming.
+    fn open(
+        spec: &'s RunSpec<'a>,
+    ) -> Result<(Self, TeamQNetwork, Option<MemberState>), AgentError> {
         let team = spec.trainer.team_size as usize;
-        let mut agent_rngs = team_rngs(spec.seed, team);
-        let online = TeamQNetwork::new_random(spec.dqn, &mut agent_rngs, true);
-        Self {
-            learner: TeamLearner::new(spec.dqn, online),
+        std::fs::create_dir_all(spec.run_dir).map_err(|source| AgentError::Read {
+            path: spec.run_dir.to_path_buf(),
+            source,
+        })?;
+        remove_stale_temporaries(spec.run_dir)?;
+        let (online, agent_rngs) = fresh_network(spec);
+        let envs = spec.trainer.envs_per_seed.get() as usize;
+        let mut slots = Vec::with_capacity(envs);
+        for _ in 0..envs {
+            // The worlds' own generators are never used: initial regions come
+            // from the run's regions stream, which checkpoints can restore.
+            slots.push(Slot {
+                world: BoxWorld::new(spec.world.clone(), team, spec.seed)?,
+                episode: 0,
+                epsilon: 0.0,
+                state: [0.0; STATE_DIM as usize],
+                episode_return: 0.0,
+                running: false,
+                record: None,
+            });
+        }
+        let mut member = Self {
+            spec,
             replay: TeamReplay::new(spec.dqn.replay_capacity, team),
             agent_rngs,
             regions_rng: stream_rng(spec.seed, REGIONS_STREAM),
@@ -119,68 +243,64 @@ impl RunState {
             env_steps: 0,
             steps_owed: 0,
             train_secs_before: 0.0,
-        }
-    }
-
-    fn from_checkpoint(spec: &RunSpec<'_>, path: &Path) -> Result<Self, AgentError> {
-        let mut state = Self::fresh(spec);
-        let numel = state.learner.online().numel() as usize;
-        let saved = read_checkpoint(path, numel)?;
-        let c = &saved.counters;
-        let mismatch = |reason: String| AgentError::Mismatch {
-            path: path.to_path_buf(),
-            reason,
+            resumed_from: None,
+            slots,
+            round: 0,
+            next_checkpoint: 0,
+            finished: None,
         };
-        if saved.config_yaml != spec.config_yaml {
-            return Err(mismatch(
-                "was written under another config (or team size or episode count) than this \
-                 run's; resume with the same config and arguments, or start again"
-                    .to_owned(),
-            ));
+        let path = spec.run_dir.join(CHECKPOINT_FILE);
+        let mut restored = None;
+        if spec.resume && path.exists() {
+            let saved = read_member_checkpoint(spec, &path)?;
+            let c = &saved.counters;
+            member
+                .replay
+                .restore(&saved.replay)
+                .map_err(|reason| AgentError::Mismatch {
+                    path: path.clone(),
+                    reason,
+                })?;
+            for (rng, word) in member.agent_rngs.iter_mut().zip(&c.agent_rng_words) {
+                rng.set_word_pos(parse_word(&path, word)?);
+            }
+            member
+                .regions_rng
+                .set_word_pos(parse_word(&path, &c.regions_rng_word)?);
+            member.env_steps = c.env_steps;
+            member.steps_owed = c.steps_owed;
+            member.train_secs_before = c.train_secs;
+            member.resumed_from = Some(saved.episodes.len() as u32);
+            restored = Some(MemberState {
+                online: saved.online,
+                target: saved.target,
+                adam_m: saved.adam_m,
+                adam_v: saved.adam_v,
+                adam_steps: c.adam_steps,
+                gradient_steps: c.gradient_steps,
+            });
+            member.episodes = saved.episodes;
         }
-        if c.seed != spec.seed || c.team_size != state.agent_rngs.len() {
-            return Err(mismatch(format!(
-                "belongs to seed {} with {} agents, not seed {} with {}",
-                c.seed,
-                c.team_size,
-                spec.seed,
-                state.agent_rngs.len()
-            )));
-        }
-        state.learner.restore(
-            &saved.online,
-            &saved.target,
-            &saved.adam_m,
-            &saved.adam_v,
-            c.adam_steps,
-            c.gradient_steps,
-        );
-        state.replay.restore(&saved.replay).map_err(mismatch)?;
-        for (rng, word) in state.agent_rngs.iter_mut().zip(&c.agent_rng_words) {
-            rng.set_word_pos(parse_word(path, word)?);
-        }
-        state
-            .regions_rng
-            .set_word_pos(parse_word(path, &c.regions_rng_word)?);
-        state.env_steps = c.env_steps;
-        state.steps_owed = c.steps_owed;
-        state.train_secs_before = c.train_secs;
-        state.episodes = saved.episodes;
-        Ok(state)
+        let every = u64::from(spec.trainer.checkpoint_every_episodes.max(1));
+        member.next_checkpoint = (member.episodes.len() as u64 / every + 1) * every;
+        Ok((member, online, restored))
     }
 
-    fn checkpoint(&self, spec: &RunSpec<'_>, train_secs: f64) -> Checkpoint {
-        let (m, v) = self.learner.adam().moments();
-        let values = |t: &tch::Tensor| Vec::<f32>::try_from(t).unwrap_or_default();
+    fn planned(&self) -> u32 {
+        self.spec.trainer.episodes
+    }
+
+    fn checkpoint(&self, learner: &TeamLearner, index: usize, train_secs: f64) -> Checkpoint {
+        let state = learner.member_state(index);
         Checkpoint {
             counters: CheckpointCounters {
-                seed: spec.seed,
+                seed: self.spec.seed,
                 team_size: self.agent_rngs.len(),
                 episodes_done: self.episodes.len() as u32,
                 env_steps: self.env_steps,
                 steps_owed: self.steps_owed,
-                gradient_steps: self.learner.gradient_steps(),
-                adam_steps: self.learner.adam().steps(),
+                gradient_steps: state.gradient_steps,
+                adam_steps: state.adam_steps,
                 agent_rng_words: self
                     .agent_rngs
                     .iter()
@@ -189,14 +309,139 @@ impl RunState {
                 regions_rng_word: self.regions_rng.get_word_pos().to_string(),
                 train_secs,
             },
-            online: self.learner.online().flat_values(),
-            target: self.learner.target().flat_values(),
-            adam_m: values(m),
-            adam_v: values(v),
+            online: state.online,
+            target: state.target,
+            adam_m: state.adam_m,
+            adam_v: state.adam_v,
             replay: self.replay.contents(),
             episodes: self.episodes.clone(),
-            config_yaml: spec.config_yaml.to_owned(),
+            config_yaml: self.spec.config_yaml.to_owned(),
         }
+    }
+
+    /// Starts the member's next round (ALGO LOGIC), or marks it finished.
+    fn start_round(&mut self, learner: &mut TeamLearner, index: usize) -> Result<(), AgentError> {
+        let done = self.episodes.len();
+        let planned = self.planned() as usize;
+        if done >= planned {
+            self.finished = Some(Ok(()));
+            return Ok(());
+        }
+        let dqn = self.spec.dqn;
+        let team = self.agent_rngs.len();
+        let first = done as u64;
+        let round = (planned - done).min(self.slots.len());
+        let mut regions = vec![Region::R1; team];
+        for (k, slot) in self.slots.iter_mut().take(round).enumerate() {
+            for r in regions.iter_mut() {
+                *r = Region::ALL[self.regions_rng.random_range(0..Region::ALL.len())];
+            }
+            let observation = slot.world.reset_with_regions(&regions)?;
+            slot.episode = first + k as u64;
+            slot.epsilon = epsilon(dqn, slot.episode);
+            slot.state = to_f32(&observation);
+            slot.episode_return = 0.0;
+            slot.running = true;
+            slot.record = None;
+        }
+        self.round = round;
+        learner.set_member_learning_rate(index, learning_rate(dqn, first, self.planned()));
+        Ok(())
+    }
+
+    /// Steps every running world of the member once; returns the gradient
+    /// steps it now owes.
+    fn step_worlds(
+        &mut self,
+        learner: &mut TeamLearner,
+        index: usize,
+        on_episode: &dyn Fn(),
+    ) -> Result<u64, AgentError> {
+        let running: Vec<usize> = (0..self.round).filter(|&k| self.slots[k].running).collect();
+        // One forward pass: greedy actions [A][running worlds].
+        let mut states = Vec::with_capacity(running.len() * STATE_DIM as usize);
+        for &k in &running {
+            states.extend_from_slice(&self.slots[k].state);
+        }
+        let greedy = learner.greedy_actions(index, &states);
+        let width = running.len();
+        let team = self.agent_rngs.len();
+        let mut actions = vec![0u8; team];
+        let mut regions = vec![Region::R1; team];
+        for (j, &k) in running.iter().enumerate() {
+            let slot = &mut self.slots[k];
+            for (agent, rng) in self.agent_rngs.iter_mut().enumerate() {
+                let a = epsilon_greedy(rng, slot.epsilon, greedy[agent * width + j]);
+                actions[agent] = a as u8;
+                regions[agent] = Region::ALL[a as usize];
+            }
+            let outcome = slot.world.step(&regions)?;
+            let next = to_f32(&outcome.observation);
+            self.replay.push(
+                &slot.state,
+                &actions,
+                outcome.reward.total as f32,
+                &next,
+                outcome.success,
+            );
+            slot.state = next;
+            slot.episode_return += outcome.reward.total;
+            if outcome.done {
+                slot.running = false;
+                slot.record = Some(EpisodeRecord {
+                    episode_return: slot.episode_return,
+                    length: outcome.step_index,
+                    success: outcome.success,
+                    epsilon: slot.epsilon,
+                });
+                on_episode();
+            }
+        }
+        // Gradient steps owed to the transitions just collected; those owed
+        // before the memory holds `learning_starts` are dropped.
+        let train_every = u64::from(self.spec.dqn.train_every_steps.max(1));
+        self.env_steps += width as u64;
+        self.steps_owed += width as u64;
+        let owed = self.steps_owed / train_every;
+        self.steps_owed -= owed * train_every;
+        let learning = self.replay.len() >= self.spec.dqn.learning_starts;
+        Ok(if learning { owed } else { 0 })
+    }
+
+    /// Ends the member's round if its last episode has ended, writing its
+    /// checkpoint when one is due (TRY NOT TO MODIFY: checkpoint between
+    /// rounds).
+    fn end_round_if_over(
+        &mut self,
+        learner: &TeamLearner,
+        index: usize,
+        secs_now: f64,
+    ) -> Result<bool, AgentError> {
+        if self.slots.iter().take(self.round).any(|slot| slot.running) {
+            return Ok(false);
+        }
+        self.episodes.extend(
+            self.slots
+                .iter()
+                .take(self.round)
+                .filter_map(|slot| slot.record),
+        );
+        self.round = 0;
+        let done = self.episodes.len() as u64;
+        if done >= self.next_checkpoint || done == u64::from(self.planned()) {
+            let secs = self.train_secs_before + secs_now;
+            // The CSV first: once a checkpoint exists, so does a whole CSV
+            // (at most one checkpoint ahead of it, and a resume rewrites it
+            // from the checkpoint's own log).
+            write_episodes_csv(&self.spec.run_dir.join(EPISODES_CSV), &self.episodes)?;
+            write_checkpoint(
+                &self.spec.run_dir.join(CHECKPOINT_FILE),
+                &self.checkpoint(learner, index, secs),
+            )?;
+            let every = u64::from(self.spec.trainer.checkpoint_every_episodes.max(1));
+            self.next_checkpoint = (done / every + 1) * every;
+        }
+        Ok(true)
     }
 }
 
@@ -245,29 +490,8 @@ pub fn preflight(spec: &RunSpec<'_>) -> Result<Option<u32>, AgentError> {
     if !(spec.resume && path.exists()) {
         return Ok(None);
     }
-    let state = RunState::from_checkpoint(spec, &path)?;
-    let done = state.episodes.len() as u32;
-    if done > spec.trainer.episodes {
-        return Err(AgentError::Mismatch {
-            path,
-            reason: format!(
-                "holds {done} episodes, more than the {} planned",
-                spec.trainer.episodes
-            ),
-        });
-    }
-    Ok(Some(done))
-}
-
-/// One world of a round and its running episode.
-struct Slot {
-    world: BoxWorld,
-    episode: u64,
-    epsilon: f64,
-    state: [f32; STATE_DIM as usize],
-    episode_return: f64,
-    running: bool,
-    record: Option<EpisodeRecord>,
+    let saved = read_member_checkpoint(spec, &path)?;
+    Ok(Some(saved.episodes.len() as u32))
 }
 
 fn to_f32(observation: &[f64]) -> [f32; STATE_DIM as usize] {
@@ -281,162 +505,153 @@ fn to_f32(observation: &[f64]) -> [f32; STATE_DIM as usize] {
 /// Trains one seed's team (see the module docs). `on_episode` is called
 /// once per finished episode, for progress display.
 pub fn train_run(spec: &RunSpec<'_>, on_episode: &dyn Fn()) -> Result<RunOutcome, AgentError> {
+    train_stack(std::slice::from_ref(spec), on_episode)
+        .pop()
+        .unwrap_or_else(|| Err(AgentError::Stack("no run to train".to_owned())))
+}
+
+/// Trains the teams of `specs` as one stack (see the module docs); the
+/// specs must share their world, DQN and trainer parameters, and differ in
+/// seed and folder. Returns one result per spec, in order: a seed whose
+/// checkpoint or world fails stops alone, the others go on.
+pub fn train_stack(
+    specs: &[RunSpec<'_>],
+    on_episode: &dyn Fn(),
+) -> Vec<Result<RunOutcome, AgentError>> {
     let started = Instant::now();
-    let team = spec.trainer.team_size as usize;
-    let planned = spec.trainer.episodes;
-    let dqn = spec.dqn;
-    std::fs::create_dir_all(spec.run_dir).map_err(|source| AgentError::Read {
-        path: spec.run_dir.to_path_buf(),
-        source,
-    })?;
-    remove_stale_temporaries(spec.run_dir)?;
-    let checkpoint_path = spec.run_dir.join(CHECKPOINT_FILE);
-    let (mut s, resumed_from) = if spec.resume && checkpoint_path.exists() {
-        let state = RunState::from_checkpoint(spec, &checkpoint_path)?;
-        let at = state.episodes.len() as u32;
-        (state, Some(at))
-    } else {
-        (RunState::fresh(spec), None)
+    let Some(first) = specs.first() else {
+        return Vec::new();
     };
-    if s.episodes.len() as u32 > planned {
-        return Err(AgentError::Mismatch {
-            path: checkpoint_path,
-            reason: format!(
-                "holds {} episodes, more than the {planned} planned",
-                s.episodes.len()
-            ),
+    let dqn = first.dqn;
+    let mut results: Vec<Option<Result<RunOutcome, AgentError>>> =
+        (0..specs.len()).map(|_| None).collect();
+    let mismatched = specs
+        .iter()
+        .any(|s| s.dqn != first.dqn || s.trainer != first.trainer || s.world != first.world);
+    if mismatched {
+        return specs
+            .iter()
+            .map(|_| {
+                Err(AgentError::Stack(
+                    "the runs of one stack must share their world, DQN and trainer parameters"
+                        .to_owned(),
+                ))
+            })
+            .collect();
+    }
+
+    // Open every member; one that cannot open is reported and left out.
+    let mut members = Vec::with_capacity(specs.len());
+    let mut networks = Vec::with_capacity(specs.len());
+    let mut restored = Vec::with_capacity(specs.len());
+    let mut spec_of = Vec::with_capacity(specs.len());
+    for (i, spec) in specs.iter().enumerate() {
+        match Member::open(spec) {
+            Ok((member, network, state)) => {
+                members.push(member);
+                networks.push(network);
+                restored.push(state);
+                spec_of.push(i);
+            }
+            Err(error) => results[i] = Some(Err(error)),
+        }
+    }
+    let mut learner = TeamLearner::stacked(dqn, &networks);
+    drop(networks);
+    for (index, state) in restored.iter().enumerate() {
+        if let Some(state) = state {
+            learner.restore_member(index, state);
+        }
+    }
+    drop(restored);
+
+    // Lockstep ticks until every member has finished. Each member is
+    // charged an equal share of the stack's time.
+    let stack_size = members.len().max(1);
+    let mut owed = vec![0u64; members.len()];
+    loop {
+        let live = members.iter().filter(|m| m.finished.is_none()).count();
+        if live == 0 {
+            break;
+        }
+        for (index, member) in members.iter_mut().enumerate() {
+            owed[index] = 0;
+            if member.finished.is_some() {
+                continue;
+            }
+            if member.round == 0 {
+                if let Err(error) = member.start_round(&mut learner, index) {
+                    member.finished = Some(Err(error));
+                }
+                if member.finished.is_some() {
+                    continue;
+                }
+            }
+            match member.step_worlds(&mut learner, index, on_episode) {
+                Ok(n) => owed[index] = n,
+                Err(error) => member.finished = Some(Err(error)),
+            }
+        }
+        // The tick's gradient steps: update j serves every member owing > j.
+        let most = owed.iter().copied().max().unwrap_or(0);
+        for j in 0..most {
+            let mut work: Vec<MemberUpdate<'_>> = members
+                .iter_mut()
+                .enumerate()
+                .filter(|(index, _)| owed[*index] > j)
+                .map(|(index, m)| MemberUpdate {
+                    member: index,
+                    replay: &m.replay,
+                    rngs: &mut m.agent_rngs,
+                })
+                .collect();
+            let _losses = learner.update_members(&mut work);
+        }
+        // Rounds that ended: checkpoints, and each member's share of time.
+        let secs_now = started.elapsed().as_secs_f64() / stack_size as f64;
+        for (index, member) in members.iter_mut().enumerate() {
+            if member.finished.is_some() || member.round == 0 {
+                continue;
+            }
+            if let Err(error) = member.end_round_if_over(&learner, index, secs_now) {
+                member.finished = Some(Err(error));
+            }
+        }
+    }
+
+    // Outputs of each member.
+    let elapsed = started.elapsed().as_secs_f64();
+    for (index, mut member) in members.into_iter().enumerate() {
+        let spec = member.spec;
+        let finished = member.finished.take().unwrap_or(Ok(()));
+        let result = finished.and_then(|()| {
+            let planned = member.planned();
+            if member.resumed_from == Some(planned) {
+                // Already complete: rewrite the outputs from the checkpoint.
+                write_episodes_csv(&spec.run_dir.join(EPISODES_CSV), &member.episodes)?;
+            }
+            let team = learner.member_network(index);
+            save_team(spec.run_dir, &team)?;
+            let session_secs = if member.resumed_from == Some(planned) {
+                0.0
+            } else {
+                elapsed / stack_size as f64
+            };
+            Ok(RunOutcome {
+                episodes: member.episodes,
+                team,
+                resumed_from: member.resumed_from,
+                session_secs,
+                total_train_secs: member.train_secs_before + session_secs,
+                gradient_steps: learner.member_gradient_steps(index),
+            })
         });
+        results[spec_of[index]] = Some(result);
     }
-
-    let envs = spec.trainer.envs_per_seed.get() as usize;
-    let mut slots = Vec::with_capacity(envs);
-    for _ in 0..envs {
-        // The worlds' own generators are never used: initial regions come
-        // from the run's regions stream, which checkpoints can restore.
-        slots.push(Slot {
-            world: BoxWorld::new(spec.world.clone(), team, spec.seed)?,
-            episode: 0,
-            epsilon: 0.0,
-            state: [0.0; STATE_DIM as usize],
-            episode_return: 0.0,
-            running: false,
-            record: None,
-        });
-    }
-    let every = u64::from(spec.trainer.checkpoint_every_episodes.max(1));
-    let mut next_checkpoint = (s.episodes.len() as u64 / every + 1) * every;
-    let mut regions = vec![Region::R1; team];
-    let mut states: Vec<f32> = Vec::with_capacity(envs * STATE_DIM as usize);
-    let mut running: Vec<usize> = Vec::with_capacity(envs);
-    let mut actions: Vec<u8> = vec![0; team];
-    let train_every = u64::from(dqn.train_every_steps.max(1));
-
-    while (s.episodes.len() as u32) < planned {
-        // ALGO LOGIC: start a round of episodes, one per world.
-        let first = s.episodes.len() as u64;
-        let round = (planned as usize - s.episodes.len()).min(envs);
-        for (k, slot) in slots.iter_mut().take(round).enumerate() {
-            for r in regions.iter_mut() {
-                *r = Region::ALL[s.regions_rng.random_range(0..Region::ALL.len())];
-            }
-            let observation = slot.world.reset_with_regions(&regions)?;
-            slot.episode = first + k as u64;
-            slot.epsilon = epsilon(dqn, slot.episode);
-            slot.state = to_f32(&observation);
-            slot.episode_return = 0.0;
-            slot.running = true;
-            slot.record = None;
-        }
-        s.learner
-            .set_learning_rate(learning_rate(dqn, first, planned));
-        loop {
-            running.clear();
-            running.extend((0..round).filter(|&k| slots[k].running));
-            if running.is_empty() {
-                break;
-            }
-            // One forward pass: greedy actions [A][running worlds].
-            states.clear();
-            for &k in &running {
-                states.extend_from_slice(&slots[k].state);
-            }
-            let greedy = s.learner.online().greedy_actions(&states);
-            let width = running.len();
-            for (j, &k) in running.iter().enumerate() {
-                let slot = &mut slots[k];
-                for (agent, rng) in s.agent_rngs.iter_mut().enumerate() {
-                    let a = epsilon_greedy(rng, slot.epsilon, greedy[agent * width + j]);
-                    actions[agent] = a as u8;
-                    regions[agent] = Region::ALL[a as usize];
-                }
-                let outcome = slot.world.step(&regions)?;
-                let next = to_f32(&outcome.observation);
-                s.replay.push(
-                    &slot.state,
-                    &actions,
-                    outcome.reward.total as f32,
-                    &next,
-                    outcome.success,
-                );
-                slot.state = next;
-                slot.episode_return += outcome.reward.total;
-                if outcome.done {
-                    slot.running = false;
-                    slot.record = Some(EpisodeRecord {
-                        episode_return: slot.episode_return,
-                        length: outcome.step_index,
-                        success: outcome.success,
-                        epsilon: slot.epsilon,
-                    });
-                    on_episode();
-                }
-            }
-            // Gradient steps owed to the transitions just collected.
-            s.env_steps += width as u64;
-            s.steps_owed += width as u64;
-            while s.steps_owed >= train_every {
-                s.steps_owed -= train_every;
-                if s.replay.len() >= dqn.learning_starts {
-                    let _losses = s.learner.update(&s.replay, &mut s.agent_rngs);
-                }
-            }
-        }
-        s.episodes
-            .extend(slots.iter().take(round).filter_map(|slot| slot.record));
-
-        // TRY NOT TO MODIFY: checkpoint between rounds.
-        let done = s.episodes.len() as u64;
-        if done >= next_checkpoint || done == u64::from(planned) {
-            let secs = s.train_secs_before + started.elapsed().as_secs_f64();
-            // The CSV first: once a checkpoint exists, so does a whole CSV
-            // (at most one checkpoint ahead of it, and a resume rewrites it
-            // from the checkpoint's own log).
-            write_episodes_csv(&spec.run_dir.join(EPISODES_CSV), &s.episodes)?;
-            write_checkpoint(&checkpoint_path, &s.checkpoint(spec, secs))?;
-            next_checkpoint = (done / every + 1) * every;
-        }
-    }
-
-    if resumed_from == Some(planned) {
-        // Already complete: rewrite the outputs from the checkpoint.
-        write_episodes_csv(&spec.run_dir.join(EPISODES_CSV), &s.episodes)?;
-    }
-    save_team(spec.run_dir, s.learner.online())?;
-    let session_secs = started.elapsed().as_secs_f64();
-    let total_train_secs = if resumed_from == Some(planned) {
-        s.train_secs_before
-    } else {
-        s.train_secs_before + session_secs
-    };
-    let gradient_steps = s.learner.gradient_steps();
-    Ok(RunOutcome {
-        episodes: s.episodes,
-        team: s.learner.online().duplicate(dqn, false),
-        resumed_from,
-        session_secs,
-        total_train_secs,
-        gradient_steps,
-    })
+    results
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(AgentError::Stack("run not trained".to_owned()))))
+        .collect()
 }
 
 /// The run folder of `seed`: `<root>/<config stem>__team<N>__seed<S>`.

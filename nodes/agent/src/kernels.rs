@@ -1,0 +1,708 @@
+//! The DQN's arithmetic for one agent of a stack, in plain Rust: forward
+//! passes, the TD target, the Huber loss and its gradient by hand-written
+//! backpropagation.
+//!
+//! Why not libtorch: a team update at batch 32 is a few hundred thousand
+//! multiply-adds per agent, small enough that libtorch's per-call dispatch
+//! (some 40 calls per update) costs more than the arithmetic, and libtorch
+//! and MKL pick kernels by CPU, so their bits differ between an AVX2 and an
+//! AVX-512 machine. Here every sum runs in one fixed order (ascending over
+//! its terms, bias first), loops are vectorised only across independent
+//! outputs, and no multiply-add is fused, so the baseline x86-64 build and
+//! the AVX2 build ([`crate::cpu::simd_level`]) give the same bits on any
+//! CPU. The forward pass is, term for term, [`crate::policy::GreedyPolicy`]'s.
+//!
+//! Layout: the stacked flat buffer of [`crate::network::TeamQNetwork`]:
+//! layer by layer, every agent's weight `[in, out]` row-major, then every
+//! agent's bias `[out]`.
+
+use crate::network::{LayerSpec, NUM_ACTIONS, STATE_DIM};
+
+const ACTIONS: usize = NUM_ACTIONS as usize;
+const STATE: usize = STATE_DIM as usize;
+
+/// Where each layer of each agent sits in a stack's flat buffer.
+#[derive(Debug, Clone)]
+pub struct StackShape {
+    /// `(fan_in, fan_out)` per layer: hidden layers, the advantage head,
+    /// then (dueling) the value head.
+    layers: Vec<(usize, usize)>,
+    /// Offset of layer `l`'s weights of agent 0.
+    weight_starts: Vec<usize>,
+    /// Offset of layer `l`'s biases of agent 0.
+    bias_starts: Vec<usize>,
+    hidden: usize,
+    dueling: bool,
+    agents: usize,
+}
+
+impl StackShape {
+    /// The shape of a stack of `agents` networks of `specs`.
+    pub fn new(specs: &[LayerSpec], hidden: usize, dueling: bool, agents: usize) -> Self {
+        let mut layers = Vec::with_capacity(specs.len());
+        let (mut weight_starts, mut bias_starts) = (Vec::new(), Vec::new());
+        let mut offset = 0;
+        for spec in specs {
+            let (fi, fo) = (spec.fan_in as usize, spec.fan_out as usize);
+            layers.push((fi, fo));
+            weight_starts.push(offset);
+            offset += agents * fi * fo;
+            bias_starts.push(offset);
+            offset += agents * fo;
+        }
+        Self {
+            layers,
+            weight_starts,
+            bias_starts,
+            hidden,
+            dueling,
+            agents,
+        }
+    }
+
+    fn weight(&self, layer: usize, agent: usize) -> std::ops::Range<usize> {
+        let (fi, fo) = self.layers[layer];
+        let start = self.weight_starts[layer] + agent * fi * fo;
+        start..start + fi * fo
+    }
+
+    fn bias(&self, layer: usize, agent: usize) -> std::ops::Range<usize> {
+        let fo = self.layers[layer].1;
+        let start = self.bias_starts[layer] + agent * fo;
+        start..start + fo
+    }
+
+    /// Agents in the stack.
+    pub fn agents(&self) -> usize {
+        self.agents
+    }
+}
+
+/// The per-update buffers of one agent's pass, reused between agents.
+#[derive(Debug, Clone, Default)]
+pub struct Workspace {
+    /// Inputs then each hidden layer's outputs, `[rows, width]`.
+    activations: Vec<Vec<f32>>,
+    advantage: Vec<f32>,
+    value: Vec<f32>,
+    q: Vec<f32>,
+    /// Gradient with respect to a layer's pre-activation outputs.
+    grad_out: Vec<f32>,
+    /// Gradient with respect to a layer's inputs.
+    grad_in: Vec<f32>,
+    transposed: Vec<f32>,
+    grad_value: Vec<f32>,
+}
+
+/// One agent's minibatch: `rows` transitions.
+#[derive(Debug, Clone, Copy)]
+pub struct AgentBatch<'a> {
+    /// `[rows, 9]` states.
+    pub states: &'a [f32],
+    /// `[rows, 9]` next states.
+    pub next_states: &'a [f32],
+    /// `[rows]` the agent's own actions.
+    pub actions: &'a [i64],
+    /// `[rows]` team rewards.
+    pub rewards: &'a [f32],
+    /// `[rows]` 0 where the episode ended at the goal, else 1.
+    pub continues: &'a [f32],
+}
+
+/// Rows per block of the matrix kernels.
+const BLOCK_ROWS: usize = 4;
+/// Columns per block: one AVX2 register, two SSE ones.
+const BLOCK_COLS: usize = 8;
+
+/// `out[i][j] = init[j] + sum_k x[i][k] w[k][j]` for `x` `[rows, kdim]`, `w`
+/// `[kdim, n]`, `init` `[n]` (or zero), summed in the order init, then k
+/// ascending: GreedyPolicy's order. Blocked 4 rows by 8 columns so the
+/// sums stay in registers; the block only changes which sums run side by
+/// side, never the order of any one sum.
+#[inline(always)]
+fn gemm_rows(
+    x: &[f32],
+    rows: usize,
+    kdim: usize,
+    w: &[f32],
+    init: Option<&[f32]>,
+    out: &mut [f32],
+) {
+    let n = out.len() / rows.max(1);
+    let start = |j: usize| init.map_or(0.0, |b| b[j]);
+    let full = n - n % BLOCK_COLS;
+    let blocks = rows / BLOCK_ROWS;
+    for block in 0..blocks {
+        let i = block * BLOCK_ROWS;
+        let x0 = &x[i * kdim..(i + 1) * kdim];
+        let x1 = &x[(i + 1) * kdim..(i + 2) * kdim];
+        let x2 = &x[(i + 2) * kdim..(i + 3) * kdim];
+        let x3 = &x[(i + 3) * kdim..(i + 4) * kdim];
+        for j in (0..full).step_by(BLOCK_COLS) {
+            let mut a0 = [0.0f32; BLOCK_COLS];
+            for (c, a) in a0.iter_mut().enumerate() {
+                *a = start(j + c);
+            }
+            let (mut a1, mut a2, mut a3) = (a0, a0, a0);
+            for k in 0..kdim {
+                let Some(wk) = w.get(k * n + j..k * n + j + BLOCK_COLS) else {
+                    break;
+                };
+                let (b0, b1, b2, b3) = (x0[k], x1[k], x2[k], x3[k]);
+                for c in 0..BLOCK_COLS {
+                    a0[c] += b0 * wk[c];
+                    a1[c] += b1 * wk[c];
+                    a2[c] += b2 * wk[c];
+                    a3[c] += b3 * wk[c];
+                }
+            }
+            for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
+                out[(i + r) * n + j..(i + r) * n + j + BLOCK_COLS].copy_from_slice(a);
+            }
+        }
+        if full < n {
+            for r in 0..BLOCK_ROWS {
+                gemm_row_tail(x, i + r, kdim, w, full, n, &start, out);
+            }
+        }
+    }
+    for row in blocks * BLOCK_ROWS..rows {
+        gemm_row_tail(x, row, kdim, w, 0, n, &start, out);
+    }
+}
+
+/// Columns `from..n` of row `i` of [`gemm_rows`], one sum at a time.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gemm_row_tail(
+    x: &[f32],
+    i: usize,
+    kdim: usize,
+    w: &[f32],
+    from: usize,
+    n: usize,
+    start: &dyn Fn(usize) -> f32,
+    out: &mut [f32],
+) {
+    let xi = &x[i * kdim..(i + 1) * kdim];
+    let o = &mut out[i * n + from..(i + 1) * n];
+    for (c, v) in o.iter_mut().enumerate() {
+        *v = start(from + c);
+    }
+    for (k, &xk) in xi.iter().enumerate() {
+        for (v, &wv) in o.iter_mut().zip(&w[k * n + from..(k + 1) * n]) {
+            *v += xk * wv;
+        }
+    }
+}
+
+/// `out[k][j] = sum_i x[i][k] d[i][j]` for `x` `[rows, m]`, `d` `[rows, n]`:
+/// a weight gradient, summed over i ascending from zero, blocked like
+/// [`gemm_rows`].
+#[inline(always)]
+fn gemm_tn(x: &[f32], rows: usize, m: usize, d: &[f32], n: usize, out: &mut [f32]) {
+    let full = n - n % BLOCK_COLS;
+    let blocks = m / BLOCK_ROWS;
+    for block in 0..blocks {
+        let k = block * BLOCK_ROWS;
+        for j in (0..full).step_by(BLOCK_COLS) {
+            let mut a0 = [0.0f32; BLOCK_COLS];
+            let (mut a1, mut a2, mut a3) = (a0, a0, a0);
+            for i in 0..rows {
+                let (Some(di), Some(xi)) = (
+                    d.get(i * n + j..i * n + j + BLOCK_COLS),
+                    x.get(i * m + k..i * m + k + BLOCK_ROWS),
+                ) else {
+                    break;
+                };
+                let (b0, b1, b2, b3) = (xi[0], xi[1], xi[2], xi[3]);
+                for c in 0..BLOCK_COLS {
+                    a0[c] += b0 * di[c];
+                    a1[c] += b1 * di[c];
+                    a2[c] += b2 * di[c];
+                    a3[c] += b3 * di[c];
+                }
+            }
+            for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
+                out[(k + r) * n + j..(k + r) * n + j + BLOCK_COLS].copy_from_slice(a);
+            }
+        }
+    }
+    // What the blocks leave (columns past them, rows past them): i outer,
+    // the same ascending sums from zero.
+    let blocked_rows = blocks * BLOCK_ROWS;
+    let from = |kk: usize| if kk < blocked_rows { full } else { 0 };
+    for kk in 0..m {
+        out[kk * n + from(kk)..(kk + 1) * n].fill(0.0);
+    }
+    for i in 0..rows {
+        let di = &d[i * n..(i + 1) * n];
+        for kk in 0..m {
+            let f = from(kk);
+            if f == n {
+                continue;
+            }
+            let xk = x[i * m + kk];
+            for (v, &dv) in out[kk * n + f..(kk + 1) * n].iter_mut().zip(&di[f..]) {
+                *v += xk * dv;
+            }
+        }
+    }
+}
+
+/// `out[i] = bias + x[i] W` for `rows` inputs of `fi` values (see
+/// [`gemm_rows`]).
+#[inline(always)]
+fn affine(x: &[f32], rows: usize, fi: usize, w: &[f32], b: &[f32], out: &mut [f32]) {
+    gemm_rows(x, rows, fi, w, Some(b), out);
+}
+
+#[inline(always)]
+fn relu(values: &mut [f32]) {
+    for v in values {
+        *v = v.max(0.0);
+    }
+}
+
+/// Q-values `[rows, 6]` of `agent` in `params` for `states`, keeping every
+/// layer's outputs in `ws` for a backward pass.
+#[inline(always)]
+fn forward(
+    shape: &StackShape,
+    params: &[f32],
+    agent: usize,
+    states: &[f32],
+    rows: usize,
+    ws: &mut Workspace,
+) {
+    let layers = shape.hidden + 1 + usize::from(shape.dueling);
+    ws.activations.resize_with(shape.hidden + 1, Vec::new);
+    ws.activations[0].clear();
+    ws.activations[0].extend_from_slice(&states[..rows * STATE]);
+    for l in 0..shape.hidden {
+        let (fi, fo) = shape.layers[l];
+        let (before, after) = ws.activations.split_at_mut(l + 1);
+        let out = &mut after[0];
+        out.resize(rows * fo, 0.0);
+        affine(
+            &before[l],
+            rows,
+            fi,
+            &params[shape.weight(l, agent)],
+            &params[shape.bias(l, agent)],
+            out,
+        );
+        relu(out);
+    }
+    let last = &ws.activations[shape.hidden];
+    let (fi, _) = shape.layers[shape.hidden];
+    ws.advantage.resize(rows * ACTIONS, 0.0);
+    affine(
+        last,
+        rows,
+        fi,
+        &params[shape.weight(shape.hidden, agent)],
+        &params[shape.bias(shape.hidden, agent)],
+        &mut ws.advantage,
+    );
+    ws.q.clear();
+    if layers > shape.hidden + 1 {
+        ws.value.resize(rows, 0.0);
+        affine(
+            last,
+            rows,
+            fi,
+            &params[shape.weight(shape.hidden + 1, agent)],
+            &params[shape.bias(shape.hidden + 1, agent)],
+            &mut ws.value,
+        );
+        // Q = V + (A - mean A), the mean summed in action order.
+        for i in 0..rows {
+            let a = &ws.advantage[i * ACTIONS..(i + 1) * ACTIONS];
+            let mean = a.iter().sum::<f32>() / ACTIONS as f32;
+            ws.q.extend(a.iter().map(|&v| ws.value[i] + (v - mean)));
+        }
+    } else {
+        ws.q.extend_from_slice(&ws.advantage);
+    }
+}
+
+/// Greedy actions `[rows]` of `agent` for `states` (the lowest action wins
+/// a tie).
+pub fn greedy_actions(
+    shape: &StackShape,
+    params: &[f32],
+    agent: usize,
+    states: &[f32],
+    ws: &mut Workspace,
+    out: &mut Vec<i64>,
+) {
+    let rows = states.len() / STATE;
+    forward_dispatch(shape, params, agent, states, rows, ws);
+    for i in 0..rows {
+        let q = &ws.q[i * ACTIONS..(i + 1) * ACTIONS];
+        let mut best = 0;
+        for (j, v) in q.iter().enumerate() {
+            if *v > q[best] {
+                best = j;
+            }
+        }
+        out.push(best as i64);
+    }
+}
+
+/// The gradient of `agent`'s mean Huber TD loss over `batch` with respect
+/// to its online parameters, written into `grads` at the agent's places in
+/// the stack layout; returns the loss. The TD target is
+/// `r + max_a' Q_target(s', a') * continue * gamma`.
+#[allow(clippy::too_many_arguments)]
+pub fn agent_gradient(
+    shape: &StackShape,
+    online: &[f32],
+    target: &[f32],
+    agent: usize,
+    batch: AgentBatch<'_>,
+    gamma: f32,
+    huber_delta: f32,
+    ws: &mut Workspace,
+    grads: &mut [f32],
+) -> f32 {
+    agent_gradient_dispatch(
+        shape,
+        online,
+        target,
+        agent,
+        batch,
+        gamma,
+        huber_delta,
+        ws,
+        grads,
+    )
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn agent_gradient_body(
+    shape: &StackShape,
+    online: &[f32],
+    target: &[f32],
+    agent: usize,
+    batch: AgentBatch<'_>,
+    gamma: f32,
+    huber_delta: f32,
+    ws: &mut Workspace,
+    grads: &mut [f32],
+) -> f32 {
+    let rows = batch.rewards.len();
+    // TD targets from the target network.
+    forward(shape, target, agent, batch.next_states, rows, ws);
+    let td: Vec<f32> = (0..rows)
+        .map(|i| {
+            let q = &ws.q[i * ACTIONS..(i + 1) * ACTIONS];
+            let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            batch.rewards[i] + best * batch.continues[i] * gamma
+        })
+        .collect();
+
+    // Online pass, and the loss's gradient at Q(s, a) of the action taken.
+    forward(shape, online, agent, batch.states, rows, ws);
+    let scale = 1.0 / rows as f32;
+    let mut loss = 0.0f32;
+    let mut grad_q = vec![0.0f32; rows];
+    let mut taken = vec![0usize; rows];
+    for i in 0..rows {
+        let a = (batch.actions[i].clamp(0, ACTIONS as i64 - 1)) as usize;
+        taken[i] = a;
+        let d = ws.q[i * ACTIONS + a] - td[i];
+        loss += if d.abs() < huber_delta {
+            0.5 * d * d
+        } else {
+            huber_delta * (d.abs() - 0.5 * huber_delta)
+        };
+        grad_q[i] = scale * d.clamp(-huber_delta, huber_delta);
+    }
+    loss *= scale;
+
+    // Heads: dQ is one-hot at the action taken. Dueling: dA_j = dQ_j -
+    // mean(dQ), dV = sum(dQ). The two heads are one layer of 6 (+1)
+    // outputs for the backward pass: [dA | dV] against [W_A | W_V].
+    let head = shape.hidden;
+    let (fi, _) = shape.layers[head];
+    let outputs = ACTIONS + usize::from(shape.dueling);
+    ws.grad_out.clear();
+    for i in 0..rows {
+        for j in 0..ACTIONS {
+            let hot = if j == taken[i] { grad_q[i] } else { 0.0 };
+            let centred = if shape.dueling {
+                hot - grad_q[i] / ACTIONS as f32
+            } else {
+                hot
+            };
+            ws.grad_out.push(centred);
+        }
+        if shape.dueling {
+            ws.grad_out.push(grad_q[i]);
+        }
+    }
+    // Weight and bias gradients of each head, from its columns.
+    let heads: &[(usize, usize, usize)] = if shape.dueling {
+        &[(head, 0, ACTIONS), (head + 1, ACTIONS, 1)]
+    } else {
+        &[(head, 0, ACTIONS)]
+    };
+    for &(layer, column, width) in heads {
+        ws.grad_value.clear();
+        for i in 0..rows {
+            let row = &ws.grad_out[i * outputs + column..i * outputs + column + width];
+            ws.grad_value.extend_from_slice(row);
+        }
+        weight_gradients(
+            shape,
+            agent,
+            layer,
+            &ws.activations[head],
+            rows,
+            &ws.grad_value,
+            grads,
+        );
+    }
+    // dH = [dA | dV] [W_A | W_V]^T, the terms in output order.
+    ws.transposed.clear();
+    ws.transposed.resize(outputs * fi, 0.0);
+    for &(layer, column, width) in heads {
+        let w = &online[shape.weight(layer, agent)];
+        for k in 0..fi {
+            for c in 0..width {
+                ws.transposed[(column + c) * fi + k] = w[k * width + c];
+            }
+        }
+    }
+    ws.grad_in.clear();
+    ws.grad_in.resize(rows * fi, 0.0);
+    gemm_rows(
+        &ws.grad_out,
+        rows,
+        outputs,
+        &ws.transposed,
+        None,
+        &mut ws.grad_in,
+    );
+
+    // Hidden layers, last first: through the ReLU, then the affine map.
+    for l in (0..shape.hidden).rev() {
+        let (fi, fo) = shape.layers[l];
+        std::mem::swap(&mut ws.grad_out, &mut ws.grad_in);
+        for (g, &h) in ws.grad_out.iter_mut().zip(&ws.activations[l + 1]) {
+            if h <= 0.0 {
+                *g = 0.0;
+            }
+        }
+        weight_gradients(
+            shape,
+            agent,
+            l,
+            &ws.activations[l],
+            rows,
+            &ws.grad_out,
+            grads,
+        );
+        if l > 0 {
+            let w = &online[shape.weight(l, agent)];
+            ws.transposed.clear();
+            ws.transposed.resize(fi * fo, 0.0);
+            for k in 0..fi {
+                for j in 0..fo {
+                    ws.transposed[j * fi + k] = w[k * fo + j];
+                }
+            }
+            ws.grad_in.clear();
+            ws.grad_in.resize(rows * fi, 0.0);
+            gemm_rows(
+                &ws.grad_out,
+                rows,
+                fo,
+                &ws.transposed,
+                None,
+                &mut ws.grad_in,
+            );
+        }
+    }
+    loss
+}
+
+/// Layer `l`'s weight and bias gradients of `agent` into `grads`
+/// (overwritten), from its inputs and the gradient at its outputs.
+#[inline(always)]
+fn weight_gradients(
+    shape: &StackShape,
+    agent: usize,
+    l: usize,
+    input: &[f32],
+    rows: usize,
+    grad_out: &[f32],
+    grads: &mut [f32],
+) {
+    let (fi, fo) = shape.layers[l];
+    gemm_tn(
+        input,
+        rows,
+        fi,
+        grad_out,
+        fo,
+        &mut grads[shape.weight(l, agent)],
+    );
+    let db = &mut grads[shape.bias(l, agent)];
+    db.fill(0.0);
+    for i in 0..rows {
+        for (g, &d) in db.iter_mut().zip(&grad_out[i * fo..(i + 1) * fo]) {
+            *g += d;
+        }
+    }
+}
+
+/// Defines `$name`, which runs `$body` compiled for the widest vector unit
+/// this process may use ([`crate::cpu::simd_level`]): the baseline x86-64
+/// build or the AVX2 one. Both compile the same source, whose loops are
+/// vectorised only across independent outputs and never fuse a
+/// multiply-add, so they compute the same bits.
+macro_rules! multiversion {
+    ($(#[$doc:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty = $body:ident) => {
+        $(#[$doc])*
+        #[allow(clippy::too_many_arguments)]
+        $vis fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                fn wide($($arg: $ty),*) -> $ret {
+                    $body($($arg),*)
+                }
+                if crate::cpu::simd_level() == crate::cpu::SimdLevel::Avx2 {
+                    // SAFETY: simd_level reports AVX2 only when the CPU has it.
+                    #[allow(unsafe_code)]
+                    return unsafe { wide($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    };
+}
+
+multiversion! {
+    /// The Q-values of `agent` for `rows` states, left in `ws.q`.
+    fn forward_dispatch(
+        shape: &StackShape,
+        params: &[f32],
+        agent: usize,
+        states: &[f32],
+        rows: usize,
+        ws: &mut Workspace,
+    ) -> () = forward
+}
+
+multiversion! {
+    /// [`agent_gradient_body`] at the process's SIMD level.
+    fn agent_gradient_dispatch(
+        shape: &StackShape,
+        online: &[f32],
+        target: &[f32],
+        agent: usize,
+        batch: AgentBatch<'_>,
+        gamma: f32,
+        huber_delta: f32,
+        ws: &mut Workspace,
+        grads: &mut [f32],
+    ) -> f32 = agent_gradient_body
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::network::{layer_specs, TeamQNetwork};
+    use crate::rng::{stream_rng, team_rngs};
+    use crate::test_support::tiny_config;
+    use rand::Rng;
+    use tch::{Kind, Reduction, Tensor};
+
+    /// The gradient from the hand-written backward pass equals libtorch
+    /// autograd's on the same network and batch, to rounding.
+    #[test]
+    fn the_gradient_is_autograds() {
+        for dueling in [true, false] {
+            let config = tiny_config(dueling);
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(3, 2), true);
+            let target = TeamQNetwork::new_random(&config, &mut team_rngs(4, 2), false);
+            let specs = layer_specs(&config);
+            let shape = StackShape::new(&specs, config.hidden_sizes.len(), dueling, 2);
+            let rows = 5;
+            let mut rng = stream_rng(9, 1);
+            let mut draw =
+                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+            let states = draw(2 * rows * STATE);
+            let next = draw(2 * rows * STATE);
+            let rewards = draw(2 * rows);
+            let continues: Vec<f32> = (0..2 * rows).map(|i| f32::from(i % 3 != 0)).collect();
+            let actions: Vec<i64> = (0..2 * rows).map(|i| (i * 5 % 6) as i64).collect();
+            let gamma = 0.9f32;
+            let delta = 0.3f32;
+
+            // libtorch autograd, as the earlier learner computed it.
+            let t = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).view(shape);
+            let td = tch::no_grad(|| {
+                let next_q = target
+                    .q_values(&t(&next, &[2, rows as i64, 9]))
+                    .amax(-1, false);
+                t(&rewards, &[2, rows as i64])
+                    + next_q * t(&continues, &[2, rows as i64]) * f64::from(gamma)
+            });
+            let q = team
+                .q_values(&t(&states, &[2, rows as i64, 9]))
+                .gather(
+                    -1,
+                    &Tensor::from_slice(&actions).view([2, rows as i64, 1]),
+                    false,
+                )
+                .squeeze_dim(-1);
+            let losses = q
+                .huber_loss(&td, Reduction::None, f64::from(delta))
+                .mean_dim(-1, false, Kind::Float);
+            let params = team.parameters();
+            let torch_grads =
+                Tensor::run_backward(&[&losses.sum(Kind::Float)], &params, false, false);
+            let torch_flat: Vec<f32> = torch_grads
+                .iter()
+                .flat_map(|g| Vec::<f32>::try_from(&g.contiguous().view([-1])).expect("g"))
+                .collect();
+            let torch_losses = Vec::<f32>::try_from(&losses).expect("losses");
+
+            let mut ws = Workspace::default();
+            let mut grads = vec![0.0f32; team.numel() as usize];
+            for agent in 0..2 {
+                let r = agent * rows..(agent + 1) * rows;
+                let s = agent * rows * STATE..(agent + 1) * rows * STATE;
+                let loss = agent_gradient(
+                    &shape,
+                    team.flat_slice(),
+                    target.flat_slice(),
+                    agent,
+                    AgentBatch {
+                        states: &states[s.clone()],
+                        next_states: &next[s],
+                        actions: &actions[r.clone()],
+                        rewards: &rewards[r.clone()],
+                        continues: &continues[r],
+                    },
+                    gamma,
+                    delta,
+                    &mut ws,
+                    &mut grads,
+                );
+                assert!((loss - torch_losses[agent]).abs() < 1e-5, "{loss}");
+            }
+            for (a, b) in grads.iter().zip(&torch_flat) {
+                assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{a} vs {b}");
+            }
+            assert!(grads.iter().any(|&g| g != 0.0));
+        }
+    }
+}
