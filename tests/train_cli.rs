@@ -176,6 +176,95 @@ fn seeds_give_the_same_bits_whatever_the_jobs_and_differ_from_each_other() {
     );
 }
 
+#[test]
+fn a_seed_trains_the_same_bits_alone_in_any_stack_and_on_any_simd_level() {
+    let dirs: Vec<tempfile::TempDir> = (0..5).map(|_| tempfile::tempdir().expect("dir")).collect();
+    let config = tiny_config(dirs[0].path(), 6);
+    assert_ok(&train(dirs[0].path(), &config, &["--seeds", "1"]));
+    assert_ok(&train(
+        dirs[1].path(),
+        &config,
+        &["--seeds", "0..4", "--stack", "4", "--jobs", "1"],
+    ));
+    assert_ok(&train(
+        dirs[2].path(),
+        &config,
+        &["--seeds", "1,5", "--stack", "2"],
+    ));
+    // The oldest x86-64 CPU, simulated: the kernels' baseline build, and
+    // libtorch and MKL told to use nothing newer than the baseline and
+    // SSE4.2 (which the pinning overrides for libtorch; MKL's strict
+    // compatible mode already stays below SSE4.2).
+    let old_cpu = boxpush_with_env(
+        dirs[3].path(),
+        &config,
+        &["--seeds", "1"],
+        &[
+            ("BOXPUSH_SIMD", "baseline"),
+            ("ATEN_CPU_CAPABILITY", "default"),
+            ("MKL_ENABLE_INSTRUCTIONS", "SSE4_2"),
+        ],
+    );
+    assert_ok(&old_cpu);
+    // A newer one: every path libtorch and MKL have for this CPU.
+    let new_cpu = boxpush_with_env(
+        dirs[4].path(),
+        &config,
+        &["--seeds", "1"],
+        &[
+            ("ATEN_CPU_CAPABILITY", "avx2"),
+            ("MKL_ENABLE_INSTRUCTIONS", "AVX2"),
+            ("MKL_CBWR", "AUTO"),
+        ],
+    );
+    assert_ok(&new_cpu);
+    assert!(text(&old_cpu.stdout).contains("baseline x86-64"));
+    for file in [
+        "agent_0.safetensors",
+        "agent_1.safetensors",
+        "agent_2.safetensors",
+        "episodes.csv",
+    ] {
+        let alone = read(&run_dir(dirs[0].path(), 1).join(file));
+        for (what, dir) in [
+            ("the middle of a stack of 4", &dirs[1]),
+            ("first of a stack of 2", &dirs[2]),
+            ("on the baseline kernels", &dirs[3]),
+            ("with AVX2 asked of libtorch and MKL", &dirs[4]),
+        ] {
+            assert_eq!(
+                read(&run_dir(dir.path(), 1).join(file)),
+                alone,
+                "seed 1's {file} differs {what}"
+            );
+        }
+    }
+}
+
+/// [`train`] with extra environment variables.
+fn boxpush_with_env(
+    dir: &Path,
+    config: &Path,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> std::process::Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_boxpush"));
+    command.current_dir(dir).env("RUST_LOG", "warn").args([
+        "train",
+        "--config",
+        config.to_str().expect("utf-8"),
+        "--team",
+        "3",
+        "--eval-runs",
+        "2",
+    ]);
+    command.args(extra);
+    for (key, value) in env {
+        command.env(key, value);
+    }
+    command.output().expect("run boxpush")
+}
+
 /// Trains the tiny config in the background and SIGKILLs it as soon as it
 /// has written its first checkpoint, returning once it is dead.
 fn train_and_kill(dir: &Path, config: &Path) {

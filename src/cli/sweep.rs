@@ -31,8 +31,8 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context};
-use boxpush_agent::trainer::{preflight, run_dir_name};
-use boxpush_agent::{evaluate_greedy, train_run, AgentError, RunSpec, CHECKPOINT_FILE, Z_95};
+use boxpush_agent::trainer::{preflight, run_dir_name, train_stack};
+use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT_FILE, Z_95};
 use boxpush_analyst::sweep_plot::{plot_sweep, SweepEntropyCurve, SweepFigure, SweepScorePoint};
 use boxpush_analyst::{write_bytes_atomically, EntropyTable, EntropyTableParams, MAX_TEAM_SIZE};
 use boxpush_config::TaskConfig;
@@ -89,12 +89,15 @@ struct SweepRunArgs {
     /// team-major grid is i modulo n.
     #[arg(long, value_parser = parse_shard)]
     shard: Option<Shard>,
-    /// Cells trained at once, one thread each [default: available cores].
+    /// Threads, each training one stack at a time [default: available
+    /// cores].
     #[arg(long)]
     jobs: Option<usize>,
-    /// libtorch intra-op threads per job.
-    #[arg(long, default_value_t = 1)]
-    torch_threads: usize,
+    /// Seeds of one team size trained together as one stack (a seed's
+    /// result does not depend on its stack) [default: all of the size's
+    /// cells that this run trains].
+    #[arg(long)]
+    stack: Option<usize>,
     /// Training episodes per cell [default: the config's trainer.episodes].
     #[arg(long)]
     episodes: Option<u32>,
@@ -910,8 +913,8 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, usize::from),
     };
-    if args.torch_threads == 0 {
-        return Err(bad(anyhow!("--torch-threads must be at least 1")));
+    if args.stack == Some(0) {
+        return Err(bad(anyhow!("--stack must be at least 1")));
     }
     if args.eval_runs == 0 {
         return Err(bad(anyhow!(
@@ -979,18 +982,40 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
         }
         todo.push(CellRun::new(&config, &out_dir, &stem, team, seed).map_err(bad)?);
     }
-    // Seed by seed, so that a sweep stopped early leaves whole seeds (a
-    // smaller grid over the same folder then completes at once); within a
-    // seed the largest teams first: they take longest, so the last cells of
-    // the session are short.
-    todo.sort_by_key(|c| (c.seed, std::cmp::Reverse(c.team)));
-    for cell in &todo {
-        cell.preflight()?;
+    for cell in &mut todo {
+        cell.resume_from = cell.preflight()?;
     }
-    let skipped = mine.len() - todo.len();
+    // Stacks: the cells of one team size, seeds ascending, at most --stack
+    // each; the largest teams first, since they take longest, so the last
+    // stacks of the session are short.
+    let mut stacks: Vec<Vec<CellRun>> = Vec::new();
+    for cell in todo {
+        let cap = args.stack.unwrap_or(usize::MAX);
+        match stacks.last_mut() {
+            Some(stack) if stack[0].team == cell.team && stack.len() < cap => stack.push(cell),
+            _ => stacks.push(vec![cell]),
+        }
+    }
+    stacks.sort_by_key(|stack| std::cmp::Reverse(stack[0].team));
+    let concurrent = jobs.min(stacks.len()).max(1);
+    if let Some(biggest) = stacks.iter().max_by_key(|s| s[0].team * s.len()) {
+        let config = &biggest[0].config;
+        super::check_stack_memory(config.dqn(), config.trainer(), biggest.len(), concurrent)?;
+    }
+    let todo_cells: usize = stacks.iter().map(Vec::len).sum();
+    for cell in stacks.iter().flatten() {
+        if let Some(at) = cell.resume_from {
+            println!(
+                "team {} seed {}: resuming at episode {at} from its checkpoint",
+                cell.team, cell.seed
+            );
+        }
+    }
+    let skipped = mine.len() - todo_cells;
     println!(
         "sweep {stem}: team sizes {:?} x {} seeds = {} cells{}; {} to train ({skipped} already \
-         done), {jobs} job(s), {} libtorch thread(s) each, {} episodes per cell, {} greedy runs",
+         done) in {} stack(s), {concurrent} job(s), {} episodes per cell, {} greedy runs, kernels \
+         {}",
         grid.teams,
         grid.seeds.len(),
         all.len(),
@@ -1004,14 +1029,16 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
         } else {
             String::new()
         },
-        todo.len(),
-        args.torch_threads,
+        todo_cells,
+        stacks.len(),
         config.trainer().episodes,
-        grid.eval_runs
+        grid.eval_runs,
+        boxpush_agent::cpu::simd_level().label()
     );
 
-    let total: u64 = todo
+    let total: u64 = stacks
         .iter()
+        .flatten()
         .map(|c| u64::from(config.trainer().episodes - c.resume_from.unwrap_or(0)))
         .sum();
     let bar = ProgressBar::new(total);
@@ -1022,22 +1049,24 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let cells_done = AtomicUsize::new(0);
-    bar.set_message(format!("0/{} cells", todo.len()));
+    bar.set_message(format!("0/{todo_cells} cells"));
     let started = Instant::now();
     let next = AtomicUsize::new(0);
     let failures: Mutex<Vec<(usize, u64, AgentError)>> = Mutex::new(Vec::new());
     let finished: Mutex<Vec<Cell>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
-        for _ in 0..jobs.min(todo.len()) {
-            scope.spawn(|| {
-                tch::set_num_threads(args.torch_threads as i32);
-                loop {
-                    let index = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(cell) = todo.get(index) else { break };
-                    match cell.run(&out_dir, &grid, &bar) {
+        for _ in 0..concurrent {
+            scope.spawn(|| loop {
+                let index = next.fetch_add(1, Ordering::SeqCst);
+                let Some(stack) = stacks.get(index) else {
+                    break;
+                };
+                let results = run_stack(stack, &out_dir, &grid, &bar);
+                for (cell, result) in stack.iter().zip(results) {
+                    match result {
                         Ok(result) => {
                             let n = cells_done.fetch_add(1, Ordering::SeqCst) + 1;
-                            bar.set_message(format!("{n}/{} cells", todo.len()));
+                            bar.set_message(format!("{n}/{todo_cells} cells"));
                             bar.suspend(|| {
                                 println!(
                                     "team {:>3} seed {:>3}: score {:>5.1} % ({} of {}), {} \
@@ -1069,7 +1098,7 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let finished = finished.into_inner().unwrap_or_else(|e| e.into_inner());
-    print_timing(&finished, wall, jobs.min(todo.len().max(1)));
+    print_timing(&finished, wall, concurrent);
 
     let cells = read_cells(&out_dir, &grid)?;
     let result = write_outputs(&out_dir, &grid, &cells, args.predict_report.as_deref())?;
@@ -1084,7 +1113,7 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
     let error = anyhow!(
         "{} of {} cells failed; run the same command again to retry them",
         failures.len(),
-        todo.len()
+        todo_cells
     );
     if failures.iter().all(|(_, _, e)| e.is_bad_input()) {
         Err(Failure::bad_input(error))
@@ -1183,9 +1212,10 @@ impl CellRun {
         }
     }
 
-    /// Checks a half-trained cell's checkpoint before any work starts.
-    fn preflight(&self) -> Result<(), Failure> {
-        preflight(&self.spec()).map(|_| ()).map_err(|e| {
+    /// Checks a half-trained cell's checkpoint before any work starts;
+    /// returns the episode it resumes at.
+    fn preflight(&self) -> Result<Option<u32>, Failure> {
+        preflight(&self.spec()).map_err(|e| {
             if e.is_bad_input() {
                 Failure::bad_input(e)
             } else {
@@ -1194,11 +1224,14 @@ impl CellRun {
         })
     }
 
-    fn run(&self, out_dir: &Path, grid: &Manifest, bar: &ProgressBar) -> Result<Cell, AgentError> {
-        let spec = self.spec();
-        let cpu_before = thread_cpu_secs();
-        let outcome = train_run(&spec, &|| bar.inc(1))?;
-        let train_cpu_secs = thread_cpu_secs() - cpu_before;
+    /// Scores a trained cell and records it.
+    fn finish(
+        &self,
+        outcome: RunOutcome,
+        train_cpu_secs: f64,
+        out_dir: &Path,
+        grid: &Manifest,
+    ) -> Result<Cell, AgentError> {
         write_bytes_atomically(&self.dir.join("config.yaml"), self.config_yaml.as_bytes())?;
         let eval_started = Instant::now();
         let score = evaluate_greedy(
@@ -1243,6 +1276,25 @@ impl CellRun {
         }
         Ok(cell)
     }
+}
+
+/// Trains `stack`'s cells as one stack, then scores and records each.
+fn run_stack(
+    stack: &[CellRun],
+    out_dir: &Path,
+    grid: &Manifest,
+    bar: &ProgressBar,
+) -> Vec<Result<Cell, AgentError>> {
+    let specs: Vec<RunSpec<'_>> = stack.iter().map(CellRun::spec).collect();
+    let cpu_before = thread_cpu_secs();
+    let outcomes = train_stack(&specs, &|| bar.inc(1));
+    // Each cell is charged an equal share of the stack's CPU time.
+    let cpu_share = (thread_cpu_secs() - cpu_before) / stack.len().max(1) as f64;
+    stack
+        .iter()
+        .zip(outcomes)
+        .map(|(cell, outcome)| cell.finish(outcome?, cpu_share, out_dir, grid))
+        .collect()
 }
 
 // ---------------------------------------------------------------- merge

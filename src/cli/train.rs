@@ -27,9 +27,8 @@ use super::{load_config, resolve_config, Failure};
 /// `trainer.envs_per_seed` box worlds side by side, writing an atomic
 /// checkpoint every `trainer.checkpoint_every_episodes`. Seeds run in
 /// stacks (--stack), the stacks over threads (--jobs), one libtorch thread
-/// each; a seed's results depend on neither. libtorch's and MKL's kernels
-/// are pinned, so the same seed gives the same bits on any x86-64 CPU
-/// (`BOXPUSH_NATIVE_KERNELS=1` opts out, for speed, at the cost of that). Each run writes, into
+/// each; a seed's results depend on neither, nor on the CPU: the same seed
+/// gives the same bits on any x86-64 machine (docs/reproducibility.md). Each run writes, into
 /// `<out-dir>/<config stem>__team<N>__seed<S>/`: agent_<i>.safetensors,
 /// config.yaml (the resolved config), episodes.csv, learning_curve.png and
 /// checkpoint.safetensors. Afterwards every team is run greedily from
@@ -278,7 +277,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         trainer.episodes,
         trainer.envs_per_seed,
         stacks.len(),
-        boxpush_agent::cpu::kernel_mode().label()
+        boxpush_agent::cpu::simd_level().label()
     );
     let started = Instant::now();
     let next = AtomicUsize::new(0);

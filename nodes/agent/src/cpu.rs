@@ -1,19 +1,20 @@
-//! The CPU settings training runs under: libtorch's and MKL's kernels pinned
-//! to one code path, so the same seed gives the same bits on any x86-64 CPU;
+//! The CPU settings training runs under: one code path for the arithmetic,
+//! so the same seed gives the same bits on any x86-64 CPU;
 //! glibc's allocator keeping freed memory; and subnormal floats flushed to
 //! zero during the update. Also the raw views of tensor memory that the
-//! optimiser works on. This is the only `unsafe` in the workspace.
+//! optimiser works on. This module and the kernels' AVX2 dispatch are the
+//! only `unsafe` in the workspace.
 //!
-//! - **Pinned kernels** ([`pin_kernels`]). libtorch picks its elementwise
-//!   kernels by the CPU it finds (`ATEN_CPU_CAPABILITY`: default, avx2,
-//!   avx512), and MKL its GEMM kernels likewise; the AVX2 and AVX-512 paths
-//!   fuse multiply-adds and reorder sums, so trained weights differed
-//!   between an AVX-512 Intel and an AVX2 AMD machine, and one seed passed
-//!   on one and failed on the other. Pinned, libtorch runs its baseline
-//!   (SSE2) kernels and MKL its `COMPATIBLE` path in strict mode, which
-//!   every x86-64 CPU runs the same way (docs/reproducibility.md).
-//!   `BOXPUSH_NATIVE_KERNELS=1` opts out: faster on big teams, and NOT
-//!   reproducible across machines.
+//! - **One code path on every CPU.** libtorch picks its elementwise kernels
+//!   by the CPU it finds (`ATEN_CPU_CAPABILITY`: default, avx2, avx512), and
+//!   MKL its GEMM kernels likewise; their AVX2 and AVX-512 paths fuse
+//!   multiply-adds and reorder sums, so trained weights differed between an
+//!   AVX-512 Intel and an AVX2 AMD machine, and one seed passed on one and
+//!   failed on the other. The DQN's arithmetic now runs in
+//!   [`crate::kernels`], whose every level ([`simd_level`]: baseline or
+//!   AVX2) computes the same bits; [`pin_kernels`] also pins libtorch to its
+//!   baseline kernels and MKL to its `COMPATIBLE` path in strict mode, for
+//!   whatever libtorch op a caller still runs (docs/reproducibility.md).
 //!
 //! The other two come from profiling one sweep cell (20 agents, 500
 //! episodes, `perf record`).
@@ -36,14 +37,10 @@
 //!   of the cells compared were bit for bit those of the unflushed update
 //!   (docs/sweep.md, "Timing").
 
-/// The environment variable that opts out of [`pin_kernels`].
-pub const NATIVE_KERNELS_ENV: &str = "BOXPUSH_NATIVE_KERNELS";
-
 /// What [`pin_kernels`] sets: libtorch's baseline kernels, MKL's
 /// conditional-numerical-reproducibility mode for any x86-64 CPU (strict:
-/// also independent of memory alignment), oneDNN capped at SSE4.1 (not on
-/// the DQN's path, pinned in case a future op reaches it), and one MKL and
-/// OpenMP thread (our threads are the seeds' stacks).
+/// also independent of memory alignment), oneDNN capped at SSE4.1, and one
+/// MKL and OpenMP thread (our threads are the seeds' stacks).
 pub const PINNED_KERNEL_ENV: [(&str, &str); 6] = [
     ("ATEN_CPU_CAPABILITY", "default"),
     ("MKL_CBWR", "COMPATIBLE,STRICT"),
@@ -53,51 +50,15 @@ pub const PINNED_KERNEL_ENV: [(&str, &str); 6] = [
     ("OMP_NUM_THREADS", "1"),
 ];
 
-/// Which kernels this process runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum KernelMode {
-    /// One code path on every x86-64 CPU: the same seed, the same bits.
-    Pinned,
-    /// libtorch and MKL pick by CPU (`BOXPUSH_NATIVE_KERNELS=1`): results
-    /// depend on the machine.
-    Native,
-}
-
-impl KernelMode {
-    /// `pinned` or `native`, as the run summaries print it.
-    pub fn label(self) -> &'static str {
-        match self {
-            KernelMode::Pinned => "pinned (reproducible on any x86-64 CPU)",
-            KernelMode::Native => {
-                "native (BOXPUSH_NATIVE_KERNELS=1: NOT reproducible across machines)"
-            }
-        }
+/// Pins libtorch's and MKL's code paths (see the module docs), overriding
+/// what the environment says: a variable that would pick a CPU-specific
+/// path must not decide any bits. Call it first thing in `main`, while the
+/// process has one thread and before libtorch or MKL have run: both read
+/// these variables once, at their first use. Child processes inherit them.
+pub fn pin_kernels() {
+    for (key, value) in PINNED_KERNEL_ENV {
+        std::env::set_var(key, value);
     }
-}
-
-/// The mode of this process: [`KernelMode::Native`] when
-/// `BOXPUSH_NATIVE_KERNELS` is set to anything but empty or `0`.
-pub fn kernel_mode() -> KernelMode {
-    match std::env::var(NATIVE_KERNELS_ENV) {
-        Ok(v) if !v.is_empty() && v != "0" => KernelMode::Native,
-        _ => KernelMode::Pinned,
-    }
-}
-
-/// Pins libtorch's and MKL's code paths (see the module docs) unless
-/// [`kernel_mode`] is native, overriding what the environment says: a
-/// variable that would pick a CPU-specific path must not decide the bits.
-/// Call it first thing in `main`, while the process has one thread and
-/// before libtorch or MKL have run: both read these variables once, at
-/// their first use. Child processes inherit the settings.
-pub fn pin_kernels() -> KernelMode {
-    let mode = kernel_mode();
-    if mode == KernelMode::Pinned {
-        for (key, value) in PINNED_KERNEL_ENV {
-            std::env::set_var(key, value);
-        }
-    }
-    mode
 }
 
 /// The environment variable that caps the vector unit of the DQN kernels
@@ -112,6 +73,16 @@ pub enum SimdLevel {
     Baseline,
     /// 256-bit AVX2 (without FMA, which would change the bits).
     Avx2,
+}
+
+impl SimdLevel {
+    /// How run summaries name it.
+    pub fn label(self) -> &'static str {
+        match self {
+            SimdLevel::Baseline => "baseline x86-64",
+            SimdLevel::Avx2 => "AVX2 (the same bits as baseline x86-64)",
+        }
+    }
 }
 
 /// This process's level: AVX2 where the CPU has it, unless

@@ -97,23 +97,22 @@ pub struct RunOutcome {
     pub gradient_steps: u64,
 }
 
-/// Bytes a stack of `members` teams of `team_size` agents needs while it
-/// trains: per agent its parameters five times over (online, target, two
-/// Adam moments, gradients), the activations of an update (online and
-/// target passes over a minibatch, and their gradients: six copies of every
-/// layer's outputs) and of a greedy step over E worlds, and its action
-/// column in the replay memory; per member the memory's shared columns.
-/// An estimate, within tens of percent of the measured peak, for refusing a
-/// run that cannot fit before it starts.
+/// Bytes a stack of `members` teams of `trainer.team_size` agents needs
+/// while it trains: per agent its parameters five times over (online,
+/// target, two Adam moments, gradients), its minibatch rows and its action
+/// column in the replay memory; per member the memory's shared columns
+/// (states, next states, reward, terminal) and its worlds' greedy rows. The
+/// kernels' activations are one agent's at a time. An estimate, within tens
+/// of percent of the measured peak, for refusing a run that cannot fit
+/// before it starts (docs/reproducibility.md, "Memory").
 pub fn estimate_stack_bytes(dqn: &DqnConfig, trainer: &TrainerParams, members: usize) -> u64 {
-    let specs = layer_specs(dqn);
-    let params: u64 = specs.iter().map(|s| s.numel() as u64).sum();
-    let widths: u64 = specs.iter().map(|s| s.fan_out as u64).sum::<u64>() + STATE_DIM as u64;
+    let params: u64 = layer_specs(dqn).iter().map(|s| s.numel() as u64).sum();
+    let state = STATE_DIM as u64;
     let batch = dqn.batch_size as u64;
-    let envs = u64::from(trainer.envs_per_seed.get());
     let capacity = dqn.replay_capacity as u64;
-    let per_agent = 4 * (5 * params + 6 * batch * widths + 2 * envs * widths) + capacity;
-    let per_member = 4 * capacity * (2 * STATE_DIM as u64 + 2);
+    let envs = u64::from(trainer.envs_per_seed.get());
+    let per_agent = 4 * 5 * params + batch * (4 * (2 * state + 2) + 8) + capacity + 8 * envs;
+    let per_member = 4 * capacity * (2 * state + 2) + 4 * envs * state;
     let team = u64::from(trainer.team_size);
     members as u64 * (team * per_agent + per_member)
 }
@@ -704,6 +703,75 @@ mod tests {
         assert!(one.gradient_steps > 0);
         let loaded = load_team(a.path(), &tiny_config(true), 3, Path::new("t")).expect("load");
         assert_eq!(loaded.flat_values(), one.team.flat_values());
+    }
+
+    fn spec<'a>(
+        world: &'a WorldParams,
+        dqn: &'a DqnConfig,
+        trainer: &'a TrainerParams,
+        seed: u64,
+        dir: &'a Path,
+        resume: bool,
+    ) -> RunSpec<'a> {
+        RunSpec {
+            world,
+            dqn,
+            trainer,
+            seed,
+            run_dir: dir,
+            config_yaml: "test",
+            resume,
+        }
+    }
+
+    #[test]
+    fn a_seed_learns_the_same_bits_whichever_seeds_share_its_stack() {
+        let dqn = tiny_config(true);
+        let trainer = tiny_trainer(7, 2);
+        let world = world();
+        let dirs: Vec<tempfile::TempDir> =
+            (0..6).map(|_| tempfile::tempdir().expect("dir")).collect();
+        let alone = run(dirs[0].path(), 3, 7, 2, false);
+        // Seed 3 in the middle of three, then first of two beside a seed
+        // that resumes half-way (so their rounds, and their updates, are out
+        // of step: some updates serve one member only).
+        let middle = train_stack(
+            &[
+                spec(&world, &dqn, &trainer, 1, dirs[1].path(), false),
+                spec(&world, &dqn, &trainer, 3, dirs[2].path(), false),
+                spec(&world, &dqn, &trainer, 5, dirs[3].path(), false),
+            ],
+            &|| {},
+        );
+        let _partial = run(dirs[4].path(), 8, 4, 2, false);
+        let beside_resumed = train_stack(
+            &[
+                spec(&world, &dqn, &trainer, 3, dirs[5].path(), false),
+                spec(&world, &dqn, &trainer, 8, dirs[4].path(), true),
+            ],
+            &|| {},
+        );
+        let middle: Vec<RunOutcome> = middle.into_iter().map(|r| r.expect("train")).collect();
+        let pair: Vec<RunOutcome> = beside_resumed
+            .into_iter()
+            .map(|r| r.expect("train"))
+            .collect();
+        for (what, outcome) in [
+            ("middle of three", &middle[1]),
+            ("beside a resumed seed", &pair[0]),
+        ] {
+            assert_eq!(
+                outcome.team.flat_values(),
+                alone.team.flat_values(),
+                "{what}"
+            );
+            assert_eq!(outcome.episodes, alone.episodes, "{what}");
+            assert_eq!(outcome.gradient_steps, alone.gradient_steps, "{what}");
+        }
+        assert_eq!(pair[1].resumed_from, Some(4));
+        let seed8 = run(dirs[0].path().join("8").as_path(), 8, 7, 2, false);
+        assert_eq!(pair[1].team.flat_values(), seed8.team.flat_values());
+        assert_ne!(middle[0].team.flat_values(), middle[1].team.flat_values());
     }
 
     #[test]
