@@ -83,8 +83,10 @@ impl StackShape {
 pub struct Workspace {
     /// Inputs then each hidden layer's outputs, `[rows, width]`.
     activations: Vec<Vec<f32>>,
-    advantage: Vec<f32>,
-    value: Vec<f32>,
+    head_weight: Vec<f32>,
+    head_bias: Vec<f32>,
+    /// The padded head layer's outputs, `[rows, 8]`.
+    head: Vec<f32>,
     q: Vec<f32>,
     /// Gradient with respect to a layer's pre-activation outputs.
     grad_out: Vec<f32>,
@@ -129,7 +131,6 @@ fn gemm_rows(
     out: &mut [f32],
 ) {
     let n = out.len() / rows.max(1);
-    let start = |j: usize| init.map_or(0.0, |b| b[j]);
     let full = n - n % BLOCK_COLS;
     let blocks = rows / BLOCK_ROWS;
     for block in 0..blocks {
@@ -140,8 +141,8 @@ fn gemm_rows(
         let x3 = &x[(i + 3) * kdim..(i + 4) * kdim];
         for j in (0..full).step_by(BLOCK_COLS) {
             let mut a0 = [0.0f32; BLOCK_COLS];
-            for (c, a) in a0.iter_mut().enumerate() {
-                *a = start(j + c);
+            if let Some(b) = init {
+                a0.copy_from_slice(&b[j..j + BLOCK_COLS]);
             }
             let (mut a1, mut a2, mut a3) = (a0, a0, a0);
             for k in 0..kdim {
@@ -162,12 +163,12 @@ fn gemm_rows(
         }
         if full < n {
             for r in 0..BLOCK_ROWS {
-                gemm_row_tail(x, i + r, kdim, w, full, n, &start, out);
+                gemm_row_tail(x, i + r, kdim, w, full, n, init, out);
             }
         }
     }
     for row in blocks * BLOCK_ROWS..rows {
-        gemm_row_tail(x, row, kdim, w, 0, n, &start, out);
+        gemm_row_tail(x, row, kdim, w, 0, n, init, out);
     }
 }
 
@@ -181,13 +182,14 @@ fn gemm_row_tail(
     w: &[f32],
     from: usize,
     n: usize,
-    start: &dyn Fn(usize) -> f32,
+    init: Option<&[f32]>,
     out: &mut [f32],
 ) {
     let xi = &x[i * kdim..(i + 1) * kdim];
     let o = &mut out[i * n + from..(i + 1) * n];
-    for (c, v) in o.iter_mut().enumerate() {
-        *v = start(from + c);
+    match init {
+        Some(b) => o.copy_from_slice(&b[from..n]),
+        None => o.fill(0.0),
     }
     for (k, &xk) in xi.iter().enumerate() {
         for (v, &wv) in o.iter_mut().zip(&w[k * n + from..(k + 1) * n]) {
@@ -294,36 +296,63 @@ fn forward(
         );
         relu(out);
     }
-    let last = &ws.activations[shape.hidden];
+    // Both heads as one layer of 8 outputs (6 advantages, the value, a
+    // zero column), so its sums run in vector registers like the others'.
     let (fi, _) = shape.layers[shape.hidden];
-    ws.advantage.resize(rows * ACTIONS, 0.0);
-    affine(
-        last,
+    pad_heads(shape, params, agent, &mut ws.head_weight, &mut ws.head_bias);
+    ws.head.resize(rows * HEAD, 0.0);
+    gemm_rows(
+        &ws.activations[shape.hidden],
         rows,
         fi,
-        &params[shape.weight(shape.hidden, agent)],
-        &params[shape.bias(shape.hidden, agent)],
-        &mut ws.advantage,
+        &ws.head_weight,
+        Some(&ws.head_bias),
+        &mut ws.head,
     );
     ws.q.clear();
-    if layers > shape.hidden + 1 {
-        ws.value.resize(rows, 0.0);
-        affine(
-            last,
-            rows,
-            fi,
-            &params[shape.weight(shape.hidden + 1, agent)],
-            &params[shape.bias(shape.hidden + 1, agent)],
-            &mut ws.value,
-        );
-        // Q = V + (A - mean A), the mean summed in action order.
-        for i in 0..rows {
-            let a = &ws.advantage[i * ACTIONS..(i + 1) * ACTIONS];
+    for i in 0..rows {
+        let a = &ws.head[i * HEAD..i * HEAD + ACTIONS];
+        if layers > shape.hidden + 1 {
+            // Q = V + (A - mean A), the mean summed in action order.
+            let value = ws.head[i * HEAD + ACTIONS];
             let mean = a.iter().sum::<f32>() / ACTIONS as f32;
-            ws.q.extend(a.iter().map(|&v| ws.value[i] + (v - mean)));
+            ws.q.extend(a.iter().map(|&v| value + (v - mean)));
+        } else {
+            ws.q.extend_from_slice(a);
         }
-    } else {
-        ws.q.extend_from_slice(&ws.advantage);
+    }
+}
+
+/// Columns of the padded head layer.
+const HEAD: usize = 8;
+
+/// `agent`'s heads as one `[fi, 8]` weight and `[8]` bias: advantage
+/// columns 0..6, the value (dueling) in column 6, zeros elsewhere.
+#[inline(always)]
+fn pad_heads(
+    shape: &StackShape,
+    params: &[f32],
+    agent: usize,
+    weight: &mut Vec<f32>,
+    bias: &mut Vec<f32>,
+) {
+    let head = shape.hidden;
+    let (fi, _) = shape.layers[head];
+    weight.clear();
+    weight.resize(fi * HEAD, 0.0);
+    bias.clear();
+    bias.resize(HEAD, 0.0);
+    let a = &params[shape.weight(head, agent)];
+    for k in 0..fi {
+        weight[k * HEAD..k * HEAD + ACTIONS].copy_from_slice(&a[k * ACTIONS..(k + 1) * ACTIONS]);
+    }
+    bias[..ACTIONS].copy_from_slice(&params[shape.bias(head, agent)]);
+    if shape.dueling {
+        let v = &params[shape.weight(head + 1, agent)];
+        for k in 0..fi {
+            weight[k * HEAD + ACTIONS] = v[k];
+        }
+        bias[ACTIONS] = params[shape.bias(head + 1, agent)][0];
     }
 }
 
@@ -424,57 +453,69 @@ fn agent_gradient_body(
     loss *= scale;
 
     // Heads: dQ is one-hot at the action taken. Dueling: dA_j = dQ_j -
-    // mean(dQ), dV = sum(dQ). The two heads are one layer of 6 (+1)
-    // outputs for the backward pass: [dA | dV] against [W_A | W_V].
+    // mean(dQ), dV = sum(dQ). As in the forward pass, the heads are one
+    // padded layer: [dA | dV | 0] against [W_A | W_V | 0].
     let head = shape.hidden;
     let (fi, _) = shape.layers[head];
-    let outputs = ACTIONS + usize::from(shape.dueling);
     ws.grad_out.clear();
     for i in 0..rows {
-        for j in 0..ACTIONS {
+        for j in 0..HEAD {
             let hot = if j == taken[i] { grad_q[i] } else { 0.0 };
-            let centred = if shape.dueling {
-                hot - grad_q[i] / ACTIONS as f32
+            let g = if j < ACTIONS {
+                if shape.dueling {
+                    hot - grad_q[i] / ACTIONS as f32
+                } else {
+                    hot
+                }
+            } else if j == ACTIONS && shape.dueling {
+                grad_q[i]
             } else {
-                hot
+                0.0
             };
-            ws.grad_out.push(centred);
-        }
-        if shape.dueling {
-            ws.grad_out.push(grad_q[i]);
+            ws.grad_out.push(g);
         }
     }
-    // Weight and bias gradients of each head, from its columns.
-    let heads: &[(usize, usize, usize)] = if shape.dueling {
-        &[(head, 0, ACTIONS), (head + 1, ACTIONS, 1)]
-    } else {
-        &[(head, 0, ACTIONS)]
-    };
-    for &(layer, column, width) in heads {
-        ws.grad_value.clear();
-        for i in 0..rows {
-            let row = &ws.grad_out[i * outputs + column..i * outputs + column + width];
-            ws.grad_value.extend_from_slice(row);
+    ws.grad_value.clear();
+    ws.grad_value.resize(fi * HEAD, 0.0);
+    gemm_tn(
+        &ws.activations[head],
+        rows,
+        fi,
+        &ws.grad_out,
+        HEAD,
+        &mut ws.grad_value,
+    );
+    let mut bias_grad = [0.0f32; HEAD];
+    for i in 0..rows {
+        for (g, &d) in bias_grad
+            .iter_mut()
+            .zip(&ws.grad_out[i * HEAD..(i + 1) * HEAD])
+        {
+            *g += d;
         }
-        weight_gradients(
-            shape,
-            agent,
-            layer,
-            &ws.activations[head],
-            rows,
-            &ws.grad_value,
-            grads,
-        );
     }
-    // dH = [dA | dV] [W_A | W_V]^T, the terms in output order.
-    ws.transposed.clear();
-    ws.transposed.resize(outputs * fi, 0.0);
-    for &(layer, column, width) in heads {
-        let w = &online[shape.weight(layer, agent)];
+    {
+        let dw = &mut grads[shape.weight(head, agent)];
         for k in 0..fi {
-            for c in 0..width {
-                ws.transposed[(column + c) * fi + k] = w[k * width + c];
-            }
+            dw[k * ACTIONS..(k + 1) * ACTIONS]
+                .copy_from_slice(&ws.grad_value[k * HEAD..k * HEAD + ACTIONS]);
+        }
+        grads[shape.bias(head, agent)].copy_from_slice(&bias_grad[..ACTIONS]);
+    }
+    if shape.dueling {
+        let dw = &mut grads[shape.weight(head + 1, agent)];
+        for k in 0..fi {
+            dw[k] = ws.grad_value[k * HEAD + ACTIONS];
+        }
+        grads[shape.bias(head + 1, agent)][0] = bias_grad[ACTIONS];
+    }
+    // dH = [dA | dV | 0] [W_A | W_V | 0]^T, the terms in output order.
+    pad_heads(shape, online, agent, &mut ws.head_weight, &mut ws.head_bias);
+    ws.transposed.clear();
+    ws.transposed.resize(HEAD * fi, 0.0);
+    for k in 0..fi {
+        for j in 0..HEAD {
+            ws.transposed[j * fi + k] = ws.head_weight[k * HEAD + j];
         }
     }
     ws.grad_in.clear();
@@ -482,7 +523,7 @@ fn agent_gradient_body(
     gemm_rows(
         &ws.grad_out,
         rows,
-        outputs,
+        HEAD,
         &ws.transposed,
         None,
         &mut ws.grad_in,
@@ -623,6 +664,41 @@ mod tests {
     use crate::test_support::tiny_config;
     use rand::Rng;
     use tch::{Kind, Reduction, Tensor};
+
+    /// The trainer's greedy forward pass is GreedyPolicy's, bit for bit,
+    /// so training, evaluation and the agent nodes act alike.
+    #[test]
+    fn the_forward_pass_is_the_greedy_policys_bit_for_bit() {
+        use crate::policy::GreedyPolicy;
+        for (dueling, hidden) in [(true, vec![16, 8]), (false, vec![12]), (true, vec![64, 64])] {
+            let mut config = tiny_config(dueling);
+            config.hidden_sizes = hidden;
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(7, 3), false);
+            let specs = layer_specs(&config);
+            let shape = StackShape::new(&specs, config.hidden_sizes.len(), dueling, 3);
+            let mut rng = stream_rng(2, 3);
+            let rows = 13;
+            let states: Vec<f32> = (0..rows * STATE)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let mut ws = Workspace::default();
+            for agent in 0..3 {
+                forward_dispatch(&shape, team.flat_slice(), agent, &states, rows, &mut ws);
+                let policy = GreedyPolicy::new(&config, &team.agent_params(agent));
+                for i in 0..rows {
+                    let state: [f32; STATE] =
+                        states[i * STATE..(i + 1) * STATE].try_into().expect("row");
+                    let q = policy.q_values(&state);
+                    let ours = &ws.q[i * ACTIONS..(i + 1) * ACTIONS];
+                    assert_eq!(
+                        ours.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        q.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                        "agent {agent} row {i}"
+                    );
+                }
+            }
+        }
+    }
 
     /// The gradient from the hand-written backward pass equals libtorch
     /// autograd's on the same network and batch, to rounding.
