@@ -5,10 +5,18 @@ agent: sample its minibatch, TD target under no_grad from its target
 network, gather, Huber loss, Adam step. Prints team updates/s per repeat and
 the median. CPU, one thread.
 
+It also prints torch.mm's sgemm rate (512x512 float32, one thread) in this
+process, whose MKL is not pinned (unless MKL_CBWR is set in the
+environment): the native floor, next to the pinned one that
+`boxpush bench update` measures. The FLOP count is the same as there: the
+matrix products only, 2 per multiply-add (online and target forward, weight
+gradients, input gradients but the first layer's).
+
 Run by scripts/bench-update with the venv's torch (the same libtorch tch uses).
 """
 
 import argparse
+import os
 import statistics
 import time
 
@@ -76,6 +84,35 @@ def measure(args, seed):
     return args.updates / (time.perf_counter() - started)
 
 
+GEMM_SIZE = 512
+GEMM_CALLS = 16
+
+
+def sgemm_rates(samples):
+    """GFLOP/s of torch.mm on GEMM_SIZE square float32 matrices, per sample."""
+    generator = torch.Generator().manual_seed(0)
+    a = torch.rand(GEMM_SIZE, GEMM_SIZE, generator=generator)
+    b = torch.rand(GEMM_SIZE, GEMM_SIZE, generator=generator)
+    torch.mm(a, b)  # warm-up
+    rates = []
+    for _ in range(samples):
+        started = time.perf_counter()
+        for _ in range(GEMM_CALLS):
+            torch.mm(a, b)
+        rates.append(2 * GEMM_SIZE**3 * GEMM_CALLS / (time.perf_counter() - started) / 1e9)
+    return rates
+
+
+def flop_per_agent_update(hidden, dueling, batch):
+    """As `boxpush bench update`: matrix products only, 2 FLOP per multiply-add."""
+    widths = [STATE_DIM] + list(hidden)
+    layers = list(zip(widths[:-1], widths[1:])) + [(widths[-1], NUM_ACTIONS)]
+    if dueling:
+        layers.append((widths[-1], 1))
+    macs = [i * o for i, o in layers]
+    return 2 * batch * (3 * sum(macs) + sum(macs[1:]))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--config", default="config/strong.yaml",
@@ -93,10 +130,29 @@ def main():
     torch.set_num_threads(1)
     print(f"pytorch per-agent modules, {args.team} agents, batch {args.batch}, "
           f"hidden {args.hidden}, dueling {args.dueling}, 1 thread")
-    rates = [measure(args, seed) for seed in range(args.repeats)]
+    rates = []
+    gemm = []
+    for seed in range(args.repeats):
+        gemm += sgemm_rates(1)
+        rates.append(measure(args, seed))
     for repeat, rate in enumerate(rates):
         print(f"pytorch per-agent modules, repeat {repeat}: {rate:,.1f} team updates/s")
-    print(f"pytorch per-agent modules, median: {statistics.median(rates):,.1f} team updates/s")
+    median = statistics.median(rates)
+    micros = 1e6 / (median * args.team)
+    flop = flop_per_agent_update(args.hidden, args.dueling, args.batch)
+    rate = statistics.median(gemm)
+    floor = flop / (rate * 1e3)
+    print(f"pytorch per-agent modules, median: {median:,.1f} team updates/s "
+          f"({median * args.team:,.0f} agent updates/s, {micros:.2f} us per agent update, "
+          f"{flop / (micros * 1e3):.2f} GFLOP/s)")
+    print(f"torch.mm {GEMM_SIZE}x{GEMM_SIZE} float32, 1 thread, native MKL "
+          f"(MKL_CBWR={os.environ.get('MKL_CBWR', 'unset')}, "
+          f"ATEN_CPU_CAPABILITY={os.environ.get('ATEN_CPU_CAPABILITY', 'unset')}, "
+          f"torch {torch.__version__}, {torch.backends.cpu.get_cpu_capability()}): "
+          f"median {rate:.2f} GFLOP/s over {len(gemm)} samples "
+          f"(lowest {min(gemm):.2f}, highest {max(gemm):.2f})")
+    print(f"native floor: {flop} FLOP / {rate:.2f} GFLOP/s = {floor:.2f} us per agent update; "
+          f"pytorch per-agent modules at {micros / floor:.1f}x it")
 
 
 if __name__ == "__main__":

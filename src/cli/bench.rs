@@ -50,32 +50,48 @@ pub struct WorldBenchArgs {
     seed: u64,
 }
 
-/// DQN gradient updates per second for a stacked team on one libtorch
-/// thread: each update is one full step of every agent (sample its own
-/// minibatch, target under no_grad, gather, Huber loss, Adam, target sync),
-/// from a replay memory of random transitions. Network sizes, dueling head,
-/// gamma and target sync come from the config. Prints every repeat and the
-/// median. Build with --release (scripts/boxpush does).
+/// The DQN update's cost per agent, against a FLOP floor. For each team
+/// size, a learner of one member (one team) and one of `--stack` members
+/// (as a sweep or `predict` stacks its seeds) on one thread: each stack
+/// update is one full step of every agent of every member (sample its own
+/// minibatch from its member's own replay memory of random transitions,
+/// target, gather, Huber loss, Adam, target sync). The floor is the FLOP
+/// count of the update's matrix products (from the layer specs) at the
+/// sgemm rate that libtorch's `mm` reaches in this process, on this core,
+/// under its pinned MKL (`MKL_CBWR=COMPATIBLE,STRICT`, see
+/// `boxpush_agent::cpu::pin_kernels`), sampled between the repeats. Network
+/// sizes, dueling head, gamma and target sync come from the config. Prints
+/// every repeat and a table of medians. Build with --release (scripts/boxpush
+/// does).
 #[derive(Debug, Args)]
 pub struct UpdateBenchArgs {
     /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Team size (agents stacked in one network).
+    /// Team sizes, comma-separated (`--team 20` times one size).
+    #[arg(long, alias = "team", value_delimiter = ',', default_values_t = [1, 5, 10, 20])]
+    teams: Vec<usize>,
+    /// Members of the full stack; every team size is timed at stack 1 and
+    /// at this stack. The default is the 10 seeds a sweep or predict stacks.
     #[arg(long, default_value_t = 10)]
-    team: usize,
+    stack: usize,
     /// Minibatch per agent.
     #[arg(long, default_value_t = 32)]
     batch: usize,
-    /// Team updates per repeat.
-    #[arg(long, default_value_t = 2_000)]
-    updates: u32,
-    /// Repeats; the median is reported.
+    /// Agent updates per repeat, rounded up to whole stack updates (one
+    /// stack update is team x stack agent updates).
+    #[arg(long, default_value_t = 20_000)]
+    agent_updates: u64,
+    /// Repeats; medians are reported.
     #[arg(long, default_value_t = 7)]
     repeats: usize,
-    /// Seed of the networks and the transitions.
+    /// Seed of the networks and the transitions (member m uses seed + m).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Skip the sgemm samples and the floor (for a profile of the updates
+    /// alone, e.g. under `perf record`).
+    #[arg(long)]
+    no_floor: bool,
 }
 
 pub fn run(command: BenchCommand) -> Result<(), Failure> {
@@ -90,67 +106,232 @@ pub fn run(command: BenchCommand) -> Result<(), Failure> {
 /// Transitions in the benchmark's replay memory.
 const BENCH_REPLAY_ROWS: usize = 10_000;
 
-fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
-    use boxpush_agent::{rng::team_rngs, TeamLearner, TeamQNetwork, TeamReplay};
+/// Side of the square matrices of the sgemm floor.
+const GEMM_SIZE: i64 = 512;
+/// `mm` calls per sgemm sample.
+const GEMM_CALLS: u32 = 16;
+
+/// FLOP of one agent's update at minibatch `batch`, counting the matrix
+/// products only (2 FLOP per multiply-add): per sample, the online and the
+/// target forward pass, the weight gradients of every layer and the input
+/// gradients of every layer but the first. Biases, the loss, Adam and the
+/// sampling are left out; they are the update's overhead over the floor.
+fn flop_per_agent_update(specs: &[boxpush_agent::LayerSpec], batch: usize) -> u64 {
+    let macs = |spec: &boxpush_agent::LayerSpec| (spec.fan_in * spec.fan_out) as u64;
+    let all: u64 = specs.iter().map(macs).sum();
+    let first = specs.first().map_or(0, macs);
+    2 * batch as u64 * (3 * all + (all - first))
+}
+
+/// One sgemm sample: GFLOP/s of `GEMM_CALLS` products of `a` and `b`.
+fn sgemm_sample(a: &tch::Tensor, b: &tch::Tensor) -> f64 {
+    let started = Instant::now();
+    for _ in 0..GEMM_CALLS {
+        let _ = black_box(a.mm(b));
+    }
+    let flop = 2.0 * (GEMM_SIZE as f64).powi(3) * f64::from(GEMM_CALLS);
+    flop / started.elapsed().as_secs_f64() / 1e9
+}
+
+/// The median of `values` (sorted in place).
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
+/// A replay memory of `BENCH_REPLAY_ROWS` random transitions for `team`.
+fn random_replay(team: usize, rng: &mut ChaCha8Rng) -> boxpush_agent::TeamReplay {
     use rand::Rng;
+    let mut replay = boxpush_agent::TeamReplay::new(BENCH_REPLAY_ROWS, team);
+    let mut state = [0.0f32; 9];
+    let mut next = [0.0f32; 9];
+    let mut actions = vec![0u8; team];
+    for _ in 0..BENCH_REPLAY_ROWS {
+        for v in state.iter_mut().chain(next.iter_mut()) {
+            *v = rng.random_range(-1.0..1.0);
+        }
+        for a in actions.iter_mut() {
+            *a = rng.random_range(0..6);
+        }
+        let reward = rng.random_range(-1.0..1.0);
+        replay.push(&state, &actions, reward, &next, rng.random_bool(0.05));
+    }
+    replay
+}
+
+/// One (team, stack) case's medians.
+struct UpdateCase {
+    team: usize,
+    stack: usize,
+    micros_per_agent: f64,
+}
+
+fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
+    use boxpush_agent::learner::MemberUpdate;
+    use boxpush_agent::{layer_specs, rng::team_rngs, TeamLearner, TeamQNetwork};
 
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
-    if args.repeats == 0 || args.updates == 0 || args.team == 0 || args.batch == 0 {
+    if args.repeats == 0
+        || args.agent_updates == 0
+        || args.stack == 0
+        || args.batch == 0
+        || args.teams.is_empty()
+        || args.teams.contains(&0)
+    {
         return Err(Failure::bad_input(anyhow::anyhow!(
-            "--team, --batch, --updates and --repeats must be at least 1"
+            "--teams, --stack, --batch, --agent-updates and --repeats must be at least 1"
         )));
     }
     tch::set_num_threads(1);
     let mut dqn = config.dqn().clone();
     dqn.batch_size = args.batch;
-    let mut rngs = team_rngs(args.seed, args.team);
-    let online = TeamQNetwork::new_random(&dqn, &mut rngs, true);
-    let mut learner = TeamLearner::new(&dqn, online);
-    let mut replay = TeamReplay::new(BENCH_REPLAY_ROWS, args.team);
-    let mut data_rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
-    let mut state = [0.0f32; 9];
-    let mut next = [0.0f32; 9];
-    let mut actions = vec![0u8; args.team];
-    for _ in 0..BENCH_REPLAY_ROWS {
-        for v in state.iter_mut().chain(next.iter_mut()) {
-            *v = data_rng.random_range(-1.0..1.0);
-        }
-        for a in actions.iter_mut() {
-            *a = data_rng.random_range(0..6);
-        }
-        let reward = data_rng.random_range(-1.0..1.0);
-        replay.push(&state, &actions, reward, &next, data_rng.random_bool(0.05));
-    }
+    let specs = layer_specs(&dqn);
+    let flop = flop_per_agent_update(&specs, args.batch);
+    let layers: Vec<String> = specs
+        .iter()
+        .map(|s| format!("{} {}x{}", s.name, s.fan_in, s.fan_out))
+        .collect();
     println!(
-        "DQN update, {} agents stacked, batch {} per agent, hidden {:?}, dueling {}, 1 thread",
-        args.team, args.batch, dqn.hidden_sizes, dqn.dueling
+        "DQN update: hidden {:?}, dueling {}, batch {} per agent, gamma {}, target sync every {} steps, 1 thread, kernels {}",
+        dqn.hidden_sizes,
+        dqn.dueling,
+        args.batch,
+        dqn.gamma,
+        dqn.target_update_steps,
+        boxpush_agent::cpu::simd_level().label()
     );
-    // Warm-up: first calls allocate and pick kernels.
-    for _ in 0..50 {
-        let _ = black_box(learner.update(&replay, &mut rngs));
-    }
-    let mut rates = Vec::with_capacity(args.repeats);
-    for repeat in 0..args.repeats {
-        let started = Instant::now();
-        for _ in 0..args.updates {
-            let _ = black_box(learner.update(&replay, &mut rngs));
-        }
-        let rate = f64::from(args.updates) / started.elapsed().as_secs_f64();
+    println!(
+        "layers [{}]; FLOP per agent update (matrix products, 2 per multiply-add: online + target forward, weight grads, input grads but the first layer's) = {flop}",
+        layers.join(", ")
+    );
+    if !args.no_floor {
         println!(
-            "repeat {repeat}: {rate:.0} team updates/s ({:.0} agent updates/s, {:.3} ms per team update)",
-            rate * args.team as f64,
-            1e3 / rate
+            "floor: libtorch mm {GEMM_SIZE}x{GEMM_SIZE} float32, 1 thread, this process's pinned MKL (MKL_CBWR={}, ATEN_CPU_CAPABILITY={}), {GEMM_CALLS} calls per sample, one sample before each repeat",
+            std::env::var("MKL_CBWR").unwrap_or_else(|_| "unset".into()),
+            std::env::var("ATEN_CPU_CAPABILITY").unwrap_or_else(|_| "unset".into()),
         );
-        rates.push(rate);
     }
-    rates.sort_by(f64::total_cmp);
-    let median = rates[rates.len() / 2];
-    println!(
-        "median: {median:.0} team updates/s ({:.0} agent updates/s) over {} repeats",
-        median * args.team as f64,
-        args.repeats
-    );
+
+    // The floor's operands, from our own generator (not libtorch's).
+    let mut gemm_rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let mut operand = || {
+        use rand::Rng;
+        let values: Vec<f32> = (0..GEMM_SIZE * GEMM_SIZE)
+            .map(|_| gemm_rng.random_range(-1.0..1.0))
+            .collect();
+        tch::Tensor::from_slice(&values).reshape([GEMM_SIZE, GEMM_SIZE])
+    };
+    let (a, b) = (operand(), operand());
+    if !args.no_floor {
+        let _ = sgemm_sample(&a, &b); // warm-up
+    }
+    let mut gemm_rates = Vec::new();
+
+    let mut stacks = vec![1];
+    if args.stack > 1 {
+        stacks.push(args.stack);
+    }
+    let mut cases = Vec::new();
+    for &team in &args.teams {
+        for &stack in &stacks {
+            let networks: Vec<TeamQNetwork> = (0..stack)
+                .map(|m| {
+                    let seed = args.seed.wrapping_add(m as u64);
+                    TeamQNetwork::new_random(&dqn, &mut team_rngs(seed, team), true)
+                })
+                .collect();
+            let mut learner = TeamLearner::stacked(&dqn, &networks);
+            drop(networks);
+            let replays: Vec<_> = (0..stack)
+                .map(|m| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
+                    rng.set_stream(m as u64);
+                    random_replay(team, &mut rng)
+                })
+                .collect();
+            let mut rngs: Vec<Vec<ChaCha8Rng>> = (0..stack)
+                .map(|m| team_rngs(args.seed.wrapping_add(m as u64), team))
+                .collect();
+            let mut step = |learner: &mut TeamLearner| {
+                let mut work: Vec<MemberUpdate<'_>> = replays
+                    .iter()
+                    .zip(rngs.iter_mut())
+                    .enumerate()
+                    .map(|(member, (replay, rngs))| MemberUpdate {
+                        member,
+                        replay,
+                        rngs,
+                    })
+                    .collect();
+                let _ = black_box(learner.update_members(&mut work));
+            };
+            let per_update = (team * stack) as u64;
+            let updates = args.agent_updates.div_ceil(per_update);
+            // Warm-up: first calls allocate; a tenth of a repeat.
+            for _ in 0..updates.div_ceil(10) {
+                step(&mut learner);
+            }
+            let mut micros = Vec::with_capacity(args.repeats);
+            for _ in 0..args.repeats {
+                if !args.no_floor {
+                    gemm_rates.push(sgemm_sample(&a, &b));
+                }
+                let started = Instant::now();
+                for _ in 0..updates {
+                    step(&mut learner);
+                }
+                let elapsed = started.elapsed().as_secs_f64();
+                micros.push(elapsed * 1e6 / (updates * per_update) as f64);
+            }
+            let shown: Vec<String> = micros.iter().map(|m| format!("{m:.2}")).collect();
+            println!(
+                "team {team}, stack {stack}: {updates} stack updates per repeat; us per agent update: {}",
+                shown.join(" ")
+            );
+            cases.push(UpdateCase {
+                team,
+                stack,
+                micros_per_agent: median(&mut micros),
+            });
+        }
+    }
+    let floor_micros = if gemm_rates.is_empty() {
+        println!("floor: not measured (--no-floor)");
+        None
+    } else {
+        let (lowest, highest) = (
+            gemm_rates.iter().copied().fold(f64::INFINITY, f64::min),
+            gemm_rates.iter().copied().fold(0.0, f64::max),
+        );
+        let rate = median(&mut gemm_rates);
+        println!(
+            "sgemm (pinned MKL, COMPATIBLE): median {rate:.2} GFLOP/s over {} samples (lowest {lowest:.2}, highest {highest:.2})",
+            gemm_rates.len()
+        );
+        let floor = flop as f64 / (rate * 1e3);
+        println!("floor: {flop} FLOP / {rate:.2} GFLOP/s = {floor:.2} us per agent update");
+        Some(floor)
+    };
+    println!();
+    println!("| team | stack | median us / agent update | agent updates/s | FLOP / agent update | GFLOP/s | x floor |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    for case in &cases {
+        let gflops = flop as f64 / (case.micros_per_agent * 1e3);
+        let ratio = floor_micros.map_or_else(
+            || "-".to_owned(),
+            |floor| format!("{:.2}", case.micros_per_agent / floor),
+        );
+        println!(
+            "| {} | {} | {:.2} | {:.0} | {} | {:.2} | {ratio} |",
+            case.team,
+            case.stack,
+            case.micros_per_agent,
+            1e6 / case.micros_per_agent,
+            flop,
+            gflops,
+        );
+    }
     Ok(())
 }
 
