@@ -504,8 +504,8 @@ fn agent_gradient_body(
     }
     if shape.dueling {
         let dw = &mut grads[shape.weight(head + 1, agent)];
-        for k in 0..fi {
-            dw[k] = ws.grad_value[k * HEAD + ACTIONS];
+        for (k, d) in dw.iter_mut().enumerate() {
+            *d = ws.grad_value[k * HEAD + ACTIONS];
         }
         grads[shape.bias(head + 1, agent)][0] = bias_grad[ACTIONS];
     }
@@ -753,7 +753,7 @@ mod tests {
 
             let mut ws = Workspace::default();
             let mut grads = vec![0.0f32; team.numel() as usize];
-            for agent in 0..2 {
+            for (agent, torch_loss) in torch_losses.iter().enumerate() {
                 let r = agent * rows..(agent + 1) * rows;
                 let s = agent * rows * STATE..(agent + 1) * rows * STATE;
                 let loss = agent_gradient(
@@ -773,7 +773,7 @@ mod tests {
                     &mut ws,
                     &mut grads,
                 );
-                assert!((loss - torch_losses[agent]).abs() < 1e-5, "{loss}");
+                assert!((loss - torch_loss).abs() < 1e-5, "{loss}");
             }
             for (a, b) in grads.iter().zip(&torch_flat) {
                 assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{a} vs {b}");
