@@ -113,14 +113,13 @@ pub struct AgentBatch<'a> {
 
 /// Rows per block of the matrix kernels.
 const BLOCK_ROWS: usize = 4;
-/// Columns per block: one AVX2 register, two SSE ones.
-const BLOCK_COLS: usize = 8;
+/// Columns per block where a product has 16 or more: two AVX2 registers.
+const WIDE_COLS: usize = 16;
+/// Columns per block otherwise: one AVX2 register, two SSE ones.
+const NARROW_COLS: usize = 8;
 
-/// `out[i][j] = init[j] + sum_k x[i][k] w[k][j]` for `x` `[rows, kdim]`, `w`
-/// `[kdim, n]`, `init` `[n]` (or zero), summed in the order init, then k
-/// ascending: GreedyPolicy's order. Blocked 4 rows by 8 columns so the
-/// sums stay in registers; the block only changes which sums run side by
-/// side, never the order of any one sum.
+/// [`gemm_rows_blocked`] with the widest column block that `out`'s width
+/// fills (the block changes which sums run side by side, never their order).
 #[inline(always)]
 fn gemm_rows(
     x: &[f32],
@@ -130,8 +129,39 @@ fn gemm_rows(
     init: Option<&[f32]>,
     out: &mut [f32],
 ) {
+    if out.len() / rows.max(1) >= WIDE_COLS {
+        gemm_rows_blocked::<WIDE_COLS>(x, rows, kdim, w, init, out);
+    } else {
+        gemm_rows_blocked::<NARROW_COLS>(x, rows, kdim, w, init, out);
+    }
+}
+
+/// [`gemm_tn_blocked`] with the widest column block that `n` fills.
+#[inline(always)]
+fn gemm_tn(x: &[f32], rows: usize, m: usize, d: &[f32], n: usize, out: &mut [f32]) {
+    if n >= WIDE_COLS {
+        gemm_tn_blocked::<WIDE_COLS>(x, rows, m, d, n, out);
+    } else {
+        gemm_tn_blocked::<NARROW_COLS>(x, rows, m, d, n, out);
+    }
+}
+
+/// `out[i][j] = init[j] + sum_k x[i][k] w[k][j]` for `x` `[rows, kdim]`, `w`
+/// `[kdim, n]`, `init` `[n]` (or zero), summed in the order init, then k
+/// ascending: GreedyPolicy's order. Blocked 4 rows by 8 columns so the
+/// sums stay in registers; the block only changes which sums run side by
+/// side, never the order of any one sum.
+#[inline(always)]
+fn gemm_rows_blocked<const C: usize>(
+    x: &[f32],
+    rows: usize,
+    kdim: usize,
+    w: &[f32],
+    init: Option<&[f32]>,
+    out: &mut [f32],
+) {
     let n = out.len() / rows.max(1);
-    let full = n - n % BLOCK_COLS;
+    let full = n - n % C;
     let blocks = rows / BLOCK_ROWS;
     for block in 0..blocks {
         let i = block * BLOCK_ROWS;
@@ -139,18 +169,18 @@ fn gemm_rows(
         let x1 = &x[(i + 1) * kdim..(i + 2) * kdim];
         let x2 = &x[(i + 2) * kdim..(i + 3) * kdim];
         let x3 = &x[(i + 3) * kdim..(i + 4) * kdim];
-        for j in (0..full).step_by(BLOCK_COLS) {
-            let mut a0 = [0.0f32; BLOCK_COLS];
+        for j in (0..full).step_by(C) {
+            let mut a0 = [0.0f32; C];
             if let Some(b) = init {
-                a0.copy_from_slice(&b[j..j + BLOCK_COLS]);
+                a0.copy_from_slice(&b[j..j + C]);
             }
             let (mut a1, mut a2, mut a3) = (a0, a0, a0);
             for k in 0..kdim {
-                let Some(wk) = w.get(k * n + j..k * n + j + BLOCK_COLS) else {
+                let Some(wk) = w.get(k * n + j..k * n + j + C) else {
                     break;
                 };
                 let (b0, b1, b2, b3) = (x0[k], x1[k], x2[k], x3[k]);
-                for c in 0..BLOCK_COLS {
+                for c in 0..C {
                     a0[c] += b0 * wk[c];
                     a1[c] += b1 * wk[c];
                     a2[c] += b2 * wk[c];
@@ -158,7 +188,7 @@ fn gemm_rows(
                 }
             }
             for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
-                out[(i + r) * n + j..(i + r) * n + j + BLOCK_COLS].copy_from_slice(a);
+                out[(i + r) * n + j..(i + r) * n + j + C].copy_from_slice(a);
             }
         }
         if full < n {
@@ -202,23 +232,30 @@ fn gemm_row_tail(
 /// a weight gradient, summed over i ascending from zero, blocked like
 /// [`gemm_rows`].
 #[inline(always)]
-fn gemm_tn(x: &[f32], rows: usize, m: usize, d: &[f32], n: usize, out: &mut [f32]) {
-    let full = n - n % BLOCK_COLS;
+fn gemm_tn_blocked<const C: usize>(
+    x: &[f32],
+    rows: usize,
+    m: usize,
+    d: &[f32],
+    n: usize,
+    out: &mut [f32],
+) {
+    let full = n - n % C;
     let blocks = m / BLOCK_ROWS;
     for block in 0..blocks {
         let k = block * BLOCK_ROWS;
-        for j in (0..full).step_by(BLOCK_COLS) {
-            let mut a0 = [0.0f32; BLOCK_COLS];
+        for j in (0..full).step_by(C) {
+            let mut a0 = [0.0f32; C];
             let (mut a1, mut a2, mut a3) = (a0, a0, a0);
             for i in 0..rows {
                 let (Some(di), Some(xi)) = (
-                    d.get(i * n + j..i * n + j + BLOCK_COLS),
+                    d.get(i * n + j..i * n + j + C),
                     x.get(i * m + k..i * m + k + BLOCK_ROWS),
                 ) else {
                     break;
                 };
                 let (b0, b1, b2, b3) = (xi[0], xi[1], xi[2], xi[3]);
-                for c in 0..BLOCK_COLS {
+                for c in 0..C {
                     a0[c] += b0 * di[c];
                     a1[c] += b1 * di[c];
                     a2[c] += b2 * di[c];
@@ -226,7 +263,7 @@ fn gemm_tn(x: &[f32], rows: usize, m: usize, d: &[f32], n: usize, out: &mut [f32
                 }
             }
             for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
-                out[(k + r) * n + j..(k + r) * n + j + BLOCK_COLS].copy_from_slice(a);
+                out[(k + r) * n + j..(k + r) * n + j + C].copy_from_slice(a);
             }
         }
     }
