@@ -417,35 +417,6 @@ pub fn greedy_actions(
     }
 }
 
-/// The gradient of `agent`'s mean Huber TD loss over `batch` with respect
-/// to its online parameters, written into `grads` at the agent's places in
-/// the stack layout; returns the loss. The TD target is
-/// `r + max_a' Q_target(s', a') * continue * gamma`.
-#[allow(clippy::too_many_arguments)]
-pub fn agent_gradient(
-    shape: &StackShape,
-    online: &[f32],
-    target: &[f32],
-    agent: usize,
-    batch: AgentBatch<'_>,
-    gamma: f32,
-    huber_delta: f32,
-    ws: &mut Workspace,
-    grads: &mut [f32],
-) -> f32 {
-    agent_gradient_dispatch(
-        shape,
-        online,
-        target,
-        agent,
-        batch,
-        gamma,
-        huber_delta,
-        ws,
-        grads,
-    )
-}
-
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn agent_gradient_body(
@@ -679,8 +650,11 @@ multiversion! {
 }
 
 multiversion! {
-    /// [`agent_gradient_body`] at the process's SIMD level.
-    fn agent_gradient_dispatch(
+    /// The gradient of `agent`'s mean Huber TD loss over `batch` with
+    /// respect to its online parameters, written into `grads` at the agent's
+    /// places in the stack layout; returns the loss. The TD target is
+    /// `r + max_a' Q_target(s', a') * continue * gamma`.
+    pub fn agent_gradient(
         shape: &StackShape,
         online: &[f32],
         target: &[f32],
