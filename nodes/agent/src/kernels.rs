@@ -393,6 +393,20 @@ fn pad_heads(
     }
 }
 
+/// The Q-values of `agent` in one state.
+pub fn q_values(
+    shape: &StackShape,
+    params: &[f32],
+    agent: usize,
+    state: &[f32],
+    ws: &mut Workspace,
+) -> [f32; ACTIONS] {
+    forward_dispatch(shape, params, agent, &state[..STATE], 1, ws);
+    let mut q = [0.0f32; ACTIONS];
+    q.copy_from_slice(&ws.q[..ACTIONS]);
+    q
+}
+
 /// Greedy actions `[rows]` of `agent` for `states` (the lowest action wins
 /// a tie).
 pub fn greedy_actions(

@@ -247,6 +247,18 @@ impl TeamLearner {
         actions
     }
 
+    /// The Q-values of agent `agent` of the stack in `state`, from the same
+    /// forward pass as [`Self::greedy_actions`].
+    pub fn q_values(&self, agent: usize, state: &[f32]) -> [f32; 6] {
+        kernels::q_values(
+            &self.shape,
+            self.online.flat_slice(),
+            agent,
+            state,
+            &mut Workspace::default(),
+        )
+    }
+
     /// Sets `member`'s Adam learning rate for its following updates (see
     /// [`learning_rate`]).
     pub fn set_member_learning_rate(&mut self, member: usize, learning_rate: f64) {

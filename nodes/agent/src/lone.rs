@@ -2,20 +2,18 @@
 //! replay memory, DQN update, exploration and schedules as the in-process trainer, with a
 //! team of one on the agent axis.
 //!
-//! Nothing here is a second implementation: [`LoneAgent`] holds a [`TeamQNetwork`] and a
-//! [`TeamLearner`] of size one, so its forward pass is the very code the trainer and
-//! [`crate::evaluate_greedy`] run (one libtorch `baddbmm` per layer, whose result for one
-//! agent does not depend on how many are stacked), and its update is
-//! [`TeamLearner::update`]. Agent `i` draws from [`agent_rng`]`(seed, i)`, the stream the
+//! Nothing here is a second implementation: [`LoneAgent`] holds a [`TeamLearner`] of one
+//! agent, so its forward pass is the very code the trainer runs ([`crate::kernels`], which
+//! is [`crate::evaluate_greedy`]'s `GreedyPolicy` bit for bit and does not depend on how
+//! many agents are stacked), and its update is [`TeamLearner::update`]. Agent `i` draws from [`agent_rng`]`(seed, i)`, the stream the
 //! trainer gives agent `i`.
 
 use rand_chacha::ChaCha8Rng;
-use tch::Tensor;
 
 use crate::epsilon::epsilon_greedy;
 use crate::learner::{learning_rate, TeamLearner};
 use crate::network::{AgentParams, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
-use crate::policy::GreedyPolicy;
+use crate::policy::{argmax, GreedyPolicy};
 use crate::replay::TeamReplay;
 use crate::rng::agent_rng;
 use crate::DqnConfig;
@@ -78,17 +76,8 @@ impl LoneAgent {
     /// The agent's Q-values in `state` and the greedy action (the lowest action wins a
     /// tie, as in [`TeamQNetwork::greedy_actions`]).
     pub fn q_values(&self, state: &[f32; STATE_DIM as usize]) -> ([f32; 6], u8) {
-        tch::no_grad(|| {
-            let x = Tensor::from_slice(state).view([1, 1, STATE_DIM]);
-            let q = self.learner.online().q_values(&x);
-            let greedy = q.argmax(-1, false).int64_value(&[0, 0]);
-            let values = Vec::<f32>::try_from(&q.view([-1])).unwrap_or_default();
-            let mut out = [0.0f32; 6];
-            for (o, v) in out.iter_mut().zip(values) {
-                *o = v;
-            }
-            (out, greedy as u8)
-        })
+        let q = self.learner.q_values(0, state);
+        (q, argmax(&q))
     }
 
     /// The greedy decision in `state` from the plain-Rust forward pass that
