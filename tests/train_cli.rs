@@ -40,17 +40,7 @@ pub fn tiny_config(dir: &Path, episodes: u32) -> PathBuf {
 
 /// Runs `boxpush train` in `dir` with the tiny config and `extra` args.
 pub fn train(dir: &Path, config: &Path, extra: &[&str]) -> std::process::Output {
-    let mut args = vec![
-        "train",
-        "--config",
-        config.to_str().expect("utf-8"),
-        "--team",
-        "3",
-        "--eval-runs",
-        "2",
-    ];
-    args.extend_from_slice(extra);
-    boxpush(dir, &args)
+    boxpush_with_env(dir, config, extra, &[])
 }
 
 /// The folder of seed `seed`'s run under `dir/runs/train`.
@@ -241,7 +231,7 @@ fn a_seed_trains_the_same_bits_alone_in_any_stack_and_on_any_simd_level() {
     }
 }
 
-/// [`train`] with extra environment variables.
+/// [`train`] with extra environment variables (as `util::boxpush` runs it).
 fn boxpush_with_env(
     dir: &Path,
     config: &Path,
