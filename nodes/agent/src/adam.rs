@@ -25,6 +25,32 @@ pub const BETA2: f64 = 0.999;
 /// Denominator term, PyTorch's default.
 pub const EPS: f64 = 1e-8;
 
+/// One step's scalars, as libtorch casts them for a float tensor.
+#[derive(Clone, Copy)]
+struct Scalars {
+    lerp_weight: f32,
+    beta2: f32,
+    one_minus_beta2: f32,
+    bias2: f32,
+    eps: f32,
+    step_size: f32,
+}
+
+/// The elementwise step. Every operation is IEEE-rounded (no fused
+/// multiply-add; sqrt and division are exact-rounded at any vector width),
+/// so the AVX2 build and the baseline one give the same bits.
+#[inline(always)]
+fn update(p: &mut [f32], m: &mut [f32], v: &mut [f32], grads: &[f32], s: Scalars) {
+    for (((p, m), v), &g) in p.iter_mut().zip(m).zip(v).zip(grads) {
+        // m = lerp(m, g, 1 - b1); v = b2 v + g (g (1 - b2))
+        *m += s.lerp_weight * (g - *m);
+        *v = *v * s.beta2 + g * (g * s.one_minus_beta2);
+        // p += (m * -lr / bias1) / (sqrt(v / bias2) + eps)
+        let denom = (*v / s.bias2).sqrt() + s.eps;
+        *p += (*m * s.step_size) / denom;
+    }
+}
+
 /// Adam's moments for one flat parameter buffer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlatAdam {
@@ -62,17 +88,31 @@ impl FlatAdam {
         let (beta2, one_minus_beta2) = (BETA2 as f32, (1.0 - BETA2) as f32);
         let (bias2, eps) = (bias2 as f32, EPS as f32);
         let step_size = (-learning_rate / bias1) as f32;
+        let step = Scalars {
+            lerp_weight,
+            beta2,
+            one_minus_beta2,
+            bias2,
+            eps,
+            step_size,
+        };
         let p = &mut params[range.clone()];
         let m = &mut self.exp_avg[range.clone()];
         let v = &mut self.exp_avg_sq[range];
-        for (((p, m), v), &g) in p.iter_mut().zip(m).zip(v).zip(grads) {
-            // m = lerp(m, g, 1 - b1); v = b2 v + g (g (1 - b2))
-            *m += lerp_weight * (g - *m);
-            *v = *v * beta2 + g * (g * one_minus_beta2);
-            // p += (m * -lr / bias1) / (sqrt(v / bias2) + eps)
-            let denom = (*v / bias2).sqrt() + eps;
-            *p += (*m * step_size) / denom;
+        #[cfg(target_arch = "x86_64")]
+        if crate::cpu::simd_level() == crate::cpu::SimdLevel::Avx2 {
+            #[target_feature(enable = "avx2")]
+            fn avx2(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], s: Scalars) {
+                update(p, m, v, g, s);
+            }
+            // SAFETY: simd_level reports AVX2 only when the CPU has it.
+            #[allow(unsafe_code)]
+            unsafe {
+                avx2(p, m, v, grads, step)
+            };
+            return;
         }
+        update(p, m, v, grads, step);
     }
 
     /// The moments `(m, v)` of the whole buffer.

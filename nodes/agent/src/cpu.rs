@@ -2,8 +2,9 @@
 //! so the same seed gives the same bits on any x86-64 CPU;
 //! glibc's allocator keeping freed memory; and subnormal floats flushed to
 //! zero during the update. Also the raw views of tensor memory that the
-//! optimiser works on. This module and the kernels' AVX2 dispatch are the
-//! only `unsafe` in the workspace.
+//! optimiser works on. This module, the AVX2 dispatch of the kernels and of
+//! Adam, and the kernels' unchecked block loop are the only `unsafe` in the
+//! workspace.
 //!
 //! - **One code path on every CPU.** libtorch picks its elementwise kernels
 //!   by the CPU it finds (`ATEN_CPU_CAPABILITY`: default, avx2, avx512), and

@@ -111,17 +111,131 @@ pub struct AgentBatch<'a> {
     pub continues: &'a [f32],
 }
 
-/// Rows per block of the matrix kernels.
-const BLOCK_ROWS: usize = 4;
 /// Columns per block where a product has 16 or more: two AVX2 registers.
 const WIDE_COLS: usize = 16;
 /// Columns per block otherwise: one AVX2 register, two SSE ones.
 const NARROW_COLS: usize = 8;
 
+/// Where the matrix kernels run: each level compiles [`gemm_rows_blocked`]
+/// and [`gemm_tn_blocked`] as functions of their own, so that the register
+/// allocator sees only the block's loop (inlined into the whole update it
+/// spilled the block's row pointers to the stack on every term).
+trait Level {
+    fn gemm_rows<const C: usize>(
+        x: &[f32],
+        rows: usize,
+        kdim: usize,
+        w: &[f32],
+        init: Option<&[f32]>,
+        out: &mut [f32],
+    );
+    fn gemm_tn<const C: usize>(
+        x: &[f32],
+        rows: usize,
+        m: usize,
+        d: &[f32],
+        n: usize,
+        out: &mut [f32],
+    );
+}
+
+/// Baseline x86-64 (SSE2), or any other target.
+struct Baseline;
+
+impl Level for Baseline {
+    #[inline(never)]
+    fn gemm_rows<const C: usize>(
+        x: &[f32],
+        rows: usize,
+        kdim: usize,
+        w: &[f32],
+        init: Option<&[f32]>,
+        out: &mut [f32],
+    ) {
+        gemm_rows_blocked::<C>(x, rows, kdim, w, init, out);
+    }
+
+    #[inline(never)]
+    fn gemm_tn<const C: usize>(
+        x: &[f32],
+        rows: usize,
+        m: usize,
+        d: &[f32],
+        n: usize,
+        out: &mut [f32],
+    ) {
+        gemm_tn_blocked::<C>(x, rows, m, d, n, out);
+    }
+}
+
+/// AVX2. Only [`multiversion!`]'s AVX2 path names it, and that path runs
+/// only when [`crate::cpu::simd_level`] reports AVX2.
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl Level for Avx2 {
+    #[inline(always)]
+    fn gemm_rows<const C: usize>(
+        x: &[f32],
+        rows: usize,
+        kdim: usize,
+        w: &[f32],
+        init: Option<&[f32]>,
+        out: &mut [f32],
+    ) {
+        #[target_feature(enable = "avx2")]
+        #[inline(never)]
+        fn avx2<const C: usize>(
+            x: &[f32],
+            rows: usize,
+            kdim: usize,
+            w: &[f32],
+            init: Option<&[f32]>,
+            out: &mut [f32],
+        ) {
+            gemm_rows_blocked::<C>(x, rows, kdim, w, init, out);
+        }
+        // SAFETY: Avx2 is used only where simd_level reported AVX2.
+        #[allow(unsafe_code)]
+        unsafe {
+            avx2::<C>(x, rows, kdim, w, init, out)
+        }
+    }
+
+    #[inline(always)]
+    fn gemm_tn<const C: usize>(
+        x: &[f32],
+        rows: usize,
+        m: usize,
+        d: &[f32],
+        n: usize,
+        out: &mut [f32],
+    ) {
+        #[target_feature(enable = "avx2")]
+        #[inline(never)]
+        fn avx2<const C: usize>(
+            x: &[f32],
+            rows: usize,
+            m: usize,
+            d: &[f32],
+            n: usize,
+            out: &mut [f32],
+        ) {
+            gemm_tn_blocked::<C>(x, rows, m, d, n, out);
+        }
+        // SAFETY: Avx2 is used only where simd_level reported AVX2.
+        #[allow(unsafe_code)]
+        unsafe {
+            avx2::<C>(x, rows, m, d, n, out)
+        }
+    }
+}
+
 /// [`gemm_rows_blocked`] with the widest column block that `out`'s width
 /// fills (the block changes which sums run side by side, never their order).
 #[inline(always)]
-fn gemm_rows(
+fn gemm_rows<L: Level>(
     x: &[f32],
     rows: usize,
     kdim: usize,
@@ -130,27 +244,25 @@ fn gemm_rows(
     out: &mut [f32],
 ) {
     if out.len() / rows.max(1) >= WIDE_COLS {
-        gemm_rows_blocked::<WIDE_COLS>(x, rows, kdim, w, init, out);
+        L::gemm_rows::<WIDE_COLS>(x, rows, kdim, w, init, out);
     } else {
-        gemm_rows_blocked::<NARROW_COLS>(x, rows, kdim, w, init, out);
+        L::gemm_rows::<NARROW_COLS>(x, rows, kdim, w, init, out);
     }
 }
 
 /// [`gemm_tn_blocked`] with the widest column block that `n` fills.
 #[inline(always)]
-fn gemm_tn(x: &[f32], rows: usize, m: usize, d: &[f32], n: usize, out: &mut [f32]) {
+fn gemm_tn<L: Level>(x: &[f32], rows: usize, m: usize, d: &[f32], n: usize, out: &mut [f32]) {
     if n >= WIDE_COLS {
-        gemm_tn_blocked::<WIDE_COLS>(x, rows, m, d, n, out);
+        L::gemm_tn::<WIDE_COLS>(x, rows, m, d, n, out);
     } else {
-        gemm_tn_blocked::<NARROW_COLS>(x, rows, m, d, n, out);
+        L::gemm_tn::<NARROW_COLS>(x, rows, m, d, n, out);
     }
 }
 
 /// `out[i][j] = init[j] + sum_k x[i][k] w[k][j]` for `x` `[rows, kdim]`, `w`
 /// `[kdim, n]`, `init` `[n]` (or zero), summed in the order init, then k
-/// ascending: GreedyPolicy's order. Blocked 4 rows by 8 columns so the
-/// sums stay in registers; the block only changes which sums run side by
-/// side, never the order of any one sum.
+/// ascending: GreedyPolicy's order.
 #[inline(always)]
 fn gemm_rows_blocked<const C: usize>(
     x: &[f32],
@@ -161,76 +273,24 @@ fn gemm_rows_blocked<const C: usize>(
     out: &mut [f32],
 ) {
     let n = out.len() / rows.max(1);
-    let full = n - n % C;
-    let blocks = rows / BLOCK_ROWS;
-    for block in 0..blocks {
-        let i = block * BLOCK_ROWS;
-        let x0 = &x[i * kdim..(i + 1) * kdim];
-        let x1 = &x[(i + 1) * kdim..(i + 2) * kdim];
-        let x2 = &x[(i + 2) * kdim..(i + 3) * kdim];
-        let x3 = &x[(i + 3) * kdim..(i + 4) * kdim];
-        for j in (0..full).step_by(C) {
-            let mut a0 = [0.0f32; C];
-            if let Some(b) = init {
-                a0.copy_from_slice(&b[j..j + C]);
-            }
-            let (mut a1, mut a2, mut a3) = (a0, a0, a0);
-            for k in 0..kdim {
-                let Some(wk) = w.get(k * n + j..k * n + j + C) else {
-                    break;
-                };
-                let (b0, b1, b2, b3) = (x0[k], x1[k], x2[k], x3[k]);
-                for c in 0..C {
-                    a0[c] += b0 * wk[c];
-                    a1[c] += b1 * wk[c];
-                    a2[c] += b2 * wk[c];
-                    a3[c] += b3 * wk[c];
-                }
-            }
-            for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
-                out[(i + r) * n + j..(i + r) * n + j + C].copy_from_slice(a);
-            }
-        }
-        if full < n {
-            for r in 0..BLOCK_ROWS {
-                gemm_row_tail(x, i + r, kdim, w, full, n, init, out);
-            }
-        }
-    }
-    for row in blocks * BLOCK_ROWS..rows {
-        gemm_row_tail(x, row, kdim, w, 0, n, init, out);
-    }
-}
-
-/// Columns `from..n` of row `i` of [`gemm_rows`], one sum at a time.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn gemm_row_tail(
-    x: &[f32],
-    i: usize,
-    kdim: usize,
-    w: &[f32],
-    from: usize,
-    n: usize,
-    init: Option<&[f32]>,
-    out: &mut [f32],
-) {
-    let xi = &x[i * kdim..(i + 1) * kdim];
-    let o = &mut out[i * n + from..(i + 1) * n];
-    match init {
-        Some(b) => o.copy_from_slice(&b[from..n]),
-        None => o.fill(0.0),
-    }
-    for (k, &xk) in xi.iter().enumerate() {
-        for (v, &wv) in o.iter_mut().zip(&w[k * n + from..(k + 1) * n]) {
-            *v += xk * wv;
-        }
-    }
+    strided_product::<C>(
+        Strided {
+            a: x,
+            a_row: kdim,
+            a_term: 1,
+            b: w,
+            b_term: n,
+            rows,
+            cols: n,
+            terms: kdim,
+            init,
+        },
+        out,
+    );
 }
 
 /// `out[k][j] = sum_i x[i][k] d[i][j]` for `x` `[rows, m]`, `d` `[rows, n]`:
-/// a weight gradient, summed over i ascending from zero, blocked like
-/// [`gemm_rows`].
+/// a weight gradient, summed over i ascending from zero.
 #[inline(always)]
 fn gemm_tn_blocked<const C: usize>(
     x: &[f32],
@@ -240,60 +300,139 @@ fn gemm_tn_blocked<const C: usize>(
     n: usize,
     out: &mut [f32],
 ) {
-    let full = n - n % C;
-    let blocks = m / BLOCK_ROWS;
-    for block in 0..blocks {
-        let k = block * BLOCK_ROWS;
-        for j in (0..full).step_by(C) {
-            let mut a0 = [0.0f32; C];
-            let (mut a1, mut a2, mut a3) = (a0, a0, a0);
-            for i in 0..rows {
-                let (Some(di), Some(xi)) = (
-                    d.get(i * n + j..i * n + j + C),
-                    x.get(i * m + k..i * m + k + BLOCK_ROWS),
-                ) else {
-                    break;
-                };
-                let (b0, b1, b2, b3) = (xi[0], xi[1], xi[2], xi[3]);
-                for c in 0..C {
-                    a0[c] += b0 * di[c];
-                    a1[c] += b1 * di[c];
-                    a2[c] += b2 * di[c];
-                    a3[c] += b3 * di[c];
+    strided_product::<C>(
+        Strided {
+            a: x,
+            a_row: 1,
+            a_term: m,
+            b: d,
+            b_term: n,
+            rows: m,
+            cols: n,
+            terms: rows,
+            init: None,
+        },
+        out,
+    );
+}
+
+/// A product `out[r][c] = init[c] + sum_t a[r a_row + t a_term] b[t b_term +
+/// c]`, `out` `[rows, cols]` row-major, each sum in the order init (or
+/// zero), then t ascending.
+#[derive(Clone, Copy)]
+struct Strided<'a> {
+    a: &'a [f32],
+    a_row: usize,
+    a_term: usize,
+    b: &'a [f32],
+    b_term: usize,
+    rows: usize,
+    cols: usize,
+    terms: usize,
+    init: Option<&'a [f32]>,
+}
+
+/// [`Strided`] in blocks of `64 / C` rows by `C` columns, whose sums stay
+/// in eight vector registers (at AVX2) for all their terms. Blocking only
+/// changes which sums run side by side, never the order of any one sum;
+/// rows past the blocks run one at a time, and columns past them one sum
+/// at a time, in the same order.
+#[inline(always)]
+fn strided_product<const C: usize>(p: Strided<'_>, out: &mut [f32]) {
+    let (rows, cols, terms) = (p.rows, p.cols, p.terms);
+    if rows == 0 || cols == 0 {
+        return;
+    }
+    // Every index the blocks read or write, checked once here so that the
+    // blocks' loops carry no checks (and no spilled slice lengths).
+    assert!(out.len() >= rows * cols, "product output too short");
+    assert!(
+        p.init.is_none_or(|b| b.len() >= cols),
+        "product init too short"
+    );
+    if terms > 0 {
+        assert!(
+            (rows - 1) * p.a_row + (terms - 1) * p.a_term < p.a.len(),
+            "product left operand too short"
+        );
+        assert!(
+            (terms - 1) * p.b_term + cols - 1 < p.b.len(),
+            "product right operand too short"
+        );
+    }
+    let full_cols = cols - cols % C;
+    let block_rows = (64 / C).max(1);
+    let full_rows = rows - rows % block_rows;
+    for i in (0..full_rows).step_by(block_rows) {
+        for j in (0..full_cols).step_by(C) {
+            if block_rows == 8 {
+                block::<8, C>(p, i, j, out);
+            } else if block_rows == 4 {
+                block::<4, C>(p, i, j, out);
+            } else {
+                for r in 0..block_rows {
+                    block::<1, C>(p, i + r, j, out);
                 }
             }
-            for (r, a) in [a0, a1, a2, a3].iter().enumerate() {
-                out[(k + r) * n + j..(k + r) * n + j + C].copy_from_slice(a);
-            }
         }
     }
-    // What the blocks leave (columns past them, rows past them): i outer,
-    // the same ascending sums from zero.
-    let blocked_rows = blocks * BLOCK_ROWS;
-    let from = |kk: usize| if kk < blocked_rows { full } else { 0 };
-    for kk in 0..m {
-        out[kk * n + from(kk)..(kk + 1) * n].fill(0.0);
+    for i in full_rows..rows {
+        for j in (0..full_cols).step_by(C) {
+            block::<1, C>(p, i, j, out);
+        }
     }
     for i in 0..rows {
-        let di = &d[i * n..(i + 1) * n];
-        for kk in 0..m {
-            let f = from(kk);
-            if f == n {
-                continue;
+        for j in full_cols..cols {
+            let mut sum = p.init.map_or(0.0, |b| b[j]);
+            for t in 0..terms {
+                sum += p.a[i * p.a_row + t * p.a_term] * p.b[t * p.b_term + j];
             }
-            let xk = x[i * m + kk];
-            for (v, &dv) in out[kk * n + f..(kk + 1) * n].iter_mut().zip(&di[f..]) {
-                *v += xk * dv;
-            }
+            out[i * cols + j] = sum;
         }
+    }
+}
+
+/// Rows `i..i + R`, columns `j..j + C` of `p` into `out`.
+#[inline(always)]
+fn block<const R: usize, const C: usize>(p: Strided<'_>, i: usize, j: usize, out: &mut [f32]) {
+    let mut acc = [[0.0f32; C]; R];
+    if let Some(b) = p.init {
+        for row in &mut acc {
+            row.copy_from_slice(&b[j..j + C]);
+        }
+    }
+    // SAFETY: strided_product checked that every index below is in its
+    // slice: rows i..i + R < p.rows, columns j..j + C <= p.cols, terms <
+    // p.terms.
+    #[allow(unsafe_code)]
+    unsafe {
+        let mut a = p.a.as_ptr().add(i * p.a_row);
+        let mut b = p.b.as_ptr().add(j);
+        for _ in 0..p.terms {
+            let mut bt = [0.0f32; C];
+            for (c, v) in bt.iter_mut().enumerate() {
+                *v = *b.add(c);
+            }
+            for (r, row) in acc.iter_mut().enumerate() {
+                let x = *a.add(r * p.a_row);
+                for (sum, &v) in row.iter_mut().zip(&bt) {
+                    *sum += x * v;
+                }
+            }
+            a = a.add(p.a_term);
+            b = b.add(p.b_term);
+        }
+    }
+    for (r, row) in acc.iter().enumerate() {
+        out[(i + r) * p.cols + j..(i + r) * p.cols + j + C].copy_from_slice(row);
     }
 }
 
 /// `out[i] = bias + x[i] W` for `rows` inputs of `fi` values (see
 /// [`gemm_rows`]).
 #[inline(always)]
-fn affine(x: &[f32], rows: usize, fi: usize, w: &[f32], b: &[f32], out: &mut [f32]) {
-    gemm_rows(x, rows, fi, w, Some(b), out);
+fn affine<L: Level>(x: &[f32], rows: usize, fi: usize, w: &[f32], b: &[f32], out: &mut [f32]) {
+    gemm_rows::<L>(x, rows, fi, w, Some(b), out);
 }
 
 #[inline(always)]
@@ -306,7 +445,7 @@ fn relu(values: &mut [f32]) {
 /// Q-values `[rows, 6]` of `agent` in `params` for `states`, keeping every
 /// layer's outputs in `ws` for a backward pass.
 #[inline(always)]
-fn forward(
+fn forward<L: Level>(
     shape: &StackShape,
     params: &[f32],
     agent: usize,
@@ -323,7 +462,7 @@ fn forward(
         let (before, after) = ws.activations.split_at_mut(l + 1);
         let out = &mut after[0];
         out.resize(rows * fo, 0.0);
-        affine(
+        affine::<L>(
             &before[l],
             rows,
             fi,
@@ -338,7 +477,7 @@ fn forward(
     let (fi, _) = shape.layers[shape.hidden];
     pad_heads(shape, params, agent, &mut ws.head_weight, &mut ws.head_bias);
     ws.head.resize(rows * HEAD, 0.0);
-    gemm_rows(
+    gemm_rows::<L>(
         &ws.activations[shape.hidden],
         rows,
         fi,
@@ -433,7 +572,7 @@ pub fn greedy_actions(
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn agent_gradient_body(
+fn agent_gradient_body<L: Level>(
     shape: &StackShape,
     online: &[f32],
     target: &[f32],
@@ -446,7 +585,7 @@ fn agent_gradient_body(
 ) -> f32 {
     let rows = batch.rewards.len();
     // TD targets from the target network.
-    forward(shape, target, agent, batch.next_states, rows, ws);
+    forward::<L>(shape, target, agent, batch.next_states, rows, ws);
     let td: Vec<f32> = (0..rows)
         .map(|i| {
             let q = &ws.q[i * ACTIONS..(i + 1) * ACTIONS];
@@ -456,7 +595,7 @@ fn agent_gradient_body(
         .collect();
 
     // Online pass, and the loss's gradient at Q(s, a) of the action taken.
-    forward(shape, online, agent, batch.states, rows, ws);
+    forward::<L>(shape, online, agent, batch.states, rows, ws);
     let scale = 1.0 / rows as f32;
     let mut loss = 0.0f32;
     let mut grad_q = vec![0.0f32; rows];
@@ -499,7 +638,7 @@ fn agent_gradient_body(
     }
     ws.grad_value.clear();
     ws.grad_value.resize(fi * HEAD, 0.0);
-    gemm_tn(
+    gemm_tn::<L>(
         &ws.activations[head],
         rows,
         fi,
@@ -533,16 +672,10 @@ fn agent_gradient_body(
     }
     // dH = [dA | dV | 0] [W_A | W_V | 0]^T, the terms in output order.
     pad_heads(shape, online, agent, &mut ws.head_weight, &mut ws.head_bias);
-    ws.transposed.clear();
-    ws.transposed.resize(HEAD * fi, 0.0);
-    for k in 0..fi {
-        for j in 0..HEAD {
-            ws.transposed[j * fi + k] = ws.head_weight[k * HEAD + j];
-        }
-    }
+    transpose(&ws.head_weight, fi, HEAD, &mut ws.transposed);
     ws.grad_in.clear();
     ws.grad_in.resize(rows * fi, 0.0);
-    gemm_rows(
+    gemm_rows::<L>(
         &ws.grad_out,
         rows,
         HEAD,
@@ -554,13 +687,16 @@ fn agent_gradient_body(
     // Hidden layers, last first: through the ReLU, then the affine map.
     for l in (0..shape.hidden).rev() {
         let (fi, fo) = shape.layers[l];
-        std::mem::swap(&mut ws.grad_out, &mut ws.grad_in);
-        for (g, &h) in ws.grad_out.iter_mut().zip(&ws.activations[l + 1]) {
-            if h <= 0.0 {
-                *g = 0.0;
-            }
-        }
-        weight_gradients(
+        // Written afresh rather than zeroed in place: the vectoriser turns
+        // a conditional store into masked stores, which AMD cores run slowly.
+        ws.grad_out.clear();
+        ws.grad_out.extend(
+            ws.grad_in
+                .iter()
+                .zip(&ws.activations[l + 1])
+                .map(|(&g, &h)| if h <= 0.0 { 0.0 } else { g }),
+        );
+        weight_gradients::<L>(
             shape,
             agent,
             l,
@@ -571,16 +707,10 @@ fn agent_gradient_body(
         );
         if l > 0 {
             let w = &online[shape.weight(l, agent)];
-            ws.transposed.clear();
-            ws.transposed.resize(fi * fo, 0.0);
-            for k in 0..fi {
-                for j in 0..fo {
-                    ws.transposed[j * fi + k] = w[k * fo + j];
-                }
-            }
+            transpose(w, fi, fo, &mut ws.transposed);
             ws.grad_in.clear();
             ws.grad_in.resize(rows * fi, 0.0);
-            gemm_rows(
+            gemm_rows::<L>(
                 &ws.grad_out,
                 rows,
                 fo,
@@ -593,10 +723,41 @@ fn agent_gradient_body(
     loss
 }
 
+/// `out` `[cols, rows]` = `m` `[rows, cols]` transposed, through an 8 by 8
+/// tile on the stack: reading a column of `m` straight into `out` stalled
+/// on every element (the two buffers' addresses alias in the store
+/// buffer), while rows of 8 are plain vector moves.
+#[inline(always)]
+fn transpose(m: &[f32], rows: usize, cols: usize, out: &mut Vec<f32>) {
+    const TILE: usize = 8;
+    let m = &m[..rows * cols];
+    out.clear();
+    out.resize(rows * cols, 0.0);
+    let (full_rows, full_cols) = (rows - rows % TILE, cols - cols % TILE);
+    for k0 in (0..full_rows).step_by(TILE) {
+        for j0 in (0..full_cols).step_by(TILE) {
+            let mut tile = [[0.0f32; TILE]; TILE];
+            for (r, row) in tile.iter_mut().enumerate() {
+                row.copy_from_slice(&m[(k0 + r) * cols + j0..][..TILE]);
+            }
+            for c in 0..TILE {
+                let column: [f32; TILE] = std::array::from_fn(|r| tile[r][c]);
+                out[(j0 + c) * rows + k0..][..TILE].copy_from_slice(&column);
+            }
+        }
+    }
+    for k in 0..rows {
+        let from = if k < full_rows { full_cols } else { 0 };
+        for j in from..cols {
+            out[j * rows + k] = m[k * cols + j];
+        }
+    }
+}
+
 /// Layer `l`'s weight and bias gradients of `agent` into `grads`
 /// (overwritten), from its inputs and the gradient at its outputs.
 #[inline(always)]
-fn weight_gradients(
+fn weight_gradients<L: Level>(
     shape: &StackShape,
     agent: usize,
     l: usize,
@@ -606,7 +767,7 @@ fn weight_gradients(
     grads: &mut [f32],
 ) {
     let (fi, fo) = shape.layers[l];
-    gemm_tn(
+    gemm_tn::<L>(
         input,
         rows,
         fi,
@@ -638,7 +799,7 @@ macro_rules! multiversion {
                 #[target_feature(enable = "avx2")]
                 #[allow(clippy::too_many_arguments)]
                 fn wide($($arg: $ty),*) -> $ret {
-                    $body($($arg),*)
+                    $body::<Avx2>($($arg),*)
                 }
                 if crate::cpu::simd_level() == crate::cpu::SimdLevel::Avx2 {
                     // SAFETY: simd_level reports AVX2 only when the CPU has it.
@@ -646,7 +807,7 @@ macro_rules! multiversion {
                     return unsafe { wide($($arg),*) };
                 }
             }
-            $body($($arg),*)
+            $body::<Baseline>($($arg),*)
         }
     };
 }
