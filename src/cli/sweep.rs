@@ -31,7 +31,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context};
-use boxpush_agent::trainer::{preflight, run_dir_name, train_stack};
+use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
 use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT_FILE, Z_95};
 use boxpush_analyst::sweep_plot::{plot_sweep, SweepEntropyCurve, SweepFigure, SweepScorePoint};
 use boxpush_analyst::{write_bytes_atomically, EntropyTable, EntropyTableParams, MAX_TEAM_SIZE};
@@ -94,8 +94,10 @@ struct SweepRunArgs {
     #[arg(long)]
     jobs: Option<usize>,
     /// Seeds of one team size trained together as one stack (a seed's
-    /// result does not depend on its stack) [default: all of the size's
-    /// cells that this run trains].
+    /// result does not depend on its stack) [default: as many of the size's
+    /// cells as keep a stack within 20 agents, the count of stacks a
+    /// multiple of the jobs where it can be; larger stacks fall out of the
+    /// CPU caches].
     #[arg(long)]
     stack: Option<usize>,
     /// Training episodes per cell [default: the config's trainer.episodes].
@@ -989,8 +991,14 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
     // each; the largest teams first, since they take longest, so the last
     // stacks of the session are short.
     let mut stacks: Vec<Vec<CellRun>> = Vec::new();
+    let mut cells_of_size = std::collections::BTreeMap::<usize, usize>::new();
+    for cell in &todo {
+        *cells_of_size.entry(cell.team).or_default() += 1;
+    }
     for cell in todo {
-        let cap = args.stack.unwrap_or(usize::MAX);
+        let cap = args
+            .stack
+            .unwrap_or_else(|| default_stack_size(cell.team, cells_of_size[&cell.team], jobs));
         match stacks.last_mut() {
             Some(stack) if stack[0].team == cell.team && stack.len() < cap => stack.push(cell),
             _ => stacks.push(vec![cell]),

@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
-use boxpush_agent::trainer::{preflight, run_dir_name, train_stack};
+use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
 use boxpush_agent::{
     agent_file_name, evaluate_greedy, AgentError, RunOutcome, RunSpec, Score, CHECKPOINT_FILE,
     EPISODES_CSV, Z_95,
@@ -54,9 +54,11 @@ pub struct TrainArgs {
     /// available cores].
     #[arg(long)]
     jobs: Option<usize>,
-    /// Seeds trained together as one stack: one libtorch call serves every
-    /// agent of every seed in it, and a seed's results do not depend on its
-    /// stack [default: the seeds split evenly over the jobs].
+    /// Seeds trained together as one stack, in lockstep by one learner; a
+    /// seed's results do not depend on its stack [default: the seeds split
+    /// evenly over the jobs, at most 20 agents a stack (larger stacks fall
+    /// out of the CPU caches), the count of stacks a multiple of the jobs
+    /// where it can be].
     #[arg(long)]
     stack: Option<usize>,
     /// Folder that receives one folder per seed [default: runs/train].
@@ -252,7 +254,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     let stack_size = match args.stack {
         Some(0) => return Err(bad(anyhow!("--stack must be at least 1"))),
         Some(size) => size,
-        None => runs.len().div_ceil(jobs),
+        None => default_stack_size(team, runs.len(), jobs),
     }
     .min(runs.len())
     .max(1);

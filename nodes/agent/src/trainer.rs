@@ -97,6 +97,34 @@ pub struct RunOutcome {
     pub gradient_steps: u64,
 }
 
+/// Agents a default stack holds at most: seeds of a team are stacked only
+/// while the stack has at most this many agents. Each agent's update reads
+/// and writes about 105 KB (parameters, target, Adam moments, gradients at
+/// the default network), so larger stacks fall out of the caches: at team
+/// 20 one seed a stack ran 30.8 us an agent update against 40.4 us for ten
+/// (`boxpush bench update --teams 20 --stack 1` and `--stack 10`, fastest
+/// of 6 alternating runs, docs/profile.md); at teams 1 and 2 stacks of up
+/// to 20 agents cost nothing. A seed's bits do not depend on its stack.
+pub const DEFAULT_STACK_AGENTS: usize = 20;
+
+/// The default number of seeds a stack of `team`-agent teams holds, for
+/// `seeds` seeds spread over `jobs` threads: at most
+/// [`DEFAULT_STACK_AGENTS`] agents, and (where that splits the seeds into
+/// more stacks than jobs) a size whose stack count is a multiple of the
+/// jobs, so that no thread is left with one stack more than the others.
+pub fn default_stack_size(team: usize, seeds: usize, jobs: usize) -> usize {
+    let (seeds, jobs) = (seeds.max(1), jobs.max(1));
+    let even = seeds.div_ceil(jobs);
+    let cap = (DEFAULT_STACK_AGENTS / team.max(1)).max(1);
+    if even <= cap {
+        return even;
+    }
+    (1..=cap)
+        .rev()
+        .find(|&size| seeds.div_ceil(size) % jobs == 0)
+        .unwrap_or(1)
+}
+
 /// Bytes a stack of `members` teams of `trainer.team_size` agents needs
 /// while it trains: per agent its parameters five times over (online,
 /// target, two Adam moments, gradients), its minibatch rows and its action
@@ -660,6 +688,29 @@ pub fn run_dir_name(root: &Path, config_stem: &str, team_size: usize, seed: u64)
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn default_stacks_stay_within_the_cache_budget_and_balance_the_jobs() {
+        // One agent a team: every seed of a job in one stack.
+        assert_eq!(default_stack_size(1, 10, 2), 5);
+        assert_eq!(default_stack_size(1, 100, 1), 20);
+        // 20 agents: one seed a stack.
+        assert_eq!(default_stack_size(20, 10, 2), 1);
+        // 10 agents, 10 seeds, 2 jobs: stacks of 2 would make 5 stacks
+        // (3 on one thread, 2 on the other); stacks of 1 make 10.
+        assert_eq!(default_stack_size(10, 10, 2), 1);
+        assert_eq!(default_stack_size(5, 12, 2), 3);
+        assert_eq!(default_stack_size(5, 8, 1), 4);
+        for team in [1, 3, 7, 20, 500] {
+            for seeds in [1, 2, 9, 10, 100] {
+                for jobs in [1, 2, 3] {
+                    let size = default_stack_size(team, seeds, jobs);
+                    assert!(size >= 1 && size <= seeds);
+                    assert!(size * team <= DEFAULT_STACK_AGENTS || size == 1);
+                }
+            }
+        }
+    }
     use super::*;
     use crate::test_support::{tiny_config, tiny_trainer};
     use crate::weights::load_team;
