@@ -25,6 +25,7 @@
 //! Which numbers come from the paper and which are reconstructions is
 //! documented on each item (and in the project's `docs/`).
 
+pub mod authors;
 pub mod error;
 pub mod geometry;
 pub mod lockstep;

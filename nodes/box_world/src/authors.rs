@@ -1,0 +1,790 @@
+//! The authors' own box-pushing environment, restated from its rules.
+//!
+//! Ji & Jin keep their environment public (`jihao2021/box-pushing`, folder
+//! `old_code/`, the version of the JCISE 2024 paper). The shared document
+//! `docs/original-environment.md` lists its facts, with the file each came
+//! from; this module is our own Rust for those facts, not a port of their
+//! Python. It is a separate world from the reconstruction in [`crate::world`]:
+//! other units (pixels, y pointing down), other collisions, another state
+//! and reward. Where its rules differ from that world:
+//!
+//! - **Geometry** (pixels, y down, so a positive rotation turns +x towards
+//!   +y): a 600 x 480 field; a room closed on the left, a funnel of two
+//!   slanted walls and a corridor 240 px wide; the 60 x 150 box (60 along its
+//!   heading) starts at (120, 240) heading +x; a disc obstacle of radius 15 at
+//!   (270, 240), right on the box's straight path; the target at (450, 240).
+//!   Each wall is a row of points (every 10 px along its longer axis), and
+//!   only those points collide.
+//! - **Motion**: every agent pushes from the region it chose this step (no
+//!   walk around the box: the authors' code places it there). The team's
+//!   pushes are counted per region and summed in the box frame: along the
+//!   heading `translation_px x (n2 + n3 - n0 - n1)`, sideways
+//!   `translation_px x (n4 - n5)`, rotation `unit_rotation_deg x (n0 + n2 -
+//!   n1 - n3)`. The box moves along its old heading first, then turns.
+//! - **Collision**: 24 checkpoints on the box's edges (9 on each long face,
+//!   3 on each short face, offsets cut to whole pixels toward zero). A
+//!   checkpoint closer than 15 px to the obstacle's centre, or than 5 px to a
+//!   wall point, is a collision. The move is not undone: the collision ends
+//!   the episode.
+//! - **Goal**: any checkpoint beyond x = target x + 15 (465 px) ends the
+//!   episode with success.
+//! - **State**, the same for every agent: s1..s8 are the eight 45 deg
+//!   sectors around the box in its frame, each 1 when the obstacle's centre
+//!   or a wall point closer than 150 px to the box centre lies in it; s9 is
+//!   the target's bearing in the box frame, `(angle - 180) / 180` with the
+//!   angle in [0, 360).
+//! - **Reward**, shared: `0.6 goal + 0.1 collision + 0.1 rotation + 0.2
+//!   distance`, with goal = +900 on reaching it, collision = -900 on one,
+//!   rotation = `cos(step rotation) - 0.98` every step (negative for turns
+//!   beyond about 11.5 deg) and distance = the step's decrease of the centre's
+//!   distance to the target, x `distance_coefficient` (1).
+//!
+//! Two choices of ours, both documented in `docs/task-model.md`: headings
+//! are whole numbers of unit rotations with tabled cosines (the authors
+//! rotate a float vector, which drifts by ~1e-16 a step), and the bearing
+//! uses the `libm` crate's `atan2`, compiled into the binary, so the same
+//! bits come out on every x86-64 CPU (glibc's maths routines are chosen by
+//! CPU feature at load time).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{StepError, WorldError};
+use crate::geometry::HeadingTable;
+
+/// The state's length: eight sectors and the target's bearing.
+pub const STATE_LEN: usize = 9;
+
+/// Number of push regions an agent chooses from.
+pub const ACTIONS: usize = 6;
+
+/// The action of an agent that does not push this step (absent, or not yet
+/// decided); the authors' code has it as action 6.
+pub const NO_PUSH: u8 = 6;
+
+/// What one push from region `i` does, in units, in the box frame:
+/// `[along the heading, sideways, rotation]`. Region names as in the
+/// authors' code: 0 right-top, 1 right-bottom, 2 left-bottom, 3 left-top,
+/// 4 top, 5 bottom. "Right" is the face ahead of the box, so a push there
+/// moves it back; the corner pushes also turn it.
+pub const PUSH_UNITS: [[i32; 3]; ACTIONS] = [
+    [-1, 0, 1],
+    [-1, 0, -1],
+    [1, 0, 1],
+    [1, 0, -1],
+    [0, 1, 0],
+    [0, -1, 0],
+];
+
+/// The authors' environment, as it appears under `box_world:
+/// ros__parameters: authors:` in a task config. Pixels, y pointing down;
+/// every default is the authors' number.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthorsParams {
+    /// The box and where it starts.
+    #[serde(rename = "box")]
+    pub box_: AuthorsBox,
+    /// The disc obstacle.
+    pub obstacle: AuthorsObstacle,
+    /// The target and the finish rule.
+    pub target: AuthorsTarget,
+    /// Wall segments `[x0, y0, x1, y1]`, pixels.
+    pub walls_px: Vec<[f64; 4]>,
+    /// Spacing of the collision points along each wall's longer axis, pixels.
+    pub wall_point_spacing_px: f64,
+    /// What one push does.
+    pub push: AuthorsPush,
+    /// Checkpoints on the box's edges and the collision distances.
+    pub collision: AuthorsCollision,
+    /// Reach of the sector state, pixels from the box centre.
+    pub sensing_range_px: f64,
+    /// The reward's terms and weights.
+    pub reward: AuthorsReward,
+    /// Steps before an episode is cut off (not a terminal transition).
+    pub max_steps: u32,
+}
+
+/// The box: a rectangle `depth_px` along its heading and `width_px` across.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthorsBox {
+    /// Extent along the heading, pixels (authors: 60).
+    pub depth_px: f64,
+    /// Extent across the heading, pixels (authors: 150).
+    pub width_px: f64,
+    /// Start centre x, pixels (authors: 120).
+    pub start_x_px: f64,
+    /// Start centre y, pixels (authors: 240).
+    pub start_y_px: f64,
+    /// Start heading, degrees from +x towards +y (authors: 0).
+    pub start_heading_deg: f64,
+}
+
+/// The disc obstacle. Only its centre matters to the rules: the collision
+/// distance is [`AuthorsCollision::obstacle_distance_px`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthorsObstacle {
+    /// Centre x, pixels (authors: 270).
+    pub centre_x_px: f64,
+    /// Centre y, pixels (authors: 240).
+    pub centre_y_px: f64,
+    /// Drawn radius, pixels (authors: 15).
+    pub radius_px: f64,
+}
+
+/// The target: the distance reward pulls the box centre towards it, and a
+/// checkpoint beyond `x_px + finish_margin_px` is success.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthorsTarget {
+    /// Centre x, pixels (authors: 450).
+    pub x_px: f64,
+    /// Centre y, pixels (authors: 240).
+    pub y_px: f64,
+    /// How far beyond the target's x a checkpoint must be (authors: 15).
+    pub finish_margin_px: f64,
+}
+
+/// One push.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthorsPush {
+    /// Box travel per push, pixels (authors: 5).
+    pub translation_px: f64,
+    /// Box rotation per corner push, degrees (authors: 5; the paper's weak
+    /// agents: 2.5). Must divide 360.
+    pub unit_rotation_deg: f64,
+}
+
+/// The checkpoints and when they collide.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthorsCollision {
+    /// Checkpoints on each face across the heading, ends included (authors: 9).
+    pub points_per_long_face: u32,
+    /// Checkpoints on each face along the heading, ends excluded (authors: 3).
+    pub points_per_short_face: u32,
+    /// A checkpoint closer than this to the obstacle's centre collides (authors: 15).
+    pub obstacle_distance_px: f64,
+    /// A checkpoint closer than this to a wall point collides (authors: 5).
+    pub wall_distance_px: f64,
+}
+
+/// `R = w_goal goal + w_collision collision + w_rotation rotation + w_distance distance`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthorsReward {
+    /// Weight of the goal term (authors: 0.6).
+    pub w_goal: f64,
+    /// Weight of the collision term (authors: 0.1).
+    pub w_collision: f64,
+    /// Weight of the rotation term (authors: 0.1).
+    pub w_rotation: f64,
+    /// Weight of the distance term (authors: 0.2).
+    pub w_distance: f64,
+    /// The goal term on reaching the goal (authors: 900).
+    pub goal: f64,
+    /// The collision term on a collision (authors: -900).
+    pub collision: f64,
+    /// The rotation term is `cos(step rotation) - rotation_offset` (authors: 0.98).
+    pub rotation_offset: f64,
+    /// The distance term is the decrease of the distance to the target x
+    /// this (authors' `old_code`: 1; later versions 2.5).
+    pub distance_coefficient: f64,
+}
+
+impl Default for AuthorsParams {
+    /// The authors' numbers (`old_code/constant.py`, `pygame_env.py`,
+    /// `Box.py`, `setup_background.py`): the strong agents' task.
+    fn default() -> AuthorsParams {
+        AuthorsParams {
+            box_: AuthorsBox {
+                depth_px: 60.0,
+                width_px: 150.0,
+                start_x_px: 120.0,
+                start_y_px: 240.0,
+                start_heading_deg: 0.0,
+            },
+            obstacle: AuthorsObstacle {
+                centre_x_px: 270.0,
+                centre_y_px: 240.0,
+                radius_px: 15.0,
+            },
+            target: AuthorsTarget {
+                x_px: 450.0,
+                y_px: 240.0,
+                finish_margin_px: 15.0,
+            },
+            walls_px: vec![
+                [20.0, 24.0, 20.0, 456.0],
+                [20.0, 24.0, 300.0, 24.0],
+                [20.0, 456.0, 300.0, 456.0],
+                [300.0, 24.0, 450.0, 120.0],
+                [300.0, 456.0, 450.0, 360.0],
+                [450.0, 120.0, 600.0, 120.0],
+                [450.0, 360.0, 600.0, 360.0],
+            ],
+            wall_point_spacing_px: 10.0,
+            push: AuthorsPush {
+                translation_px: 5.0,
+                unit_rotation_deg: 5.0,
+            },
+            collision: AuthorsCollision {
+                points_per_long_face: 9,
+                points_per_short_face: 3,
+                obstacle_distance_px: 15.0,
+                wall_distance_px: 5.0,
+            },
+            sensing_range_px: 150.0,
+            reward: AuthorsReward {
+                w_goal: 0.6,
+                w_collision: 0.1,
+                w_rotation: 0.1,
+                w_distance: 0.2,
+                goal: 900.0,
+                collision: -900.0,
+                rotation_offset: 0.98,
+                distance_coefficient: 1.0,
+            },
+            max_steps: 500,
+        }
+    }
+}
+
+/// The reward of one step, its total and its raw (unweighted) terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AuthorsStepReward {
+    /// `w_goal goal + w_collision collision + w_rotation rotation + w_distance distance`.
+    pub total: f64,
+    /// [`AuthorsReward::goal`] when the goal was reached this step, else 0.
+    pub goal: f64,
+    /// [`AuthorsReward::collision`] when the box collided this step, else 0.
+    pub collision: f64,
+    /// `cos(step rotation) - rotation_offset`.
+    pub rotation: f64,
+    /// The decrease of the centre's distance to the target, x the coefficient.
+    pub distance: f64,
+}
+
+/// The box's pose, pixels and degrees (y down).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AuthorsPose {
+    /// Centre x, pixels.
+    pub x_px: f64,
+    /// Centre y, pixels.
+    pub y_px: f64,
+    /// Heading as a whole number of unit rotations, in `0..units_per_turn`.
+    pub heading_units: u32,
+}
+
+/// What one [`AuthorsWorld::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AuthorsStep {
+    /// The state after the step.
+    pub state: [f64; STATE_LEN],
+    /// The team reward.
+    pub reward: AuthorsStepReward,
+    /// The episode is over: goal, collision or the step cap.
+    pub done: bool,
+    /// The episode ended in a terminal state (goal or collision), which the
+    /// learner must not bootstrap from. The step cap is not terminal.
+    pub terminal: bool,
+    /// A checkpoint passed the finish line.
+    pub success: bool,
+    /// A checkpoint touched the obstacle or a wall.
+    pub collided: bool,
+    /// The team's rotation this step, in units (`n0 + n2 - n1 - n3`).
+    pub rotation_units: i32,
+    /// The team's translation this step, in units, box frame:
+    /// `[along the heading, sideways]`.
+    pub translation_units: [i32; 2],
+    /// The pose after the step.
+    pub pose: AuthorsPose,
+    /// Steps taken in this episode, this one included.
+    pub step_index: u32,
+}
+
+/// The authors' world for one team. It has no randomness: every episode
+/// starts from the fixed start, and the same actions give bit-identical
+/// episodes.
+#[derive(Debug, Clone)]
+pub struct AuthorsWorld {
+    params: AuthorsParams,
+    team_size: usize,
+    rotations: HeadingTable,
+    units_per_turn: u32,
+    start_units: u32,
+    /// Checkpoint offsets in the box frame.
+    checkpoints: Vec<[f64; 2]>,
+    wall_points: Vec<[f64; 2]>,
+    obstacle: [f64; 2],
+    target: [f64; 2],
+    sensing_range2: f64,
+    obstacle_distance2: f64,
+    wall_distance2: f64,
+    /// The largest distance of a checkpoint from the box centre.
+    checkpoint_reach: f64,
+    /// Scratch: the checkpoints at the current pose.
+    field_checkpoints: Vec<[f64; 2]>,
+
+    centre: [f64; 2],
+    heading_units: u32,
+    step_index: u32,
+    started: bool,
+    done: bool,
+    target_distance: f64,
+}
+
+fn checked(name: &'static str, value: f64, positive: bool) -> Result<f64, WorldError> {
+    let ok = value.is_finite() && (!positive || value > 0.0);
+    if ok {
+        Ok(value)
+    } else {
+        Err(WorldError::InvalidNumber {
+            name,
+            value,
+            requirement: if positive { "finite and > 0" } else { "finite" },
+        })
+    }
+}
+
+/// Offsets of the checkpoints in the box frame (x along the heading): the
+/// long faces first (rear, then front, each from +y to -y, ends included),
+/// then the short faces (+y, then -y, from -x to +x, ends excluded), each
+/// offset cut toward zero to a whole pixel as the authors' code does.
+pub fn checkpoint_offsets(depth: f64, width: f64, per_long: u32, per_short: u32) -> Vec<[f64; 2]> {
+    let mut out = Vec::with_capacity(2 * (per_long + per_short) as usize);
+    let long_step = if per_long > 1 {
+        width / f64::from(per_long - 1)
+    } else {
+        0.0
+    };
+    for x in [-depth / 2.0, depth / 2.0] {
+        for k in 0..per_long {
+            let y = width / 2.0 - f64::from(k) * long_step;
+            out.push([x.trunc(), y.trunc()]);
+        }
+    }
+    let short_step = depth / f64::from(per_short + 1);
+    for y in [width / 2.0, -width / 2.0] {
+        for k in 1..=per_short {
+            let x = -depth / 2.0 + f64::from(k) * short_step;
+            out.push([x.trunc(), y.trunc()]);
+        }
+    }
+    out
+}
+
+/// The collision points of one wall: every `spacing` along its longer axis,
+/// from its first end, the last one at or before its other end.
+pub fn wall_points(wall: [f64; 4], spacing: f64) -> Vec<[f64; 2]> {
+    let [x0, y0, x1, y1] = wall;
+    let (dx, dy) = (x1 - x0, y1 - y0);
+    let major = dx.abs().max(dy.abs());
+    let count = (major / spacing).floor() as u32;
+    (0..=count)
+        .map(|k| {
+            let t = if major > 0.0 {
+                f64::from(k) * spacing / major
+            } else {
+                0.0
+            };
+            [x0 + t * dx, y0 + t * dy]
+        })
+        .collect()
+}
+
+/// The sector, 0..8, of a point at `(lx, ly)` in the box frame: the angle
+/// `atan2(ly, lx)` taken in [0, 360) and cut into 45 deg sectors, each
+/// closed at its lower end. Computed from signs and magnitudes, so it is
+/// exact on the boundaries.
+pub fn sector(lx: f64, ly: f64) -> usize {
+    if ly > 0.0 || (ly == 0.0 && lx >= 0.0) {
+        // [0, 180]; 180 itself (ly == 0, lx < 0) falls in sector 4.
+        if lx > 0.0 {
+            if ly < lx {
+                0
+            } else {
+                1
+            }
+        } else if ly > -lx {
+            2
+        } else {
+            3
+        }
+    } else if ly == 0.0 {
+        4
+    } else if lx < 0.0 {
+        // (180, 270)
+        if -ly < -lx {
+            4
+        } else {
+            5
+        }
+    } else if -ly > lx {
+        // [270, 315)
+        6
+    } else {
+        7
+    }
+}
+
+impl AuthorsWorld {
+    /// A world for a team of `team_size` agents. Errors on unusable
+    /// parameters: non-finite or non-positive sizes and distances, a unit
+    /// rotation that does not divide 360, a start heading off its grid, no
+    /// steps, or a team of 0 or more than [`crate::world::MAX_TEAM_SIZE`].
+    pub fn new(params: AuthorsParams, team_size: usize) -> Result<AuthorsWorld, WorldError> {
+        if team_size == 0 {
+            return Err(WorldError::EmptyTeam);
+        }
+        if team_size > crate::world::MAX_TEAM_SIZE {
+            return Err(WorldError::TeamTooLarge(team_size));
+        }
+        if params.max_steps == 0 {
+            return Err(WorldError::NoSteps);
+        }
+        let p = &params;
+        checked("authors.box.depth_px", p.box_.depth_px, true)?;
+        checked("authors.box.width_px", p.box_.width_px, true)?;
+        checked("authors.box.start_x_px", p.box_.start_x_px, false)?;
+        checked("authors.box.start_y_px", p.box_.start_y_px, false)?;
+        checked(
+            "authors.obstacle.centre_x_px",
+            p.obstacle.centre_x_px,
+            false,
+        )?;
+        checked(
+            "authors.obstacle.centre_y_px",
+            p.obstacle.centre_y_px,
+            false,
+        )?;
+        checked("authors.target.x_px", p.target.x_px, false)?;
+        checked("authors.target.y_px", p.target.y_px, false)?;
+        checked(
+            "authors.target.finish_margin_px",
+            p.target.finish_margin_px,
+            false,
+        )?;
+        checked(
+            "authors.wall_point_spacing_px",
+            p.wall_point_spacing_px,
+            true,
+        )?;
+        checked("authors.push.translation_px", p.push.translation_px, false)?;
+        checked("authors.sensing_range_px", p.sensing_range_px, true)?;
+        checked(
+            "authors.collision.obstacle_distance_px",
+            p.collision.obstacle_distance_px,
+            false,
+        )?;
+        checked(
+            "authors.collision.wall_distance_px",
+            p.collision.wall_distance_px,
+            false,
+        )?;
+        for (name, v) in [
+            ("authors.reward.w_goal", p.reward.w_goal),
+            ("authors.reward.w_collision", p.reward.w_collision),
+            ("authors.reward.w_rotation", p.reward.w_rotation),
+            ("authors.reward.w_distance", p.reward.w_distance),
+            ("authors.reward.goal", p.reward.goal),
+            ("authors.reward.collision", p.reward.collision),
+            ("authors.reward.rotation_offset", p.reward.rotation_offset),
+            (
+                "authors.reward.distance_coefficient",
+                p.reward.distance_coefficient,
+            ),
+        ] {
+            checked(name, v, false)?;
+        }
+        for wall in &p.walls_px {
+            for &v in wall {
+                checked("authors.walls_px", v, false)?;
+            }
+        }
+        let unit = checked(
+            "authors.push.unit_rotation_deg",
+            p.push.unit_rotation_deg,
+            true,
+        )?;
+        let units_per_turn = whole(360.0, unit)
+            .filter(|n| (1..=360_000).contains(n))
+            .ok_or(WorldError::UnitRotationNotDivisor(unit))? as u32;
+        let start = checked(
+            "authors.box.start_heading_deg",
+            p.box_.start_heading_deg,
+            false,
+        )?;
+        let start_units = whole(start, unit).ok_or(WorldError::StartHeadingNotMultiple {
+            heading_deg: start,
+            unit_deg: unit,
+        })?;
+        let start_units = start_units.rem_euclid(i64::from(units_per_turn)) as u32;
+
+        let checkpoints = checkpoint_offsets(
+            p.box_.depth_px,
+            p.box_.width_px,
+            p.collision.points_per_long_face,
+            p.collision.points_per_short_face,
+        );
+        let wall_points = p
+            .walls_px
+            .iter()
+            .flat_map(|&w| wall_points(w, p.wall_point_spacing_px))
+            .collect();
+        let square = |v: f64| v * v;
+        let checkpoint_reach = checkpoints
+            .iter()
+            .map(|o| (o[0] * o[0] + o[1] * o[1]).sqrt())
+            .fold(0.0, f64::max);
+        let world = AuthorsWorld {
+            checkpoint_reach,
+            field_checkpoints: Vec::with_capacity(checkpoints.len()),
+            team_size,
+            rotations: HeadingTable::new(units_per_turn),
+            units_per_turn,
+            start_units,
+            checkpoints,
+            wall_points,
+            obstacle: [p.obstacle.centre_x_px, p.obstacle.centre_y_px],
+            target: [p.target.x_px, p.target.y_px],
+            sensing_range2: square(p.sensing_range_px),
+            obstacle_distance2: square(p.collision.obstacle_distance_px),
+            wall_distance2: square(p.collision.wall_distance_px),
+            centre: [p.box_.start_x_px, p.box_.start_y_px],
+            heading_units: start_units,
+            step_index: 0,
+            started: false,
+            done: false,
+            target_distance: 0.0,
+            params,
+        };
+        Ok(world)
+    }
+
+    /// Starts an episode from the fixed start and returns its state.
+    pub fn reset(&mut self) -> [f64; STATE_LEN] {
+        self.centre = [self.params.box_.start_x_px, self.params.box_.start_y_px];
+        self.heading_units = self.start_units;
+        self.step_index = 0;
+        self.started = true;
+        self.done = false;
+        self.target_distance = self.distance_to_target();
+        self.state()
+    }
+
+    /// One step: every agent's region (`0..6`, or [`NO_PUSH`]) pushes, the
+    /// box moves and turns, then the goal and collisions are checked at the
+    /// new pose. An action above [`NO_PUSH`] counts as no push.
+    pub fn step(&mut self, actions: &[u8]) -> Result<AuthorsStep, StepError> {
+        if !self.started {
+            return Err(StepError::NotStarted);
+        }
+        if self.done {
+            return Err(StepError::EpisodeDone);
+        }
+        if actions.len() != self.team_size {
+            return Err(StepError::WrongTeamSize {
+                expected: self.team_size,
+                got: actions.len(),
+            });
+        }
+        let mut sum = [0i32; 3];
+        for &a in actions {
+            if let Some(push) = PUSH_UNITS.get(usize::from(a)) {
+                for (s, p) in sum.iter_mut().zip(push) {
+                    *s += p;
+                }
+            }
+        }
+        let [along, side, turn] = sum;
+        let heading = self.rotations.get(self.heading_units);
+        let (c, s) = (heading.re, heading.im);
+        let t = self.params.push.translation_px;
+        let (a, b) = (t * f64::from(along), t * f64::from(side));
+        // The heading's left-hand normal is (-s, c): the authors' heading
+        // rotated by +90 deg.
+        self.centre = [
+            self.centre[0] + (a * c + b * -s),
+            self.centre[1] + (a * s + b * c),
+        ];
+        self.heading_units = (i64::from(self.heading_units) + i64::from(turn))
+            .rem_euclid(i64::from(self.units_per_turn)) as u32;
+        self.step_index += 1;
+
+        let (success, collided) = self.goal_and_collision();
+        let r = &self.params.reward;
+        let goal = if success { r.goal } else { 0.0 };
+        let collision = if collided { r.collision } else { 0.0 };
+        let turn_units = turn.rem_euclid(self.units_per_turn as i32) as u32;
+        let rotation = self.rotations.get(turn_units).re - r.rotation_offset;
+        let distance_now = self.distance_to_target();
+        let distance = (self.target_distance - distance_now) * r.distance_coefficient;
+        self.target_distance = distance_now;
+        let total = r.w_goal * goal
+            + r.w_collision * collision
+            + r.w_rotation * rotation
+            + r.w_distance * distance;
+
+        let terminal = success || collided;
+        self.done = terminal || self.step_index >= self.params.max_steps;
+        Ok(AuthorsStep {
+            state: self.state(),
+            reward: AuthorsStepReward {
+                total,
+                goal,
+                collision,
+                rotation,
+                distance,
+            },
+            done: self.done,
+            terminal,
+            success,
+            collided,
+            rotation_units: turn,
+            translation_units: [along, side],
+            pose: self.pose(),
+            step_index: self.step_index,
+        })
+    }
+
+    /// The box's pose now.
+    pub fn pose(&self) -> AuthorsPose {
+        AuthorsPose {
+            x_px: self.centre[0],
+            y_px: self.centre[1],
+            heading_units: self.heading_units,
+        }
+    }
+
+    /// The heading in degrees, in [0, 360).
+    pub fn heading_deg(&self) -> f64 {
+        f64::from(self.heading_units) * self.params.push.unit_rotation_deg
+    }
+
+    /// The checkpoints in the field, in [`checkpoint_offsets`]' order.
+    pub fn checkpoints(&self) -> Vec<[f64; 2]> {
+        self.checkpoints.iter().map(|&o| self.to_field(o)).collect()
+    }
+
+    /// Every wall's collision points.
+    pub fn wall_points(&self) -> &[[f64; 2]] {
+        &self.wall_points
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &AuthorsParams {
+        &self.params
+    }
+
+    /// The team size.
+    pub fn team_size(&self) -> usize {
+        self.team_size
+    }
+
+    /// Whether the current episode is over.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The state now: the eight sectors and the target's bearing.
+    pub fn state(&self) -> [f64; STATE_LEN] {
+        let mut state = [0.0; STATE_LEN];
+        let mut mark = |p: [f64; 2]| {
+            let d = [p[0] - self.centre[0], p[1] - self.centre[1]];
+            if d[0] * d[0] + d[1] * d[1] < self.sensing_range2 {
+                let [lx, ly] = self.to_box(d);
+                state[sector(lx, ly)] = 1.0;
+            }
+        };
+        mark(self.obstacle);
+        for &p in &self.wall_points {
+            mark(p);
+        }
+        let [lx, ly] = self.to_box([
+            self.target[0] - self.centre[0],
+            self.target[1] - self.centre[1],
+        ]);
+        let mut angle = libm::atan2(ly, lx).to_degrees();
+        if angle < 0.0 {
+            angle += 360.0;
+        }
+        if angle >= 360.0 {
+            angle = 0.0;
+        }
+        state[8] = (angle - 180.0) / 180.0;
+        state
+    }
+
+    fn to_box(&self, d: [f64; 2]) -> [f64; 2] {
+        let r = self.rotations.get(self.heading_units);
+        let (c, s) = (r.re, r.im);
+        [d[0] * c + d[1] * s, -d[0] * s + d[1] * c]
+    }
+
+    fn to_field(&self, o: [f64; 2]) -> [f64; 2] {
+        let r = self.rotations.get(self.heading_units);
+        let (c, s) = (r.re, r.im);
+        [
+            self.centre[0] + (o[0] * c - o[1] * s),
+            self.centre[1] + (o[0] * s + o[1] * c),
+        ]
+    }
+
+    fn distance_to_target(&self) -> f64 {
+        let (dx, dy) = (
+            self.centre[0] - self.target[0],
+            self.centre[1] - self.target[1],
+        );
+        (dx * dx + dy * dy).sqrt()
+    }
+
+    /// Goal first, then collision, at the current pose; both can hold.
+    fn goal_and_collision(&mut self) -> (bool, bool) {
+        let finish = self.target[0] + self.params.target.finish_margin_px;
+        let near = |p: [f64; 2], q: [f64; 2], r2: f64| {
+            let (dx, dy) = (p[0] - q[0], p[1] - q[1]);
+            dx * dx + dy * dy < r2
+        };
+        // No checkpoint is farther from the centre than `reach`, so a wall
+        // point beyond reach + wall distance cannot collide: testing those
+        // first skips nearly all of the 24 x ~170 pairs.
+        let reach = self.checkpoint_reach + self.params.collision.wall_distance_px;
+        let reach2 = reach * reach;
+        let mut success = false;
+        let mut collided = false;
+        let mut field = std::mem::take(&mut self.field_checkpoints);
+        field.clear();
+        field.extend(self.checkpoints.iter().map(|&o| self.to_field(o)));
+        for &p in &field {
+            success |= p[0] > finish;
+            collided |= near(p, self.obstacle, self.obstacle_distance2);
+        }
+        if !collided {
+            'walls: for &w in &self.wall_points {
+                if near(w, self.centre, reach2) {
+                    for &p in &field {
+                        if near(p, w, self.wall_distance2) {
+                            collided = true;
+                            break 'walls;
+                        }
+                    }
+                }
+            }
+        }
+        self.field_checkpoints = field;
+        (success, collided)
+    }
+}
+
+/// `value / unit` as a whole number, if it is one up to rounding.
+fn whole(value: f64, unit: f64) -> Option<i64> {
+    let q = value / unit;
+    let k = q.round();
+    ((q - k).abs() <= 1e-9 * k.abs().max(1.0)).then_some(k as i64)
+}
+
+#[cfg(test)]
+mod tests;
