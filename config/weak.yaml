@@ -54,13 +54,16 @@ agent:
       learning_rate: 0.001        # Adam, while epsilon decays
       learning_rate_end: 0.0      # Adam at the last episode, linear after the decay: freezes the greedy policy
       gamma: 0.95                 # discount per step
+      loss: huber                 # TD loss: huber, or mse (the authors': squared error over all six actions)
       huber_delta: 1.0            # Huber loss transition, Q units
       epsilon_start: 1.0          # exploration at episode 0
       epsilon_end: 0.01           # exploration after the decay (0.05 left greedy teams stuck, see calibration)
       epsilon_decay_episodes: 300 # linear decay length, episodes
+      epsilon_decay_steps: 0      # > 0: decay per environment step over this many instead (authors: 100000)
+      random_steps: 0             # first environment steps at random (authors: 2000)
       replay_capacity: 50000      # transitions per agent
       batch_size: 32              # transitions per gradient step
-      learning_starts: 500        # transitions before the first gradient step
+      learning_starts: 500        # transitions collected before the first gradient step
       train_every_steps: 1        # env steps per gradient step
       target_update_steps: 250    # gradient steps per target-network copy
 

@@ -27,24 +27,56 @@ pub struct DqnConfig {
     pub learning_rate_end: f64,
     /// Discount factor per step.
     pub gamma: f64,
-    /// Huber loss transition point between quadratic and linear, in Q units.
+    /// The TD loss: `huber` (the default) or `mse`, the authors' (see [`TdLoss`]).
+    #[serde(default)]
+    pub loss: TdLoss,
+    /// Huber loss transition point between quadratic and linear, in Q units
+    /// (unused with `loss: mse`).
     pub huber_delta: f64,
     /// Exploration rate at the first episode.
     pub epsilon_start: f64,
     /// Exploration rate after the decay.
     pub epsilon_end: f64,
-    /// Episodes over which epsilon decays linearly from start to end.
+    /// Episodes over which epsilon decays linearly from start to end
+    /// (unused when `epsilon_decay_steps` is set).
     pub epsilon_decay_episodes: u32,
+    /// When above 0, epsilon decays per environment step instead of per
+    /// episode: linearly from start to end over this many of the seed's
+    /// steps (over all its worlds) after `random_steps` (the authors':
+    /// 100,000 after 2,000).
+    #[serde(default)]
+    pub epsilon_decay_steps: u32,
+    /// The seed's first environment steps act uniformly at random,
+    /// whatever epsilon says (the authors' 2,000 `pre_train_steps`).
+    #[serde(default)]
+    pub random_steps: u32,
     /// Transitions the replay memory holds (oldest are overwritten).
     pub replay_capacity: usize,
     /// Transitions sampled for one gradient step.
     pub batch_size: usize,
-    /// Transitions collected before the first gradient step.
+    /// Transitions collected before the first gradient step (counted as
+    /// collected, so it may exceed `replay_capacity`).
     pub learning_starts: usize,
     /// Environment steps between gradient steps.
     pub train_every_steps: u32,
     /// Gradient steps between copies of the online network into the target network.
     pub target_update_steps: u32,
+}
+
+/// Which TD loss each agent minimises, against the target
+/// `r + gamma * max_a' Q_target(s', a') * continue`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TdLoss {
+    /// The mean over the batch of the Huber loss at the action taken, with
+    /// transition point `huber_delta`.
+    #[default]
+    Huber,
+    /// The authors' loss (`old_code/Boxer.py`): the mean squared difference
+    /// between Q and a target that equals Q except at the action taken, over
+    /// the batch AND all six actions. Per sample that is `d^2 / 6`, and the
+    /// gradient at the action taken `2 d / (6 batch)`.
+    Mse,
 }
 
 /// How long and how wide one training run is.

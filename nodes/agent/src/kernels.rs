@@ -1,5 +1,5 @@
 //! The DQN's arithmetic for one agent of a stack, in plain Rust: forward
-//! passes, the TD target, the Huber loss and its gradient by hand-written
+//! passes, the TD target, the Huber or squared loss and its gradient by hand-written
 //! backpropagation.
 //!
 //! Why not libtorch: a team update at batch 32 is a few hundred thousand
@@ -579,7 +579,7 @@ fn agent_gradient_body<L: Level>(
     agent: usize,
     batch: AgentBatch<'_>,
     gamma: f32,
-    huber_delta: f32,
+    loss_fn: LossFn,
     ws: &mut Workspace,
     grads: &mut [f32],
 ) -> f32 {
@@ -604,12 +604,20 @@ fn agent_gradient_body<L: Level>(
         let a = (batch.actions[i].clamp(0, ACTIONS as i64 - 1)) as usize;
         taken[i] = a;
         let d = ws.q[i * ACTIONS + a] - td[i];
-        loss += if d.abs() < huber_delta {
-            0.5 * d * d
-        } else {
-            huber_delta * (d.abs() - 0.5 * huber_delta)
-        };
-        grad_q[i] = scale * d.clamp(-huber_delta, huber_delta);
+        match loss_fn {
+            LossFn::Huber { delta } => {
+                loss += if d.abs() < delta {
+                    0.5 * d * d
+                } else {
+                    delta * (d.abs() - 0.5 * delta)
+                };
+                grad_q[i] = scale * d.clamp(-delta, delta);
+            }
+            LossFn::MseAllActions => {
+                loss += d * d / ACTIONS as f32;
+                grad_q[i] = scale * (2.0 * d / ACTIONS as f32);
+            }
+        }
     }
     loss *= scale;
 
@@ -824,8 +832,33 @@ multiversion! {
     ) -> () = forward
 }
 
+/// The TD loss a gradient is taken of (see [`crate::TdLoss`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LossFn {
+    /// Huber at the action taken, mean over the batch.
+    Huber {
+        /// The transition point, Q units.
+        delta: f32,
+    },
+    /// Squared error over the batch and all actions, the target equal to Q
+    /// but at the action taken.
+    MseAllActions,
+}
+
+impl LossFn {
+    /// The loss `config` asks for.
+    pub fn of(config: &crate::DqnConfig) -> LossFn {
+        match config.loss {
+            crate::TdLoss::Huber => LossFn::Huber {
+                delta: config.huber_delta as f32,
+            },
+            crate::TdLoss::Mse => LossFn::MseAllActions,
+        }
+    }
+}
+
 multiversion! {
-    /// The gradient of `agent`'s mean Huber TD loss over `batch` with
+    /// The gradient of `agent`'s mean TD loss over `batch` with
     /// respect to its online parameters, written into `grads` at the agent's
     /// places in the stack layout; returns the loss. The TD target is
     /// `r + max_a' Q_target(s', a') * continue * gamma`.
@@ -836,7 +869,7 @@ multiversion! {
         agent: usize,
         batch: AgentBatch<'_>,
         gamma: f32,
-        huber_delta: f32,
+        loss_fn: LossFn,
         ws: &mut Workspace,
         grads: &mut [f32],
     ) -> f32 = agent_gradient_body
@@ -955,7 +988,7 @@ mod tests {
                         continues: &continues[r],
                     },
                     gamma,
-                    delta,
+                    LossFn::Huber { delta },
                     &mut ws,
                     &mut grads,
                 );
@@ -966,5 +999,75 @@ mod tests {
             }
             assert!(grads.iter().any(|&g| g != 0.0));
         }
+    }
+
+    /// The authors' squared loss, over the batch and all six actions with
+    /// the target equal to Q but at the action taken, against libtorch
+    /// autograd computing exactly that.
+    #[test]
+    fn the_squared_loss_gradient_is_autograds() {
+        let config = tiny_config(true);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(5, 1), true);
+        let target = TeamQNetwork::new_random(&config, &mut team_rngs(6, 1), false);
+        let specs = layer_specs(&config);
+        let shape = StackShape::new(&specs, config.hidden_sizes.len(), true, 1);
+        let rows = 7;
+        let mut rng = stream_rng(11, 1);
+        let mut draw =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let states = draw(rows * STATE);
+        let next = draw(rows * STATE);
+        let rewards = draw(rows);
+        let continues: Vec<f32> = (0..rows).map(|i| f32::from(i % 4 != 0)).collect();
+        let actions: Vec<i64> = (0..rows).map(|i| (i * 7 % 6) as i64).collect();
+        let gamma = 0.99f32;
+
+        let t = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).view(shape);
+        let td = tch::no_grad(|| {
+            let next_q = target
+                .q_values(&t(&next, &[1, rows as i64, 9]))
+                .amax(-1, false);
+            t(&rewards, &[1, rows as i64])
+                + next_q * t(&continues, &[1, rows as i64]) * f64::from(gamma)
+        });
+        let q = team.q_values(&t(&states, &[1, rows as i64, 9]));
+        let index = Tensor::from_slice(&actions).view([1, rows as i64, 1]);
+        let wanted = q.detach().scatter(-1, &index, &td.unsqueeze(-1));
+        let loss = (&q - wanted).square().mean(Kind::Float);
+        let params = team.parameters();
+        let torch_grads = Tensor::run_backward(&[&loss], &params, false, false);
+        let torch_flat: Vec<f32> = torch_grads
+            .iter()
+            .flat_map(|g| Vec::<f32>::try_from(&g.contiguous().view([-1])).expect("g"))
+            .collect();
+
+        let mut ws = Workspace::default();
+        let mut grads = vec![0.0f32; team.numel() as usize];
+        let ours = agent_gradient(
+            &shape,
+            team.flat_slice(),
+            target.flat_slice(),
+            0,
+            AgentBatch {
+                states: &states,
+                next_states: &next,
+                actions: &actions,
+                rewards: &rewards,
+                continues: &continues,
+            },
+            gamma,
+            LossFn::MseAllActions,
+            &mut ws,
+            &mut grads,
+        );
+        let torch_loss = f32::try_from(&loss).expect("loss");
+        assert!(
+            (ours - torch_loss).abs() < 1e-5 * (1.0 + torch_loss.abs()),
+            "{ours} vs {torch_loss}"
+        );
+        for (a, b) in grads.iter().zip(&torch_flat) {
+            assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        assert!(grads.iter().any(|&g| g != 0.0));
     }
 }

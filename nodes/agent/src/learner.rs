@@ -31,7 +31,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::adam::FlatAdam;
 use crate::cpu::FlushSubnormals;
-use crate::kernels::{self, agent_gradient, StackShape, Workspace};
+use crate::kernels::{self, agent_gradient, LossFn, StackShape, Workspace};
 use crate::network::{layer_specs, TeamQNetwork, STATE_DIM};
 use crate::replay::{BatchRows, TeamReplay};
 use crate::DqnConfig;
@@ -192,7 +192,7 @@ impl TeamLearner {
                     agent,
                     self.rows.agent(agent),
                     c.gamma as f32,
-                    c.huber_delta as f32,
+                    LossFn::of(c),
                     &mut self.workspace,
                     &mut self.grads,
                 ));

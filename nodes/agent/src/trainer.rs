@@ -44,7 +44,7 @@ use crate::checkpoint::{
     read_checkpoint, write_checkpoint, Checkpoint, CheckpointCounters, EpisodeRecord,
     CHECKPOINT_FILE,
 };
-use crate::epsilon::{epsilon, epsilon_greedy};
+use crate::epsilon::{epsilon, epsilon_at_step, epsilon_greedy};
 use crate::error::AgentError;
 use crate::learner::{learning_rate, MemberState, MemberUpdate, TeamLearner};
 use crate::network::{layer_specs, TeamQNetwork, STATE_DIM};
@@ -397,6 +397,9 @@ impl<'s, 'a> Member<'s, 'a> {
         let mut regions = vec![Region::R1; team];
         for (j, &k) in running.iter().enumerate() {
             let slot = &mut self.slots[k];
+            if let Some(e) = epsilon_at_step(self.spec.dqn, self.env_steps + j as u64) {
+                slot.epsilon = e;
+            }
             for (agent, rng) in self.agent_rngs.iter_mut().enumerate() {
                 let a = epsilon_greedy(rng, slot.epsilon, greedy[agent * width + j]);
                 actions[agent] = a as u8;
@@ -425,13 +428,13 @@ impl<'s, 'a> Member<'s, 'a> {
             }
         }
         // Gradient steps owed to the transitions just collected; those owed
-        // before the memory holds `learning_starts` are dropped.
+        // before `learning_starts` transitions were collected are dropped.
         let train_every = u64::from(self.spec.dqn.train_every_steps.max(1));
         self.env_steps += width as u64;
         self.steps_owed += width as u64;
         let owed = self.steps_owed / train_every;
         self.steps_owed -= owed * train_every;
-        let learning = self.replay.len() >= self.spec.dqn.learning_starts;
+        let learning = self.env_steps >= self.spec.dqn.learning_starts as u64;
         Ok(if learning { owed } else { 0 })
     }
 
@@ -773,6 +776,35 @@ mod tests {
             config_yaml: "test",
             resume,
         }
+    }
+
+    /// The authors' schedule: epsilon per environment step after a random
+    /// warm-up, and no gradient step before `learning_starts` transitions,
+    /// even when that exceeds the replay memory.
+    #[test]
+    fn the_step_schedule_explores_at_random_through_the_warmup_then_decays() {
+        let mut dqn = tiny_config(true);
+        dqn.epsilon_decay_steps = 30;
+        dqn.random_steps = 36; // three 12-step episodes in one world
+        dqn.epsilon_end = 0.0;
+        dqn.replay_capacity = 8;
+        dqn.learning_starts = 36;
+        let trainer = tiny_trainer(6, 1);
+        let world = world();
+        let dir = tempfile::tempdir().expect("dir");
+        let out =
+            train_run(&spec(&world, &dqn, &trainer, 2, dir.path(), false), &|| {}).expect("train");
+        let eps: Vec<f64> = out.episodes.iter().map(|e| e.epsilon).collect();
+        let lengths: Vec<u32> = out.episodes.iter().map(|e| e.length).collect();
+        assert!(lengths[..3].iter().all(|&l| l == 12), "{lengths:?}");
+        // An episode records the epsilon of its last step.
+        assert_eq!(&eps[..3], &[1.0, 1.0, 1.0]);
+        let steps: u64 = lengths[..4].iter().map(|&l| u64::from(l)).sum();
+        let expected = 1.0 - (steps - 36) as f64 / 30.0;
+        assert!((eps[3] - expected.max(0.0)).abs() < 1e-12, "{eps:?}");
+        // One gradient step per transition from the 36th on (train every step).
+        let total: u64 = lengths.iter().map(|&l| u64::from(l)).sum();
+        assert_eq!(out.gradient_steps, total - 35);
     }
 
     #[test]
