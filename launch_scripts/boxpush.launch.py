@@ -1,6 +1,6 @@
 """The boxpush node set for `ros2 launch` on a ROS 2 Jazzy machine.
 
-    ros2 launch launch_scripts/boxpush.launch.py weights:=runs/train/strong__team10__seed0 \
+    ros2 launch launch_scripts/boxpush.launch.py weights:=runs/train/strong__team10__seed2 \
         team:=10 episodes:=10 seed:=0 domain_id:=7
 
 The nodes are the `boxpush` executable's subcommands (a cargo binary, not a colcon package,
