@@ -50,6 +50,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{StepError, WorldError};
 use crate::geometry::HeadingTable;
+use crate::world::whole_multiple;
 
 /// The state's length: eight sectors and the target's bearing.
 pub const STATE_LEN: usize = 9;
@@ -509,7 +510,7 @@ impl AuthorsWorld {
             p.push.unit_rotation_deg,
             true,
         )?;
-        let units_per_turn = whole(360.0, unit)
+        let units_per_turn = whole_multiple(360.0, unit)
             .filter(|n| (1..=360_000).contains(n))
             .ok_or(WorldError::UnitRotationNotDivisor(unit))? as u32;
         let start = checked(
@@ -517,10 +518,11 @@ impl AuthorsWorld {
             p.box_.start_heading_deg,
             false,
         )?;
-        let start_units = whole(start, unit).ok_or(WorldError::StartHeadingNotMultiple {
-            heading_deg: start,
-            unit_deg: unit,
-        })?;
+        let start_units =
+            whole_multiple(start, unit).ok_or(WorldError::StartHeadingNotMultiple {
+                heading_deg: start,
+                unit_deg: unit,
+            })?;
         let start_units = start_units.rem_euclid(i64::from(units_per_turn)) as u32;
 
         let checkpoints = checkpoint_offsets(
@@ -777,13 +779,6 @@ impl AuthorsWorld {
         self.field_checkpoints = field;
         (success, collided)
     }
-}
-
-/// `value / unit` as a whole number, if it is one up to rounding.
-fn whole(value: f64, unit: f64) -> Option<i64> {
-    let q = value / unit;
-    let k = q.round();
-    ((q - k).abs() <= 1e-9 * k.abs().max(1.0)).then_some(k as i64)
 }
 
 #[cfg(test)]

@@ -234,7 +234,7 @@ fn non_negative(name: &'static str, value: f64) -> Result<(), WorldError> {
 }
 
 /// `value / unit` as a whole number, if it is one up to rounding.
-fn whole_multiple(value: f64, unit: f64) -> Option<i64> {
+pub(crate) fn whole_multiple(value: f64, unit: f64) -> Option<i64> {
     let q = value / unit;
     let k = q.round();
     // Relative tolerance: 360 / 2.5 etc. are exact, but configs may write
