@@ -50,7 +50,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{StepError, WorldError};
 use crate::geometry::HeadingTable;
-use crate::world::whole_multiple;
+use crate::world::{finite, non_negative, positive, whole_multiple};
 
 /// The state's length: eight sectors and the target's bearing.
 pub const STATE_LEN: usize = 9;
@@ -337,19 +337,6 @@ pub struct AuthorsWorld {
     target_distance: f64,
 }
 
-fn checked(name: &'static str, value: f64, positive: bool) -> Result<f64, WorldError> {
-    let ok = value.is_finite() && (!positive || value > 0.0);
-    if ok {
-        Ok(value)
-    } else {
-        Err(WorldError::InvalidNumber {
-            name,
-            value,
-            requirement: if positive { "finite and > 0" } else { "finite" },
-        })
-    }
-}
-
 /// Offsets of the checkpoints in the box frame (x along the heading): the
 /// long faces first (rear, then front, each from +y to -y, ends included),
 /// then the short faces (+y, then -y, from -x to +x, ends excluded), each
@@ -447,45 +434,42 @@ impl AuthorsWorld {
             return Err(WorldError::NoSteps);
         }
         let p = &params;
-        checked("authors.box.depth_px", p.box_.depth_px, true)?;
-        checked("authors.box.width_px", p.box_.width_px, true)?;
-        checked("authors.box.start_x_px", p.box_.start_x_px, false)?;
-        checked("authors.box.start_y_px", p.box_.start_y_px, false)?;
-        checked(
-            "authors.obstacle.centre_x_px",
-            p.obstacle.centre_x_px,
-            false,
-        )?;
-        checked(
-            "authors.obstacle.centre_y_px",
-            p.obstacle.centre_y_px,
-            false,
-        )?;
-        checked("authors.target.x_px", p.target.x_px, false)?;
-        checked("authors.target.y_px", p.target.y_px, false)?;
-        checked(
-            "authors.target.finish_margin_px",
-            p.target.finish_margin_px,
-            false,
-        )?;
-        checked(
-            "authors.wall_point_spacing_px",
-            p.wall_point_spacing_px,
-            true,
-        )?;
-        checked("authors.push.translation_px", p.push.translation_px, false)?;
-        checked("authors.sensing_range_px", p.sensing_range_px, true)?;
-        checked(
-            "authors.collision.obstacle_distance_px",
-            p.collision.obstacle_distance_px,
-            false,
-        )?;
-        checked(
-            "authors.collision.wall_distance_px",
-            p.collision.wall_distance_px,
-            false,
-        )?;
         for (name, v) in [
+            ("authors.box.depth_px", p.box_.depth_px),
+            ("authors.box.width_px", p.box_.width_px),
+            ("authors.wall_point_spacing_px", p.wall_point_spacing_px),
+            ("authors.sensing_range_px", p.sensing_range_px),
+            ("authors.push.unit_rotation_deg", p.push.unit_rotation_deg),
+        ] {
+            positive(name, v)?;
+        }
+        for (name, v) in [
+            ("authors.target.finish_margin_px", p.target.finish_margin_px),
+            ("authors.push.translation_px", p.push.translation_px),
+            (
+                "authors.collision.obstacle_distance_px",
+                p.collision.obstacle_distance_px,
+            ),
+            (
+                "authors.collision.wall_distance_px",
+                p.collision.wall_distance_px,
+            ),
+        ] {
+            non_negative(name, v)?;
+        }
+        let walls = p
+            .walls_px
+            .iter()
+            .flatten()
+            .map(|&v| ("authors.walls_px", v));
+        for (name, v) in [
+            ("authors.box.start_x_px", p.box_.start_x_px),
+            ("authors.box.start_y_px", p.box_.start_y_px),
+            ("authors.box.start_heading_deg", p.box_.start_heading_deg),
+            ("authors.obstacle.centre_x_px", p.obstacle.centre_x_px),
+            ("authors.obstacle.centre_y_px", p.obstacle.centre_y_px),
+            ("authors.target.x_px", p.target.x_px),
+            ("authors.target.y_px", p.target.y_px),
             ("authors.reward.w_goal", p.reward.w_goal),
             ("authors.reward.w_collision", p.reward.w_collision),
             ("authors.reward.w_rotation", p.reward.w_rotation),
@@ -497,27 +481,17 @@ impl AuthorsWorld {
                 "authors.reward.distance_coefficient",
                 p.reward.distance_coefficient,
             ),
-        ] {
-            checked(name, v, false)?;
+        ]
+        .into_iter()
+        .chain(walls)
+        {
+            finite(name, v)?;
         }
-        for wall in &p.walls_px {
-            for &v in wall {
-                checked("authors.walls_px", v, false)?;
-            }
-        }
-        let unit = checked(
-            "authors.push.unit_rotation_deg",
-            p.push.unit_rotation_deg,
-            true,
-        )?;
+        let unit = p.push.unit_rotation_deg;
         let units_per_turn = whole_multiple(360.0, unit)
             .filter(|n| (1..=360_000).contains(n))
             .ok_or(WorldError::UnitRotationNotDivisor(unit))? as u32;
-        let start = checked(
-            "authors.box.start_heading_deg",
-            p.box_.start_heading_deg,
-            false,
-        )?;
+        let start = p.box_.start_heading_deg;
         let start_units =
             whole_multiple(start, unit).ok_or(WorldError::StartHeadingNotMultiple {
                 heading_deg: start,

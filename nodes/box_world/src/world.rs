@@ -221,15 +221,15 @@ fn number(
     }
 }
 
-fn finite(name: &'static str, value: f64) -> Result<(), WorldError> {
+pub(crate) fn finite(name: &'static str, value: f64) -> Result<(), WorldError> {
     number(name, value, "finite", |_| true)
 }
 
-fn positive(name: &'static str, value: f64) -> Result<(), WorldError> {
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<(), WorldError> {
     number(name, value, "finite and > 0", |v| v > 0.0)
 }
 
-fn non_negative(name: &'static str, value: f64) -> Result<(), WorldError> {
+pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<(), WorldError> {
     number(name, value, "finite and >= 0", |v| v >= 0.0)
 }
 
