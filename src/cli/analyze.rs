@@ -168,8 +168,15 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
         .collect::<Vec<_>>()
         .join(", ");
 
-    let report = analyse(&maps, config.entropy())
-        .map_err(|e| Failure::bad_input(anyhow!("{bag_list}: {e}")))?;
+    // Too few runs is not bad input: the counts and the rule's reading are written, with
+    // "threshold not determined" instead of a threshold and an optimum.
+    let analysis = match analyse(&maps, config.entropy()) {
+        Ok(report) => Ok(report),
+        Err(boxpush_analyst::AnalysisError::ThresholdNotDetermined(undetermined)) => {
+            Err(undetermined)
+        }
+        Err(e) => return Err(Failure::bad_input(anyhow!("{bag_list}: {e}"))),
+    };
 
     let out_dir = args.out_dir.unwrap_or_else(|| {
         PathBuf::from("runs")
@@ -191,14 +198,61 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
         partial,
         skipped_messages: stats.skipped,
     };
+    let report: AnalysisReport = match analysis {
+        Ok(report) => report,
+        Err(undetermined) => {
+            let written = boxpush_analyst::write_undetermined_analysis(
+                &out_dir,
+                &undetermined,
+                &maps,
+                &field_drawing(&config),
+                &source,
+            )
+            .context("writing the analysis")?;
+            let shown = Shown {
+                counts: &undetermined.counts,
+                threshold: &undetermined.threshold,
+                unit_rotation_deg: undetermined.unit_rotation_deg,
+                ended: undetermined.episodes_ended,
+                succeeded: undetermined.episodes_succeeded,
+                duplicates: undetermined.rejected.duplicate,
+                optimal: None,
+            };
+            print_summary(
+                &bag_list,
+                &stats,
+                read_s,
+                &maps,
+                &shown,
+                &out_dir,
+                written.paths.len(),
+            );
+            if args.bootstrap > 0 {
+                println!("stability:  no bootstrap: there is no threshold to resample");
+            }
+            if let Some(reason) = &source.partial {
+                eprintln!("boxpush: warning: partial results (--partial): {reason}");
+            }
+            return Ok(());
+        }
+    };
     let written = write_analysis(&out_dir, &report, &maps, &field_drawing(&config), &source)
         .context("writing the analysis")?;
+    let shown = Shown {
+        counts: &report.counts,
+        threshold: &report.threshold,
+        unit_rotation_deg: report.unit_rotation_deg,
+        ended: report.episodes_ended,
+        succeeded: report.episodes_succeeded,
+        duplicates: report.rejected.duplicate,
+        optimal: Some(&report.optimal),
+    };
     print_summary(
         &bag_list,
         &stats,
         read_s,
         &maps,
-        &report,
+        &shown,
         &out_dir,
         written.paths.len(),
     );
@@ -251,6 +305,16 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
                 String::new()
             }
         );
+        if stability.undetermined > 0 {
+            println!(
+                "            {} resamples drew too few runs to name a threshold",
+                stability.undetermined
+            );
+        }
+        // The shares only redraw these runs; the rates' intervals say what they cannot.
+        if let Some(note) = report.threshold.range_note(report.unit_rotation_deg) {
+            println!("            but the bootstrap cannot move a count no run shows: {note}");
+        }
     }
     if let Some(reason) = &source.partial {
         eprintln!("boxpush: warning: partial results (--partial): {reason}");
@@ -470,12 +534,24 @@ pub(super) fn field_drawing(config: &TaskConfig) -> FieldDrawing {
     }
 }
 
+/// What [`print_summary`] shows, from a report or from an analysis whose threshold is not
+/// determined (no optimum).
+struct Shown<'a> {
+    counts: &'a boxpush_analyst::MagnitudeCounts,
+    threshold: &'a boxpush_analyst::ThresholdDecision,
+    unit_rotation_deg: f64,
+    ended: u64,
+    succeeded: u64,
+    duplicates: u64,
+    optimal: Option<&'a boxpush_analyst::OptimalTeamSize>,
+}
+
 fn print_summary(
     bag: &str,
     stats: &ReadStats,
     read_s: f64,
     maps: &ActionMaps,
-    report: &AnalysisReport,
+    report: &Shown<'_>,
     out_dir: &Path,
     files: usize,
 ) {
@@ -490,9 +566,9 @@ fn print_summary(
     );
     println!(
         "read:       {} rotation events, {} states; {} episodes ended, {} successful",
-        stats.rotations, stats.states, report.episodes_ended, report.episodes_succeeded
+        stats.rotations, stats.states, report.ended, report.succeeded
     );
-    let counts = &report.counts;
+    let counts = report.counts;
     let only = if maps.params().successful_episodes_only {
         " (successful episodes only)"
     } else {
@@ -515,22 +591,38 @@ fn print_summary(
         counts.events_excluded,
         counts.zero_rotation_events
     );
-    if report.rejected.duplicate > 0 {
+    if report.duplicates > 0 {
         println!(
             "dropped:    {} repeated rotation events (same episode and step)",
-            report.rejected.duplicate
+            report.duplicates
         );
     }
-    println!("magnitude   degrees   inside  outside  collided");
-    let threshold = &report.threshold;
+    println!(
+        "magnitude   degrees   inside  outside  collided   runs  per run  95 % interval  rate"
+    );
+    let threshold = report.threshold;
     for row in &counts.rows {
-        let mark = if row.magnitude_units == threshold.first_beyond_units {
-            "  <- first below the limit"
+        let rate = threshold
+            .rates
+            .iter()
+            .find(|r| r.magnitude_units == row.magnitude_units);
+        let rate = rate.map_or(String::new(), |r| {
+            format!(
+                " {:>6} {:>8.2}  {:>5.2} .. {:<5.2}  {}",
+                r.runs_inside,
+                r.rate_per_run,
+                r.rate_low,
+                r.rate_high,
+                r.verdict.words()
+            )
+        });
+        let mark = if threshold.determined && row.magnitude_units == threshold.threshold_units {
+            "  <- threshold"
         } else {
             ""
         };
         println!(
-            "{:>9} {:>9} {:>8} {:>8} {:>9}{mark}",
+            "{:>9} {:>9} {:>8} {:>8} {:>9}{rate}{mark}",
             row.magnitude_units,
             row.degrees,
             row.inside,
@@ -538,34 +630,52 @@ fn print_summary(
             row.collided_inside + row.collided_outside
         );
     }
-    println!(
-        "threshold:  {} deg ({} units): {} units has {} applied rotations inside the learning \
-         region, below the limit {} (min_count_per_run {} x {} runs)",
-        threshold.threshold_deg,
-        threshold.threshold_units,
-        threshold.first_beyond_units,
-        threshold.first_beyond_inside,
-        threshold.limit,
-        threshold.min_count_per_run,
-        threshold.runs_counted
-    );
-    if !threshold.above_limit_beyond_units.is_empty() {
+    if !threshold.determined {
+        println!("threshold:  {}", threshold.not_determined_message());
         println!(
-            "note:       magnitudes {:?} reach the limit again beyond the threshold (too few \
-             episodes, or a region off the bottleneck?)",
-            threshold.above_limit_beyond_units
+            "reading:    on these runs the rule would give {} units (the largest magnitude with \
+             at least {} applied rotations inside the learning region); not a threshold",
+            threshold.threshold_units, threshold.limit
+        );
+    } else {
+        println!(
+            "threshold:  {} deg ({} units): the largest magnitude with at least {} applied \
+             rotations inside the learning region (min_count_per_run {} x {} runs); every \
+             larger one has fewer ({} units: {})",
+            threshold.threshold_deg,
+            threshold.threshold_units,
+            threshold.limit,
+            threshold.min_count_per_run,
+            threshold.runs_counted,
+            threshold.first_beyond_units,
+            threshold.first_beyond_inside
         );
     }
-    let optimal = &report.optimal;
-    match &optimal.runner_up {
-        Some(r) => println!(
-            "optimum:    team size {} (EE {:.4} bits; n = {} is {:.4} bits lower)",
-            optimal.team_size, optimal.effective_entropy_bits, r.team_size, r.gap_bits
-        ),
-        None => println!(
-            "optimum:    team size {} (EE {:.4} bits)",
-            optimal.team_size, optimal.effective_entropy_bits
-        ),
+    match threshold.range_note(report.unit_rotation_deg) {
+        Some(note) => println!("confidence: {note}"),
+        None => {
+            println!("confidence: the 95 % intervals on the per-run rates allow no other threshold")
+        }
+    }
+    if !threshold.below_limit_within_units.is_empty() {
+        println!(
+            "note:       magnitudes {:?} fall short of the limit below the threshold (too few \
+             runs, or a region off the bottleneck?)",
+            threshold.below_limit_within_units
+        );
+    }
+    match report.optimal {
+        Some(optimal) => match &optimal.runner_up {
+            Some(r) => println!(
+                "optimum:    team size {} (EE {:.4} bits; n = {} is {:.4} bits lower)",
+                optimal.team_size, optimal.effective_entropy_bits, r.team_size, r.gap_bits
+            ),
+            None => println!(
+                "optimum:    team size {} (EE {:.4} bits)",
+                optimal.team_size, optimal.effective_entropy_bits
+            ),
+        },
+        None => println!("optimum:    none: without a threshold there is no effective entropy"),
     }
     let maps_written = counts.largest_applied_units;
     let last = if maps_written > 1 {
@@ -573,8 +683,13 @@ fn print_summary(
     } else {
         String::new()
     };
+    let entropy_files = if report.optimal.is_some() {
+        " entropy.csv, effective_entropy.png,"
+    } else {
+        ""
+    };
     println!(
-        "wrote:      {} ({files} files: {}{last}, action_map_counts.csv, entropy.csv, effective_entropy.png, report.json)",
+        "wrote:      {} ({files} files: {}{last}, action_map_counts.csv,{entropy_files} report.json)",
         out_dir.display(),
         action_map_file_name(1)
     );

@@ -100,9 +100,13 @@ struct PredictSummary<'a> {
     episodes_per_seed: u64,
     runs_counted: u64,
     repeats_folded: u64,
-    threshold_deg: f64,
-    threshold_units: u64,
-    optimal_team_size: u64,
+    /// Whether the runs were enough to name a threshold; when not, the threshold and the
+    /// optimum are `null` and `threshold_statement` says how many more runs are needed.
+    threshold_determined: bool,
+    threshold_statement: String,
+    threshold_deg: Option<f64>,
+    threshold_units: Option<u64>,
+    optimal_team_size: Option<u64>,
     bootstrap: &'a Value,
     paper_threshold_deg: f64,
     optimum_at_paper_threshold: usize,
@@ -424,7 +428,8 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
 
     let report_path = report_dir.join("report.json");
     let report = read_json(&report_path)?;
-    let stability = if args.bootstrap > 0 {
+    let determined = report["threshold_determined"].as_bool().unwrap_or(true);
+    let stability = if args.bootstrap > 0 && determined {
         read_json(&report_dir.join("bootstrap.json"))?
     } else {
         Value::Null
@@ -442,9 +447,18 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
         episodes_per_seed: args.episodes,
         runs_counted: counts["episodes_counted"].as_u64().unwrap_or(0),
         repeats_folded: counts["repeats_folded"].as_u64().unwrap_or(0),
-        threshold_deg: number(&report, "threshold_deg", &report_path)?,
-        threshold_units: report["threshold_units"].as_u64().unwrap_or(0),
-        optimal_team_size: report["optimal_team_size"].as_u64().unwrap_or(0),
+        threshold_determined: determined,
+        threshold_statement: report["threshold_statement"]
+            .as_str()
+            .unwrap_or_default()
+            .to_owned(),
+        threshold_deg: if determined {
+            Some(number(&report, "threshold_deg", &report_path)?)
+        } else {
+            None
+        },
+        threshold_units: report["threshold_units"].as_u64(),
+        optimal_team_size: report["optimal_team_size"].as_u64(),
         bootstrap: &stability,
         paper_threshold_deg: paper.threshold_deg,
         optimum_at_paper_threshold: paper.optimum,
@@ -457,17 +471,24 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     let path = report_dir.join("report.md");
     write_bytes_atomically(&path, markdown.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
-    println!(
-        "predict: optimal team size {} (threshold {} deg, measured from {} runs of {} seeds); \
-         {}; report in {} ({:.0} s)",
-        summary.optimal_team_size,
-        summary.threshold_deg,
-        summary.runs_counted,
-        kept.len(),
-        spread_line(&stability, summary.optimal_team_size),
-        path.display(),
-        seconds.total
-    );
+    match (summary.optimal_team_size, summary.threshold_deg) {
+        (Some(optimum), Some(threshold_deg)) => println!(
+            "predict: optimal team size {optimum} (threshold {threshold_deg} deg, measured from \
+             {} runs of {} seeds); {}; report in {} ({:.0} s)",
+            summary.runs_counted,
+            kept.len(),
+            spread_line(&stability, &report, optimum),
+            path.display(),
+            seconds.total
+        ),
+        _ => println!(
+            "predict: no optimal team size: {} ({} seeds kept); report in {} ({:.0} s)",
+            summary.threshold_statement,
+            kept.len(),
+            path.display(),
+            seconds.total
+        ),
+    }
     Ok(())
 }
 
@@ -494,8 +515,10 @@ fn paper_comparison(config: &TaskConfig) -> anyhow::Result<PaperComparison> {
     })
 }
 
-/// "the bootstrap puts 52 % on 8 (also 2: 30 %, ...)" from bootstrap.json.
-fn spread_line(stability: &Value, optimum: u64) -> String {
+/// "the bootstrap puts 52 % on 8 (also 2: 30 %, ...)" from bootstrap.json, and, when the
+/// 95 % intervals on the per-run rates allow more than one threshold (report.json's
+/// `threshold_range_note`), what the bootstrap cannot see: it only redraws these runs.
+fn spread_line(stability: &Value, report: &Value, optimum: u64) -> String {
     let Some(tally) = stability["optimal_team_size"].as_object() else {
         return "no bootstrap".to_owned();
     };
@@ -515,8 +538,15 @@ fn spread_line(stability: &Value, optimum: u64) -> String {
         .filter(|(size, _)| *size != optimum)
         .map(|(size, n)| format!("{size}: {}", share(*n)))
         .collect();
+    let caveat = match report["threshold_range_note"].as_str() {
+        Some(note) => format!(
+            ", but it redraws only these {} runs and cannot move a count no run shows: {note}",
+            stability["runs"]
+        ),
+        None => String::new(),
+    };
     format!(
-        "the bootstrap over seeds and runs puts {} of its resamples on {optimum}{}",
+        "the bootstrap over seeds and runs puts {} of its resamples on {optimum}{}{caveat}",
         share(at_optimum),
         if others.is_empty() {
             String::new()
@@ -531,23 +561,43 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
     let kept: Vec<String> = s.kept_seeds.iter().map(u64::to_string).collect();
     let rule = &report["threshold_rule"];
     md.push_str(&format!("# Predicted optimal team size: {stem}\n\n"));
+    let (Some(optimum), Some(threshold_deg), Some(threshold_units)) =
+        (s.optimal_team_size, s.threshold_deg, s.threshold_units)
+    else {
+        md.push_str(&format!(
+            "- **No optimal team size predicted: {}.** The rule names a threshold only from \
+             enough runs that a rotation no run showed can be told from one beyond the limit \
+             (`min_count_per_run` {} a run); with fewer, no effective entropy is computed.\n",
+            s.threshold_statement, rule["min_count_per_run"]
+        ));
+        push_counts(&mut md, report, |row| {
+            row["magnitude_units"]
+                .as_u64()
+                .and_then(|u| rule["rates"].get(u.saturating_sub(1) as usize))
+                .and_then(|r| r["verdict"].as_str())
+                .unwrap_or("")
+                .replace('_', " ")
+        });
+        return md;
+    };
     md.push_str(&format!(
-        "- **Predicted optimal team size: {}**, the argmax of effective entropy under the \
-         measured threshold; {}.\n",
-        s.optimal_team_size,
-        spread_line(s.bootstrap, s.optimal_team_size)
+        "- **Predicted optimal team size: {optimum}**, the argmax of effective entropy under \
+         the measured threshold; {}.\n",
+        spread_line(s.bootstrap, report, optimum)
     ));
     md.push_str(&format!(
-        "- **Rotation threshold measured from the runs: {} deg** ({} units): {} units has {} \
-         applied rotations inside the learning region, below the limit {} \
-         (`min_count_per_run` {} x {} runs).\n",
-        s.threshold_deg,
-        s.threshold_units,
-        rule["first_beyond_units"],
-        rule["first_beyond_inside"],
+        "- **Rotation threshold measured from the runs: {threshold_deg} deg** \
+         ({threshold_units} units), the largest magnitude with at least {} applied rotations \
+         inside the learning region (`min_count_per_run` {} x {} runs); every larger one has \
+         fewer ({} units: {}). {}.\n",
         rule["limit"],
         rule["min_count_per_run"],
-        s.runs_counted
+        s.runs_counted,
+        rule["first_beyond_units"],
+        rule["first_beyond_inside"],
+        report["threshold_range_note"]
+            .as_str()
+            .unwrap_or("The 95 % intervals on the per-run rates allow no other threshold")
     ));
     md.push_str(&format!(
         "- **The paper** (Ji & Jin 2024) reports a threshold of 15 deg and an optimum of 5 \
@@ -583,7 +633,7 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
     md.push_str("| team size | effective entropy (bits) | total entropy (bits) |\n|---|---|---|\n");
     if let Some(rows) = report["entropy_report"]["rows"].as_array() {
         for row in rows {
-            let bold = row["team_size"].as_u64() == Some(s.optimal_team_size);
+            let bold = row["team_size"].as_u64() == Some(optimum);
             let ee = format!(
                 "{:.4}",
                 row["effective_entropy_bits"].as_f64().unwrap_or(f64::NAN)
@@ -597,6 +647,18 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
         }
     }
 
+    push_counts(&mut md, report, |row| {
+        if row["magnitude_units"].as_u64().unwrap_or(0) <= threshold_units {
+            "within".to_owned()
+        } else {
+            "beyond".to_owned()
+        }
+    });
+    md
+}
+
+/// The counts table (its last column from `verdict`), the action maps and the closing line.
+fn push_counts(md: &mut String, report: &Value, verdict: impl Fn(&Value) -> String) {
     md.push_str("\n## Counts per rotation magnitude\n\n");
     md.push_str(
         "Applied rotations over the counted runs, by where the box centre was when it \
@@ -606,14 +668,12 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
     if let Some(rows) = report["counts"]["rows"].as_array() {
         for row in rows {
             let units = row["magnitude_units"].as_u64().unwrap_or(0);
-            let verdict = if units <= s.threshold_units {
-                "within"
-            } else {
-                "beyond"
-            };
             md.push_str(&format!(
-                "| {units} | {} | {} | {} | {verdict} |\n",
-                row["degrees"], row["inside"], row["outside"]
+                "| {units} | {} | {} | {} | {} |\n",
+                row["degrees"],
+                row["inside"],
+                row["outside"],
+                verdict(row)
             ));
         }
     }
@@ -630,10 +690,17 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
         let file = action_map_file_name(units as u32);
         md.push_str(&format!("![{units} units]({file})\n"));
     }
+    if report["threshold_determined"] == false {
+        md.push_str(
+            "\nEvery number is in `predict.json` and `report.json` beside this file (the \
+             rule's reading and the 95 % interval of each magnitude's rate per run under \
+             `threshold_rule`); the counts in `action_map_counts.csv`.\n",
+        );
+        return;
+    }
     md.push_str(
         "\nEvery number is in `predict.json` and `report.json` beside this file; the counts \
          in `action_map_counts.csv`, the entropy table in `entropy.csv`, the bootstrap's \
          tallies in `bootstrap.json`.\n",
     );
-    md
 }

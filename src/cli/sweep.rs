@@ -463,6 +463,15 @@ fn default_report_dir(stem: &str) -> PathBuf {
 /// Reads a predict report folder's report.json and entropy.csv.
 fn read_report(dir: &Path) -> anyhow::Result<Prediction> {
     let json: serde_json::Value = read_json(&dir.join("report.json"))?;
+    if json["threshold_determined"] == false {
+        bail!(
+            "{}: no prediction to compare: {}",
+            dir.join("report.json").display(),
+            json["threshold_statement"]
+                .as_str()
+                .unwrap_or("threshold not determined")
+        );
+    }
     let optimal = json["optimal_team_size"].as_u64().ok_or_else(|| {
         anyhow!(
             "{}: no optimal_team_size",

@@ -628,6 +628,10 @@ pub struct MagnitudeCount {
     pub degrees: f64,
     /// Applied rotations with the box centre in the learning region.
     pub inside: u64,
+    /// Counted runs with at least one of those (at most `inside`): the
+    /// threshold rule's confidence counts runs, not rotations, for its lower
+    /// bound (see [`crate::analysis`]).
+    pub runs_inside: u64,
     /// Applied rotations elsewhere.
     pub outside: u64,
     /// Rejected (colliding) rotations in the region; not in `inside`.
@@ -970,11 +974,14 @@ impl ActionMaps {
                 magnitude_units: units,
                 degrees: f64::from(units) * self.unit_rotation_deg,
                 inside: 0,
+                runs_inside: 0,
                 outside: 0,
                 collided_inside: 0,
                 collided_outside: 0,
             })
             .collect();
+        // (magnitude, episode) pairs with an applied rotation inside.
+        let mut runs_inside: BTreeSet<(u32, u32)> = BTreeSet::new();
         let mut zero = 0;
         let mut counted = 0;
         let mut largest_applied = 0;
@@ -991,7 +998,12 @@ impl ActionMaps {
                 continue;
             };
             match (event.collided, event.inside) {
-                (false, true) => row.inside += 1,
+                (false, true) => {
+                    row.inside += 1;
+                    if runs_inside.insert((event.magnitude_units, event.episode)) {
+                        row.runs_inside += 1;
+                    }
+                }
                 (false, false) => row.outside += 1,
                 (true, true) => row.collided_inside += 1,
                 (true, false) => row.collided_outside += 1,

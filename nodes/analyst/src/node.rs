@@ -8,7 +8,9 @@
 //! listened gives the same numbers offline (tested). The analysis of a batch runs on a
 //! blocking thread while the node keeps reading, so a long Monte Carlo estimate never makes
 //! it drop events. Until the data give a threshold (the first episodes may have no
-//! successful run), it says why on rosout once and publishes nothing.
+//! successful run, or fewer runs than the threshold rule needs:
+//! [`crate::analysis::min_runs_for_threshold`]), it says why on rosout once and publishes
+//! nothing.
 
 use std::future::Future;
 
