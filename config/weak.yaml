@@ -1,102 +1,119 @@
-# boxpush task: WEAK agents (the paper's verification case, Sec. 4.3).
+# boxpush task: WEAK agents (the paper's verification case, Sec. 4.3) in the authors'
+# own environment (`box_world.model: authors`).
 #
 # A ROS 2 parameter file: each top-level key is a node name, and its
 # `ros__parameters` are that node's declared parameters. `boxpush` reads the
 # whole file; each node reads its own section.
 #
 # Every number says where it comes from:
-#   [paper]  stated in Ji & Jin (2024)
-#   [recon]  not in the paper; a reconstruction, justified in docs/task-model.md
+#   [authors]  the authors' public code (jihao2021/box-pushing, old_code/),
+#              as restated in docs/task-model.md with the file each came from
+#   [paper]    stated in Ji & Jin (2024)
+#   [ours]     not in either; our choice, justified in docs/task-model.md
 #
-# Lengths are metres, angles degrees.
+# Lengths are pixels (y pointing down), angles degrees. Poses, action maps and
+# learning regions are reported in metres at authors.metres_per_px.
+# config/reconstruction.yaml keeps our earlier reconstruction of the task.
 
 box_world:
   ros__parameters:
-    field:
-      width_m: 24.0          # [recon] corridor length along x
-      height_m: 10.0         # [recon] distance between the side walls
-    obstacle:
-      centre_x_m: 12.0       # [recon] disc in the middle of the corridor
-      centre_y_m: 5.0        # [recon]
-      radius_m: 2.0          # [recon] leaves two 3 m gaps, narrower than the box's 4 m long side
-    box:
-      width_m: 1.0           # [recon] short side (box x axis; regions R1-R4 push on the long faces)
-      length_m: 4.0          # [recon] long side (box y axis), starts across the corridor
-      start_x_m: 4.0         # [recon]
-      start_y_m: 5.0         # [recon]
-      start_heading_deg: 0.0 # [recon] long side across the corridor: it must rotate to pass a gap
-    goal:
-      x_m: 21.0              # [recon] the '+' the distance reward pulls towards
-      y_m: 5.0               # [recon]
-      finish_x_m: 21.0       # [recon] success when the box centre crosses this line
-    push:
-      unit_rotation_deg: 2.5 # [paper] 2.5 deg per push for weak agents (only rotation is halved)
-      translation_m: 0.25    # [recon] box travel per unit push
-      ring_moves_per_step: 3 # [recon] 3 = any region reachable in one step
-    sensing:
-      range_m: 1.0           # [recon] reach of the 8 sensing segments beyond the box faces
-    episode:
-      max_steps: 150         # [recon] step limit of an episode
-    reward:
-      w_distance: 1.0        # [recon] w1, per metre of progress towards the goal
-      w_rotation: 1.0        # [recon] w2, per unit of alignment of the long side with the corridor
-      w_collision: 1.0       # [recon] w3, per rejected (colliding) move
-      w_goal: 10.0           # [recon] w4, on reaching the finish line
-    lockstep:                # how the box_world node waits for the team over DDS (docs/lockstep.md)
-      choice_timeout_ms: 1000  # [recon] wait for a step's choices; then a missing agent counts as not pushing
-      startup_timeout_s: 30.0  # [recon] wait for the whole team to be discovered before the first step
+    model: authors               # [authors] the authors' world; `reconstruction` is ours (docs/task-model.md)
+    authors:
+      box:
+        depth_px: 60.0           # [authors] extent along the heading (constant.py box_width)
+        width_px: 150.0          # [authors] extent across the heading (constant.py box_height)
+        start_x_px: 120.0        # [authors] fixed start (pygame_env.py reset)
+        start_y_px: 240.0        # [authors]
+        start_heading_deg: 0.0   # [authors] heading +x (Box.py)
+      obstacle:
+        centre_x_px: 270.0       # [authors] on the box's straight path
+        centre_y_px: 240.0       # [authors]
+        radius_px: 15.0          # [authors]
+      target:
+        x_px: 450.0              # [authors] the point the distance reward pulls towards
+        y_px: 240.0              # [authors]
+        finish_margin_px: 15.0   # [authors] success: any checkpoint beyond x_px + 15 = 465
+      field_px: [600.0, 480.0]   # [authors] the picture's extent; the walls bound the box
+      walls_px:                  # [authors] setup_background.py: each a row of collision points
+        room_left: [20.0, 24.0, 20.0, 456.0]
+        room_top: [20.0, 24.0, 300.0, 24.0]
+        room_bottom: [20.0, 456.0, 300.0, 456.0]
+        funnel_top: [300.0, 24.0, 450.0, 120.0]
+        funnel_bottom: [300.0, 456.0, 450.0, 360.0]
+        corridor_top: [450.0, 120.0, 600.0, 120.0]
+        corridor_bottom: [450.0, 360.0, 600.0, 360.0]
+      wall_point_spacing_px: 10.0  # [authors] one point every 10 px along the wall's longer axis
+      push:
+        translation_px: 5.0      # [authors] per push along or across the heading
+        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept: docs/task-model.md)
+      collision:
+        points_per_long_face: 9  # [authors] checkpoints on each 150 px face
+        points_per_short_face: 3 # [authors] checkpoints on each 60 px face
+        obstacle_distance_px: 15.0  # [authors] a checkpoint nearer the obstacle centre collides
+        wall_distance_px: 5.0    # [authors] a checkpoint nearer a wall point collides
+      sensing_range_px: 150.0    # [authors] sector state: obstacle and wall points within 150 px
+      reward:
+        w_goal: 0.6              # [authors]
+        w_collision: 0.1         # [authors]
+        w_rotation: 0.1          # [authors]
+        w_distance: 0.2          # [authors]
+        goal: 900.0              # [authors] on reaching the goal
+        collision: -900.0        # [authors] on a collision (ends the episode)
+        rotation_offset: 0.98    # [authors] rotation term cos(team turn) - 0.98, every step
+        distance_coefficient: 1.0  # [authors] old_code/constant.py (later versions: 2.5)
+      max_steps: 500             # [authors] step cap, not a terminal transition
+      metres_per_px: 0.01        # [ours] report scale: the field is 6 x 4.8 m
+    lockstep:                    # how the box_world node waits for the team over DDS (docs/lockstep.md)
+      choice_timeout_ms: 1000    # [ours] wait for a step's choices; then a missing agent does not push
+      startup_timeout_s: 30.0    # [ours] wait for the whole team to be discovered before the first step
 
 agent:
   ros__parameters:
-    dqn:                          # all [recon]: the paper gives no DQN details; calibrated in docs/calibration.md
-      hidden_sizes: [64, 64]      # MLP 9 -> 64 -> 64 -> 6
-      dueling: true               # value + advantage heads (the earlier papers' architecture, per a secondary source)
-      learning_rate: 0.001        # Adam, while epsilon decays
-      learning_rate_end: 0.0      # Adam at the last episode, linear after the decay: freezes the greedy policy
-      gamma: 0.95                 # discount per step
-      loss: huber                 # TD loss: huber, or mse (the authors': squared error over all six actions)
-      huber_delta: 1.0            # Huber loss transition, Q units
-      epsilon_start: 1.0          # exploration at episode 0
-      epsilon_end: 0.01           # exploration after the decay (0.05 left greedy teams stuck, see calibration)
-      epsilon_decay_episodes: 300 # linear decay length, episodes
-      epsilon_decay_steps: 0      # > 0: decay per environment step over this many instead (authors: 100000)
-      random_steps: 0             # first environment steps at random (authors: 2000)
-      replay_capacity: 50000      # transitions per agent
-      batch_size: 32              # transitions per gradient step
-      learning_starts: 500        # transitions collected before the first gradient step
-      train_every_steps: 1        # env steps per gradient step
-      target_update_steps: 250    # gradient steps per target-network copy
+    dqn:                          # [authors] old_code/Boxer.py, run_this.py
+      hidden_sizes: [16]          # [authors] one hidden layer of 16 ReLU units
+      dueling: true               # [authors] value head + mean-subtracted advantage head
+      learning_rate: 0.001        # [authors] Adam
+      learning_rate_end: 0.001    # [authors] constant
+      gamma: 0.99                 # [authors]
+      loss: mse                   # [authors] mean squared TD error over the six actions
+      huber_delta: 1.0            # not read with loss: mse
+      epsilon_start: 1.0          # [authors]
+      epsilon_end: 0.005          # [authors]
+      epsilon_decay_episodes: 1   # not read: epsilon_decay_steps decays per step instead
+      epsilon_decay_steps: 100000 # [authors] linear, per environment step, after the random steps
+      random_steps: 2000          # [authors] warm-up steps at random
+      replay_capacity: 1000       # [authors] transitions per agent
+      batch_size: 32              # [authors]
+      learning_starts: 2000       # [authors] learning starts after the warm-up
+      train_every_steps: 5        # [authors] a learning step every 5 environment steps
+      target_update_steps: 200    # [authors] learning steps per target-network copy
 
 trainer:
   ros__parameters:
     team_size: 20                  # [paper] the large team for weak agents (Sec. 4.3)
-    episodes: 500                  # [recon] training episodes per seed (paper: 40,000)
-    seeds: 10                      # [recon] seeds trained by default (paper: 100)
-    checkpoint_every_episodes: 50  # [recon] atomic checkpoint interval
-    envs_per_seed: 8               # [recon] box worlds run side by side per seed (one forward for all)
-    success_score: 0.8             # [recon] greedy score at which a seed counts as trained (docs/calibration.md)
+    episodes: 8000                 # [authors] training episodes per seed
+    seeds: 10                      # [ours] seeds trained by default (authors and paper: 100, --paper-scale)
+    checkpoint_every_episodes: 500 # [ours] atomic checkpoint interval
+    envs_per_seed: 1               # [authors] one world per seed
+    success_score: 1.0             # [authors] the greedy test is one episode from the fixed start: pass or fail
 
 analyst:
   ros__parameters:
     entropy:
-      max_team_size: 20         # [recon] team sizes 1..max_team_size in the entropy table
-      monte_carlo_samples: 200000  # [recon] team draws per team size for the Monte Carlo estimate
-      seed: 0                   # [recon] root seed of the Monte Carlo estimate
+      max_team_size: 20         # [ours] team sizes 1..max_team_size in the entropy table
+      monte_carlo_samples: 200000  # [ours] team draws per team size for the Monte Carlo estimate
+      seed: 0                   # [ours] root seed of the Monte Carlo estimate
       paper_threshold_deg: 10.0 # [paper] Fig. 9 threshold; `boxpush entropy` uses it unless
                                 #         --threshold-deg is given. `predict` measures its own.
     action_map:                 # the rotation maps and the threshold rule (nodes/analyst/src/analysis.rs)
-      learning_region:          # [recon] the effective learning region (paper Fig. 4): the approach to the
-                                #         two gaps, from 2 m before the disc's front to its centre line,
-                                #         where the box must have turned to fit a gap; world frame, metres
-        lower_gap_approach:
-          rectangle_m: [8.0, 12.0, 0.0, 5.0]   # [recon] [x_min, x_max, y_min, y_max]
-        upper_gap_approach:
-          rectangle_m: [8.0, 12.0, 5.0, 10.0]  # [recon]
-                                # a shape may instead be a polygon: `polygon_m: [x0, y0, x1, y1, x2, y2, ...]`
-      min_count_per_run: 0.25   # [recon] a magnitude with fewer applied rotations inside the region than
+      learning_region:          # [ours] the effective learning region (paper Fig. 4): where the box
+                                #         passes the obstacle, from 90 px before its centre to 30 px
+                                #         after, the room's full height; metres (1 px = 0.01 m)
+        obstacle_approach:
+          rectangle_m: [1.8, 3.0, 0.24, 4.56]   # [ours] [x_min, x_max, y_min, y_max]
+      min_count_per_run: 0.25   # [ours] a magnitude with fewer applied rotations inside the region than
                                 #         this x the runs counted is beyond the threshold (paper Sec. 4.2:
-                                #         "a set limit"); per run, so 10 seeds and 100 are judged alike.
-                                #         0.25 = seen in the region at least once per four runs
+                                #         "a set limit"); per run, so 10 seeds and 100 are judged alike
       successful_episodes_only: true  # [paper] maps "combine all successful box-pushing runs" (Sec. 4.2)
-      distinct_runs_only: true  # [recon] a greedy team repeats one trajectory exactly: repeats of a run
-                                #         within one trained seed count once (docs/calibration.md)
+      distinct_runs_only: true  # [ours] a greedy team repeats one trajectory exactly: repeats of a run
+                                #         within one trained seed count once

@@ -20,7 +20,7 @@ use crate::util::{boxpush, config, root, text};
 
 const T0: u64 = 1_704_067_200_000_000_000;
 const UNIT_DEG: f64 = 5.0;
-/// config/strong.yaml's min_count_per_run.
+/// config/reconstruction.yaml's min_count_per_run.
 const LIMIT_PER_RUN: f64 = 0.25;
 
 /// One message of a test run, in log-time order.
@@ -107,7 +107,7 @@ struct Expected {
     effective_entropy_bits: Vec<f64>,
 }
 
-/// The default learning region of config/strong.yaml.
+/// The default learning region of config/reconstruction.yaml.
 fn in_default_region(x: f64, y: f64) -> bool {
     (8.0..=12.0).contains(&x) && (0.0..=10.0).contains(&y)
 }
@@ -211,12 +211,16 @@ fn write_bag(dir: &Path, messages: &[Msg]) {
 /// strong.yaml with a quick Monte Carlo and the given replacements, as
 /// `dir/<name>`.
 fn config_with(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let mut text = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    let mut text =
+        std::fs::read_to_string(config("reconstruction.yaml")).expect("reconstruction.yaml");
     for (from, to) in [("monte_carlo_samples: 200000", "monte_carlo_samples: 3000")]
         .iter()
         .chain(edits)
     {
-        assert!(text.contains(from), "`{from}` is not in strong.yaml");
+        assert!(
+            text.contains(from),
+            "`{from}` is not in reconstruction.yaml"
+        );
         text = text.replacen(from, to, 1);
     }
     let path = dir.join(name);

@@ -270,7 +270,7 @@ fn a_random_team_of_the_default_task_reaches_the_goal_in_at_most_a_fifth_of_runs
     // The calibration's second half (docs/calibration.md): the strong task,
     // a 10-agent team pushing from random regions at every step.
     let dir = tempfile::tempdir().expect("tempdir");
-    let strong = config("strong.yaml");
+    let strong = config("reconstruction.yaml");
     let output = boxpush(
         dir.path(),
         &[

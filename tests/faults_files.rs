@@ -461,7 +461,7 @@ fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
     }
 
     // Task configs: cut, with bytes changed, and mangled.
-    let task = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    let task = std::fs::read_to_string(config("reconstruction.yaml")).expect("reconstruction.yaml");
     let mut config_variants: Vec<(String, Vec<u8>, Expect)> = Vec::new();
     for at in offsets(task.len(), 14) {
         config_variants.push((

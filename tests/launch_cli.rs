@@ -351,7 +351,10 @@ fn the_live_analyst_and_the_offline_analysis_of_the_bag_agree() {
                 "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
                 "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
             ),
-            ("min_count_per_run: 0.25 ", "min_count_per_run: 0.1 "),
+            // Reports after 3 and 6 runs, each episode a run of its own: at 1.25 a
+            // run, three are enough to name a threshold (`min_runs_for_threshold`).
+            ("min_count_per_run: 0.25 ", "min_count_per_run: 1.25 "),
+            ("distinct_runs_only: true", "distinct_runs_only: false"),
             // A debug build's Monte Carlo at 200,000 draws per size takes seconds per report.
             ("monte_carlo_samples: 200000", "monte_carlo_samples: 20000"),
         ],
@@ -580,7 +583,7 @@ fn agents_in_train_mode_learn_online_from_the_stream() {
     command
         .args(["launch", "--no-analyst", "--mode", "train", "--team", "2"])
         .arg("--config")
-        .arg(config("strong.yaml"))
+        .arg(config("reconstruction.yaml"))
         .args([
             "--episodes",
             "5",

@@ -161,7 +161,7 @@ pub fn greedy_weights(dir: &Path, team: u32) -> PathBuf {
     let out = dir.join("train");
     let output = Command::new(exe())
         .args(["train", "--config"])
-        .arg(config("strong.yaml"))
+        .arg(config("reconstruction.yaml"))
         .args([
             "--team",
             &team.to_string(),

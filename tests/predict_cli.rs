@@ -28,7 +28,9 @@ fn tiny(dir: &Path, success_score: &str) -> std::path::PathBuf {
                 "rectangle_m: [8.0, 12.0, 5.0, 10.0]",
                 "rectangle_m: [0.0, 24.0, 5.0, 10.0]",
             ),
-            ("min_count_per_run: 0.25 ", "min_count_per_run: 0.1 "),
+            // Two runs (one per seed): 2.0 a run is the smallest limit at which two runs
+            // can name a threshold (`min_runs_for_threshold`).
+            ("min_count_per_run: 0.25 ", "min_count_per_run: 2.0 "),
             ("team_size: 10 ", "team_size: 3 "),
             ("episodes: 500 ", "episodes: 10 "),
             ("success_score: 0.8 ", &score),

@@ -4,6 +4,8 @@
 //! - `analyze_cli`: `boxpush analyze` numbers against an independent count,
 //!   for bags from boxpush_recorder and Python rosbags (MCAP, sqlite3); a
 //!   changed world or learning region changes the counts; bad bags refused.
+//! - `authors_cli`: the authors' world (the default task) end to end: a tiny
+//!   sweep scored by one greedy episode per seed, and a seed's bits.
 //! - `bag_cli`: `boxpush bag info` and `boxpush bag recover` output, and
 //!   refusals of files that are not bags.
 //! - `config_errors`: bad task configs are refused with file, key and reason,
@@ -49,6 +51,7 @@
 mod util;
 
 mod analyze_cli;
+mod authors_cli;
 mod bag_cli;
 mod config_errors;
 mod entropy_cli;

@@ -10,10 +10,11 @@ use std::time::{Duration, Instant};
 
 use crate::util::{boxpush, config, text};
 
-/// config/strong.yaml with a tiny network and short, few episodes:
+/// config/reconstruction.yaml with a tiny network and short, few episodes:
 /// `episodes` per seed, a checkpoint every 4, 2 worlds side by side.
 pub fn tiny_config(dir: &Path, episodes: u32) -> PathBuf {
-    let original = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    let original =
+        std::fs::read_to_string(config("reconstruction.yaml")).expect("reconstruction.yaml");
     let mut text = original.clone();
     for (from, to) in [
         ("hidden_sizes: [64, 64]", "hidden_sizes: [16]"),
@@ -30,7 +31,10 @@ pub fn tiny_config(dir: &Path, episodes: u32) -> PathBuf {
         ),
         ("envs_per_seed: 8 ", "envs_per_seed: 2 "),
     ] {
-        assert!(text.contains(from), "`{from}` is not in strong.yaml");
+        assert!(
+            text.contains(from),
+            "`{from}` is not in reconstruction.yaml"
+        );
         text = text.replacen(from, to, 1);
     }
     let path = dir.join("tiny.yaml");

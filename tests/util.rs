@@ -28,19 +28,23 @@ pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
 
-/// Writes `config/strong.yaml` with one line replaced into `dir`, returning
+/// Writes `config/reconstruction.yaml` with one line replaced into `dir`, returning
 /// the new file's path. Panics if `from` is not in the file, so a test can
 /// never silently check an unmodified config.
 pub fn strong_config_with(dir: &Path, from: &str, to: &str) -> PathBuf {
     strong_config_edited(dir, "bad.yaml", &[(from, to)])
 }
 
-/// Writes `config/strong.yaml` with each `(from, to)` replaced once into `dir/name`,
+/// Writes `config/reconstruction.yaml` with each `(from, to)` replaced once into `dir/name`,
 /// returning its path. Panics if a `from` is not in the file.
 pub fn strong_config_edited(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
-    let mut text = std::fs::read_to_string(config("strong.yaml")).expect("strong.yaml");
+    let mut text =
+        std::fs::read_to_string(config("reconstruction.yaml")).expect("reconstruction.yaml");
     for (from, to) in edits {
-        assert!(text.contains(from), "`{from}` is not in strong.yaml");
+        assert!(
+            text.contains(from),
+            "`{from}` is not in reconstruction.yaml"
+        );
         text = text.replacen(from, to, 1);
     }
     let path = dir.join(name);

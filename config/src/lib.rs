@@ -94,6 +94,11 @@ impl TaskConfig {
 
     /// Parses and validates config text; `file` is only used in errors.
     pub fn from_yaml(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        world_sections_match_model(text).map_err(|(key, reason)| ConfigError {
+            file: file.to_path_buf(),
+            key: Some(key),
+            reason,
+        })?;
         let deserializer = serde_yaml_ng::Deserializer::from_str(text);
         let config: TaskConfig =
             serde_path_to_error::deserialize(deserializer).map_err(|error| {
@@ -119,6 +124,71 @@ impl TaskConfig {
         // Serialising plain structs of numbers, strings and vectors cannot fail.
         serde_yaml_ng::to_string(self).unwrap_or_default()
     }
+}
+
+/// A world section names exactly the sections its `model` reads: all of the
+/// reconstruction's, or `authors`. A section of the other model would be
+/// silently ignored, and a missing one silently defaulted, so both are
+/// refused here, before the typed read fills in defaults.
+fn world_sections_match_model(text: &str) -> Result<(), (String, String)> {
+    use boxpush_box_world::params::{AUTHORS_SECTION, RECONSTRUCTION_SECTIONS};
+    const W: &str = "box_world.ros__parameters";
+    // Text that does not parse, or has no world section, is left to the
+    // typed read, whose errors name the line and key.
+    let Ok(root) = serde_yaml_ng::from_str::<serde_yaml_ng::Value>(text) else {
+        return Ok(());
+    };
+    let Some(world) = root
+        .get("box_world")
+        .and_then(|n| n.get("ros__parameters"))
+        .and_then(|p| p.as_mapping())
+    else {
+        return Ok(());
+    };
+    let model = match world.get("model").map(|m| m.as_str()) {
+        None => "reconstruction",
+        Some(Some(m)) => m,
+        // Not a string: the typed read says what it must be.
+        Some(None) => return Ok(()),
+    };
+    let has = |name: &str| world.contains_key(name);
+    match model {
+        "authors" => {
+            if let Some(extra) = RECONSTRUCTION_SECTIONS.iter().find(|s| has(s)) {
+                return Err((
+                    format!("{W}.{extra}"),
+                    format!(
+                        "is a section of the reconstruction world, not read with model: authors \
+                         (the authors' world takes all its numbers from `{AUTHORS_SECTION}`); remove it"
+                    ),
+                ));
+            }
+            if !has(AUTHORS_SECTION) {
+                return Err((
+                    format!("{W}.{AUTHORS_SECTION}"),
+                    "missing: model: authors needs the authors' world's section".to_owned(),
+                ));
+            }
+        }
+        "reconstruction" => {
+            if has(AUTHORS_SECTION) {
+                return Err((
+                    format!("{W}.{AUTHORS_SECTION}"),
+                    "is read only with model: authors; set `model: authors` or remove it"
+                        .to_owned(),
+                ));
+            }
+            if let Some(missing) = RECONSTRUCTION_SECTIONS.iter().find(|s| !has(s)) {
+                return Err((
+                    format!("{W}.{missing}"),
+                    "missing: the reconstruction world needs this section".to_owned(),
+                ));
+            }
+        }
+        // An unknown model: the typed read names the variants.
+        _ => {}
+    }
+    Ok(())
 }
 
 /// The YAML parser's message without the key it repeats, and with negative
@@ -178,22 +248,114 @@ mod tests {
 
     #[test]
     fn shipped_configs_load_with_the_paper_unit_rotations() {
+        use boxpush_box_world::WorldModel;
         let strong = shipped("strong.yaml");
         let weak = shipped("weak.yaml");
-        assert_eq!(strong.world().push.unit_rotation_deg, 5.0);
-        assert_eq!(weak.world().push.unit_rotation_deg, 2.5);
+        assert_eq!(strong.world().model, WorldModel::Authors);
+        assert_eq!(weak.world().model, WorldModel::Authors);
+        assert_eq!(strong.world().unit_rotation_deg(), 5.0);
+        assert_eq!(weak.world().unit_rotation_deg(), 2.5);
         assert_eq!(strong.trainer().team_size, 10);
         assert_eq!(weak.trainer().team_size, 20);
         assert_eq!(strong.entropy().paper_threshold_deg, 15.0);
         assert_eq!(weak.entropy().paper_threshold_deg, 10.0);
+        // The authors' numbers, not only the file's: the defaults are theirs.
+        assert_eq!(strong.world().authors, Default::default());
+        assert_eq!(strong.dqn().hidden_sizes, vec![16]);
+        assert_eq!(strong.trainer().episodes, 8000);
+        for name in ["reconstruction.yaml", "reconstruction_weak.yaml"] {
+            let old = shipped(name);
+            assert_eq!(old.world().model, WorldModel::Reconstruction, "{name}");
+        }
+        assert_eq!(
+            shipped("reconstruction_weak.yaml")
+                .world()
+                .unit_rotation_deg(),
+            2.5
+        );
     }
 
     #[test]
     fn saved_config_reads_back_identical() {
-        let strong = shipped("strong.yaml");
-        let again = TaskConfig::from_yaml(&strong.to_yaml(), Path::new("saved.yaml"))
-            .unwrap_or_else(|error| panic!("{error}"));
-        assert_eq!(strong, again);
+        for name in ["strong.yaml", "weak.yaml", "reconstruction.yaml"] {
+            let config = shipped(name);
+            let again = TaskConfig::from_yaml(&config.to_yaml(), Path::new("saved.yaml"))
+                .unwrap_or_else(|error| panic!("{name}: {error}"));
+            assert_eq!(config, again, "{name}");
+        }
+    }
+
+    fn shipped_text(name: &str) -> String {
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(name))
+            .unwrap_or_else(|error| panic!("{name}: {error}"))
+    }
+
+    #[test]
+    fn a_section_of_the_other_world_is_refused_by_name() {
+        // An authors config with a reconstruction section left in.
+        let text = shipped_text("strong.yaml").replacen(
+            "    lockstep:",
+            "    obstacle: {centre_x_m: 1.0, centre_y_m: 1.0, radius_m: 1.0}\n    lockstep:",
+            1,
+        );
+        let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.obstacle")
+        );
+        assert!(
+            error.reason.contains("not read with model: authors"),
+            "{error}"
+        );
+        // The authors' section without its model.
+        let text = shipped_text("strong.yaml").replacen("    model: authors", "", 1);
+        let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.authors")
+        );
+        // The reconstruction with a section missing is not silently defaulted.
+        let text =
+            shipped_text("reconstruction.yaml").replacen("    sensing:\n      range_m: 1.0", "", 1);
+        assert!(
+            !text.contains("range_m"),
+            "the edit must remove the section"
+        );
+        let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.sensing")
+        );
+    }
+
+    #[test]
+    fn a_bad_authors_number_names_its_key() {
+        let text = shipped_text("strong.yaml").replacen("depth_px: 60.0", "depth_px: -60.0", 1);
+        let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.authors.box.depth_px")
+        );
+        let text = shipped_text("strong.yaml").replacen(
+            "start_heading_deg: 0.0",
+            "start_heading_deg: 7.0",
+            1,
+        );
+        let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.authors.box.start_heading_deg")
+        );
+        // A start whose front face lies on the obstacle collides before
+        // anyone pushes (a checkpoint 10 px from its centre).
+        let text =
+            shipped_text("strong.yaml").replacen("start_x_px: 120.0", "start_x_px: 250.0", 1);
+        let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.authors.box")
+        );
+        assert!(error.reason.contains("touches"), "{error}");
     }
 
     #[test]
@@ -206,9 +368,7 @@ mod tests {
 
     #[test]
     fn heading_off_the_unit_grid_is_refused() {
-        let text =
-            std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("strong.yaml"))
-                .expect("strong.yaml");
+        let text = shipped_text("reconstruction.yaml");
         let bad = text.replacen("start_heading_deg: 0.0", "start_heading_deg: 7.0", 1);
         let error =
             TaskConfig::from_yaml(&bad, Path::new("x.yaml")).expect_err("7 deg is off grid");

@@ -4,7 +4,7 @@
 use boxpush_analyst::action_map::region_key;
 use boxpush_analyst::{ActionMapError, LearningRegion};
 use boxpush_box_world::geometry::box_rect;
-use boxpush_box_world::{BoxWorld, WorldParams};
+use boxpush_box_world::{BoxWorld, WorldError, WorldModel, WorldParams};
 use nalgebra::Point2;
 
 use crate::TaskConfig;
@@ -76,6 +76,63 @@ pub(crate) fn check(config: &TaskConfig) -> Check {
 fn check_world(config: &TaskConfig) -> Check {
     const W: &str = "box_world.ros__parameters";
     let world = config.world();
+    let key = |name: &str| format!("{W}.{name}");
+    match world.model {
+        WorldModel::Reconstruction => check_reconstruction(world)?,
+        WorldModel::Authors => check_authors(world)?,
+    }
+    at_least(
+        &key("lockstep.choice_timeout_ms"),
+        world.lockstep.choice_timeout_ms,
+        1,
+    )?;
+    non_negative(
+        &key("lockstep.startup_timeout_s"),
+        world.lockstep.startup_timeout_s,
+    )?;
+
+    // Backstop: whatever the checks above let through, the world itself must
+    // accept, so a config that loads can always be run.
+    BoxWorld::new(world.clone(), 1, 0)
+        .map(drop)
+        .map_err(|refused| invalid(W, refused.to_string()))
+}
+
+/// The authors' world checks its own numbers and names the key of the first
+/// bad one (`authors.box.depth_px`); the rest is what it cannot judge alone.
+fn check_authors(world: &WorldParams) -> Check {
+    const W: &str = "box_world.ros__parameters";
+    let key = |name: &str| format!("{W}.{name}");
+    let authors = &world.authors;
+    at_least(&key("authors.max_steps"), authors.max_steps, 1)?;
+    if authors.walls_px.is_empty() {
+        return Err(invalid(
+            &key("authors.walls_px"),
+            "needs at least one wall: the walls are what the box collides with",
+        ));
+    }
+    if !is_multiple(360.0, authors.push.unit_rotation_deg) {
+        return Err(invalid(
+            &key("authors.push.unit_rotation_deg"),
+            format!("must divide 360, got {}", authors.push.unit_rotation_deg),
+        ));
+    }
+    BoxWorld::new(world.clone(), 1, 0)
+        .map(drop)
+        .map_err(|refused| match refused {
+            WorldError::InvalidNumber { name, .. } => invalid(&key(name), refused.to_string()),
+            WorldError::StartHeadingNotMultiple { .. } => {
+                invalid(&key("authors.box.start_heading_deg"), refused.to_string())
+            }
+            WorldError::StartPoseCollides { .. } | WorldError::StartsAtFinish { .. } => {
+                invalid(&key("authors.box"), refused.to_string())
+            }
+            other => invalid(&key("authors"), other.to_string()),
+        })
+}
+
+fn check_reconstruction(world: &WorldParams) -> Check {
+    const W: &str = "box_world.ros__parameters";
     let key = |name: &str| format!("{W}.{name}");
 
     positive(&key("field.width_m"), world.field.width_m)?;
@@ -180,22 +237,7 @@ fn check_world(config: &TaskConfig) -> Check {
     non_negative(&key("reward.w_distance"), reward.w_distance)?;
     non_negative(&key("reward.w_rotation"), reward.w_rotation)?;
     non_negative(&key("reward.w_collision"), reward.w_collision)?;
-    non_negative(&key("reward.w_goal"), reward.w_goal)?;
-    at_least(
-        &key("lockstep.choice_timeout_ms"),
-        world.lockstep.choice_timeout_ms,
-        1,
-    )?;
-    non_negative(
-        &key("lockstep.startup_timeout_s"),
-        world.lockstep.startup_timeout_s,
-    )?;
-
-    // Backstop: whatever the checks above let through, the world itself must
-    // accept, so a config that loads can always be run.
-    BoxWorld::new(world.clone(), 1, 0)
-        .map(drop)
-        .map_err(|refused| invalid(W, refused.to_string()))
+    non_negative(&key("reward.w_goal"), reward.w_goal)
 }
 
 fn check_agent(config: &TaskConfig) -> Check {
@@ -269,12 +311,12 @@ fn check_analyst(config: &TaskConfig) -> Check {
     at_least(&key("max_team_size"), entropy.max_team_size, 1)?;
     at_least(&key("monte_carlo_samples"), entropy.monte_carlo_samples, 1)?;
     non_negative(&key("paper_threshold_deg"), entropy.paper_threshold_deg)?;
-    let unit = config.world().push.unit_rotation_deg;
+    let unit = config.world().unit_rotation_deg();
     if !is_multiple(entropy.paper_threshold_deg, unit) {
         return Err(invalid(
             &key("paper_threshold_deg"),
             format!(
-                "must be a multiple of box_world push.unit_rotation_deg ({unit}), got {}",
+                "must be a multiple of the world's unit rotation ({unit} deg), got {}",
                 entropy.paper_threshold_deg
             ),
         ));
@@ -289,10 +331,10 @@ fn check_action_map(config: &TaskConfig) -> Check {
         &format!("{M}.min_count_per_run"),
         action_map.min_count_per_run,
     )?;
-    let field = &config.world().field;
+    let (width_m, height_m) = config.world().field_size_m();
     // The analyst's own check, so a region the config accepts is one the
     // analysis accepts; only the error is reshaped to name the key.
-    LearningRegion::new(&action_map.learning_region, field.width_m, field.height_m)
+    LearningRegion::new(&action_map.learning_region, width_m, height_m)
         .map(drop)
         .map_err(|error| match error {
             ActionMapError::Region {

@@ -11,9 +11,8 @@ use anyhow::{anyhow, Context};
 use boxpush_analyst::bootstrap::bootstrap_threshold;
 use boxpush_analyst::{
     action_map_file_name, analyse, write_analysis, write_bytes_atomically, ActionMaps,
-    AnalysisReport, AnalysisSource, EventError, FieldDrawing,
+    AnalysisReport, AnalysisSource, EventError, FieldDrawing, LabelledPolygon,
 };
-use boxpush_box_world::box_corners_world;
 use boxpush_config::TaskConfig;
 use boxpush_msgs::{from_cdr, BoxState, RotationEvent, ROTATION_TOPIC, STATE_TOPIC};
 use boxpush_recorder::{recover, BagError, BagMessage, BagReader, ProjectType, ReadOptions};
@@ -124,11 +123,12 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
     let world = config.world();
+    let (width_m, height_m) = world.field_size_m();
     let mut maps = ActionMaps::new(
-        world.push.unit_rotation_deg,
+        world.unit_rotation_deg(),
         config.action_map(),
-        world.field.width_m,
-        world.field.height_m,
+        width_m,
+        height_m,
     )
     .map_err(|e| {
         Failure::bad_input(anyhow!(
@@ -511,26 +511,45 @@ fn read_into(
     Ok(stats)
 }
 
-/// The config's field, as the action maps draw it.
+/// A wall segment drawn as a rectangle `thickness` wide (a polygon needs
+/// three corners).
+fn wall_outline([x0, y0, x1, y1]: [f64; 4], thickness: f64) -> Vec<(f64, f64)> {
+    let (dx, dy) = (x1 - x0, y1 - y0);
+    let length = dx.hypot(dy).max(f64::MIN_POSITIVE);
+    let (nx, ny) = (
+        -dy / length * thickness / 2.0,
+        dx / length * thickness / 2.0,
+    );
+    vec![
+        (x0 + nx, y0 + ny),
+        (x1 + nx, y1 + ny),
+        (x1 - nx, y1 - ny),
+        (x0 - nx, y0 - ny),
+    ]
+}
+
+/// The config's field, as the action maps draw it: its walls (the authors'
+/// world has inner ones), the obstacle, the finish line, the goal and the box
+/// at its start pose.
 pub(super) fn field_drawing(config: &TaskConfig) -> FieldDrawing {
-    let world = config.world();
-    let body = &world.box_;
+    let scenery = config.world().scenery();
     FieldDrawing {
         title: None,
-        width_m: world.field.width_m,
-        height_m: world.field.height_m,
-        disc_centre_m: (world.obstacle.centre_x_m, world.obstacle.centre_y_m),
-        disc_radius_m: world.obstacle.radius_m,
-        finish_x_m: world.goal.finish_x_m,
-        goal_m: (world.goal.x_m, world.goal.y_m),
-        box_corners_m: box_corners_world(
-            body,
-            body.start_x_m,
-            body.start_y_m,
-            body.start_heading_deg,
-        )
-        .map(|p| (p.x, p.y)),
-        extra_polygons: Vec::new(),
+        width_m: scenery.width_m,
+        height_m: scenery.height_m,
+        disc_centre_m: scenery.disc_centre_m,
+        disc_radius_m: scenery.disc_radius_m,
+        finish_x_m: scenery.finish_x_m,
+        goal_m: scenery.goal_m,
+        box_corners_m: scenery.start_box_m,
+        extra_polygons: scenery
+            .walls_m
+            .iter()
+            .map(|w| LabelledPolygon {
+                label: String::new(),
+                corners_m: wall_outline(*w, scenery.width_m / 600.0),
+            })
+            .collect(),
     }
 }
 

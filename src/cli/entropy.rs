@@ -58,9 +58,7 @@ pub fn run(args: EntropyArgs) -> Result<(), Failure> {
     // Resolve and validate everything before any output exists.
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
-    let unit_deg = args
-        .unit_deg
-        .unwrap_or(config.world().push.unit_rotation_deg);
+    let unit_deg = args.unit_deg.unwrap_or(config.world().unit_rotation_deg());
     let threshold_deg = args
         .threshold_deg
         .unwrap_or(config.entropy().paper_threshold_deg);

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use boxpush_analyst::{plot_field, FieldDrawing, LabelledPolygon};
-use boxpush_box_world::{box_corners_world, sensing_cells_world};
+use boxpush_analyst::{plot_field, LabelledPolygon};
+use boxpush_box_world::{sensing_cells_world, WorldModel};
 use clap::Args;
 
 use super::{load_config, resolve_config, Failure};
@@ -28,46 +28,55 @@ pub fn run(args: FieldArgs) -> Result<(), Failure> {
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
     let world = config.world();
-    let body = &world.box_;
-    let (x, y, heading) = (body.start_x_m, body.start_y_m, body.start_heading_deg);
-    let extra_polygons = if args.sensing {
-        sensing_cells_world(body, world.sensing.range_m, x, y, heading)
-            .iter()
-            .enumerate()
-            .map(|(index, cell)| LabelledPolygon {
-                label: format!("s{}", index + 1),
-                corners_m: cell.iter().map(|p| (p.x, p.y)).collect(),
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let drawing = FieldDrawing {
-        title: Some(format!(
-            "{} task field",
-            config_path
-                .file_name()
-                .unwrap_or(config_path.as_os_str())
-                .to_string_lossy()
-        )),
-        width_m: world.field.width_m,
-        height_m: world.field.height_m,
-        disc_centre_m: (world.obstacle.centre_x_m, world.obstacle.centre_y_m),
-        disc_radius_m: world.obstacle.radius_m,
-        finish_x_m: world.goal.finish_x_m,
-        goal_m: (world.goal.x_m, world.goal.y_m),
-        box_corners_m: box_corners_world(body, x, y, heading).map(|p| (p.x, p.y)),
-        extra_polygons,
-    };
+    let mut drawing = super::analyze::field_drawing(&config);
+    drawing.title = Some(format!(
+        "{} task field",
+        config_path
+            .file_name()
+            .unwrap_or(config_path.as_os_str())
+            .to_string_lossy()
+    ));
+    if args.sensing {
+        if world.model != WorldModel::Reconstruction {
+            return Err(Failure::bad_input(anyhow::anyhow!(
+                "{}: --sensing draws the reconstruction's 8 sensing cells; this config's \
+                 box_world.model is authors, whose state is 8 sectors around the box centre",
+                config_path.display()
+            )));
+        }
+        let body = &world.box_;
+        let (x, y, heading) = (body.start_x_m, body.start_y_m, body.start_heading_deg);
+        drawing.extra_polygons.extend(
+            sensing_cells_world(body, world.sensing.range_m, x, y, heading)
+                .iter()
+                .enumerate()
+                .map(|(index, cell)| LabelledPolygon {
+                    label: format!("s{}", index + 1),
+                    corners_m: cell.iter().map(|p| (p.x, p.y)).collect(),
+                }),
+        );
+    }
     if let Some(dir) = args.out.parent().filter(|dir| !dir.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     plot_field(&args.out, &drawing).context("drawing the field")?;
-    let (lower, upper) = drawing.gap_widths_m();
-    println!(
-        "wrote {} (gaps {lower} m and {upper} m, box long side {} m)",
-        args.out.display(),
-        body.length_m
-    );
+    match world.model {
+        WorldModel::Reconstruction => {
+            let (lower, upper) = drawing.gap_widths_m();
+            println!(
+                "wrote {} (gaps {lower} m and {upper} m, box long side {} m)",
+                args.out.display(),
+                world.box_.length_m
+            );
+        }
+        WorldModel::Authors => println!(
+            "wrote {} (the authors' world at {} m per px: box {} x {} px, obstacle radius {} px)",
+            args.out.display(),
+            world.authors.metres_per_px,
+            world.authors.box_.depth_px,
+            world.authors.box_.width_px,
+            world.authors.obstacle.radius_px
+        ),
+    }
     Ok(())
 }

@@ -399,11 +399,12 @@ pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
     let world = config.world();
+    let (width_m, height_m) = world.field_size_m();
     let maps = boxpush_analyst::ActionMaps::new(
-        world.push.unit_rotation_deg,
+        world.unit_rotation_deg(),
         config.action_map(),
-        world.field.width_m,
-        world.field.height_m,
+        width_m,
+        height_m,
     )
     .map_err(|e| {
         Failure::bad_input(anyhow!(

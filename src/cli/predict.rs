@@ -502,7 +502,7 @@ fn paper_comparison(config: &TaskConfig) -> anyhow::Result<PaperComparison> {
     let entropy = config.entropy();
     let mut params = EntropyTableParams::from_config(
         entropy,
-        config.world().push.unit_rotation_deg,
+        config.world().unit_rotation_deg(),
         entropy.paper_threshold_deg,
     );
     // The argmax is of the exact entropy; the Monte Carlo part is not needed.

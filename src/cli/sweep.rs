@@ -547,7 +547,7 @@ fn prediction(
     let threshold = config.entropy().paper_threshold_deg;
     let params = EntropyTableParams::from_config(
         config.entropy(),
-        config.world().push.unit_rotation_deg,
+        config.world().unit_rotation_deg(),
         threshold,
     );
     let table = EntropyTable::compute(&params).map_err(Failure::bad_input)?;
@@ -947,7 +947,8 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
         config_yaml: config.to_yaml(),
         teams: args.teams.0.clone(),
         seeds: seeds.clone(),
-        eval_runs: args.eval_runs,
+        // A world with one fixed start makes every greedy run the same run.
+        eval_runs: boxpush_agent::evaluate::greedy_runs(config.world(), args.eval_runs),
         eval_seed: args.eval_seed,
     };
     let manifest_path = out_dir.join(MANIFEST);

@@ -94,7 +94,7 @@ fn evaluate(
     choose: &mut dyn FnMut(&[f64], &mut [Region]),
 ) -> Result<Score, AgentError> {
     let mut world = BoxWorld::new(world_params.clone(), team_size, seed)?;
-    let unit_deg = world_params.push.unit_rotation_deg;
+    let unit_deg = world_params.unit_rotation_deg();
     let mut regions = vec![Region::R1; team_size];
     let mut successes = 0;
     for run in 0..runs {
@@ -122,7 +122,21 @@ fn evaluate(
     Ok(Score { runs, successes })
 }
 
+/// The greedy runs [`evaluate_greedy`] makes when asked for `runs`: all of
+/// them where starts are drawn at random, at most one from a fixed start.
+pub fn greedy_runs(world_params: &WorldParams, runs: u32) -> u32 {
+    if world_params.random_starts() {
+        runs
+    } else {
+        runs.min(1)
+    }
+}
+
 /// The greedy performance score of `team` over `runs` runs.
+///
+/// A world with one fixed start (the authors') makes every greedy run the
+/// same run, so it runs one: the authors' own test, and no interval that
+/// counts one run `runs` times.
 pub fn evaluate_greedy(
     team: &TeamQNetwork,
     world_params: &WorldParams,
@@ -136,6 +150,7 @@ pub fn evaluate_greedy(
     let policies: Vec<GreedyPolicy> = (0..team.team_size())
         .map(|agent| GreedyPolicy::of_team_member(team, agent))
         .collect();
+    let runs = greedy_runs(world_params, runs);
     evaluate(
         world_params,
         team.team_size(),

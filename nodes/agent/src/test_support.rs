@@ -39,7 +39,7 @@ pub fn tiny_trainer(episodes: u32, envs: u32) -> TrainerParams {
     }
 }
 
-/// The world of the shipped `config/strong.yaml`.
+/// The world of the shipped `config/reconstruction.yaml`.
 pub fn strong_world() -> boxpush_box_world::WorldParams {
     #[derive(serde::Deserialize)]
     struct Section {
@@ -50,8 +50,9 @@ pub fn strong_world() -> boxpush_box_world::WorldParams {
     struct File {
         box_world: Section,
     }
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/strong.yaml");
-    let text = std::fs::read_to_string(&path).expect("config/strong.yaml");
-    let file: File = serde_yaml_ng::from_str(&text).expect("strong.yaml parses");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/reconstruction.yaml");
+    let text = std::fs::read_to_string(&path).expect("config/reconstruction.yaml");
+    let file: File = serde_yaml_ng::from_str(&text).expect("reconstruction.yaml parses");
     file.box_world.params
 }

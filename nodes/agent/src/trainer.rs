@@ -412,7 +412,7 @@ impl<'s, 'a> Member<'s, 'a> {
                 &actions,
                 outcome.reward.total as f32,
                 &next,
-                outcome.success,
+                outcome.terminal,
             );
             slot.state = next;
             slot.episode_return += outcome.reward.total;

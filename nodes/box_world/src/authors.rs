@@ -46,6 +46,8 @@
 //! bits come out on every x86-64 CPU (glibc's maths routines are chosen by
 //! CPU feature at load time).
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::error::{StepError, WorldError};
@@ -89,8 +91,12 @@ pub struct AuthorsParams {
     pub obstacle: AuthorsObstacle,
     /// The target and the finish rule.
     pub target: AuthorsTarget,
-    /// Wall segments `[x0, y0, x1, y1]`, pixels.
-    pub walls_px: Vec<[f64; 4]>,
+    /// Field extent `[width, height]`, pixels (authors: 600 x 480); only
+    /// pictures use it, the walls bound the box.
+    pub field_px: [f64; 2],
+    /// Wall segments by name, each `[x0, y0, x1, y1]` in pixels. Named so
+    /// each is one ROS 2 parameter (`authors.walls_px.room_left`).
+    pub walls_px: BTreeMap<String, [f64; 4]>,
     /// Spacing of the collision points along each wall's longer axis, pixels.
     pub wall_point_spacing_px: f64,
     /// What one push does.
@@ -103,6 +109,15 @@ pub struct AuthorsParams {
     pub reward: AuthorsReward,
     /// Steps before an episode is cut off (not a terminal transition).
     pub max_steps: u32,
+    /// Ours, not the authors': metres per pixel when poses, action maps and
+    /// learning regions are reported (0.01: the 600 x 480 px field is
+    /// 6 x 4.8 m). The world itself runs in pixels.
+    #[serde(default = "default_metres_per_px")]
+    pub metres_per_px: f64,
+}
+
+fn default_metres_per_px() -> f64 {
+    0.01
 }
 
 /// The box: a rectangle `depth_px` along its heading and `width_px` across.
@@ -217,15 +232,19 @@ impl Default for AuthorsParams {
                 y_px: 240.0,
                 finish_margin_px: 15.0,
             },
-            walls_px: vec![
-                [20.0, 24.0, 20.0, 456.0],
-                [20.0, 24.0, 300.0, 24.0],
-                [20.0, 456.0, 300.0, 456.0],
-                [300.0, 24.0, 450.0, 120.0],
-                [300.0, 456.0, 450.0, 360.0],
-                [450.0, 120.0, 600.0, 120.0],
-                [450.0, 360.0, 600.0, 360.0],
-            ],
+            field_px: [600.0, 480.0],
+            walls_px: [
+                ("room_left", [20.0, 24.0, 20.0, 456.0]),
+                ("room_top", [20.0, 24.0, 300.0, 24.0]),
+                ("room_bottom", [20.0, 456.0, 300.0, 456.0]),
+                ("funnel_top", [300.0, 24.0, 450.0, 120.0]),
+                ("funnel_bottom", [300.0, 456.0, 450.0, 360.0]),
+                ("corridor_top", [450.0, 120.0, 600.0, 120.0]),
+                ("corridor_bottom", [450.0, 360.0, 600.0, 360.0]),
+            ]
+            .into_iter()
+            .map(|(name, wall)| (name.to_owned(), wall))
+            .collect(),
             wall_point_spacing_px: 10.0,
             push: AuthorsPush {
                 translation_px: 5.0,
@@ -249,6 +268,7 @@ impl Default for AuthorsParams {
                 distance_coefficient: 1.0,
             },
             max_steps: 500,
+            metres_per_px: default_metres_per_px(),
         }
     }
 }
@@ -440,6 +460,9 @@ impl AuthorsWorld {
             ("authors.wall_point_spacing_px", p.wall_point_spacing_px),
             ("authors.sensing_range_px", p.sensing_range_px),
             ("authors.push.unit_rotation_deg", p.push.unit_rotation_deg),
+            ("authors.metres_per_px", p.metres_per_px),
+            ("authors.field_px", p.field_px[0]),
+            ("authors.field_px", p.field_px[1]),
         ] {
             positive(name, v)?;
         }
@@ -459,7 +482,7 @@ impl AuthorsWorld {
         }
         let walls = p
             .walls_px
-            .iter()
+            .values()
             .flatten()
             .map(|&v| ("authors.walls_px", v));
         for (name, v) in [
@@ -507,7 +530,7 @@ impl AuthorsWorld {
         );
         let wall_points = p
             .walls_px
-            .iter()
+            .values()
             .flat_map(|&w| wall_points(w, p.wall_point_spacing_px))
             .collect();
         let square = |v: f64| v * v;
@@ -515,7 +538,7 @@ impl AuthorsWorld {
             .iter()
             .map(|o| (o[0] * o[0] + o[1] * o[1]).sqrt())
             .fold(0.0, f64::max);
-        let world = AuthorsWorld {
+        let mut world = AuthorsWorld {
             checkpoint_reach,
             field_checkpoints: Vec::with_capacity(checkpoints.len()),
             team_size,
@@ -537,6 +560,32 @@ impl AuthorsWorld {
             target_distance: 0.0,
             params,
         };
+        // A start already in collision or at the goal would end every
+        // episode before anyone pushed.
+        let (at_goal, collides) = world.goal_and_collision();
+        let start = |world: &AuthorsWorld| {
+            let m = world.params.metres_per_px;
+            (
+                world.centre[0] * m,
+                world.centre[1] * m,
+                world.heading_deg(),
+            )
+        };
+        if collides {
+            let (x_m, y_m, heading_deg) = start(&world);
+            return Err(WorldError::StartPoseCollides {
+                x_m,
+                y_m,
+                heading_deg,
+            });
+        }
+        if at_goal {
+            let m = world.params.metres_per_px;
+            return Err(WorldError::StartsAtFinish {
+                start_x_m: world.centre[0] * m,
+                finish_x_m: (world.target[0] + world.params.target.finish_margin_px) * m,
+            });
+        }
         Ok(world)
     }
 
@@ -658,6 +707,22 @@ impl AuthorsWorld {
     /// The team size.
     pub fn team_size(&self) -> usize {
         self.team_size
+    }
+
+    /// Unit rotations in a full turn.
+    pub fn units_per_turn(&self) -> u32 {
+        self.units_per_turn
+    }
+
+    /// Steps taken in the current episode.
+    pub fn step_index(&self) -> u32 {
+        self.step_index
+    }
+
+    /// Whether no episode is running: before the first reset, or after the
+    /// current one ended.
+    pub fn is_running(&self) -> bool {
+        self.started && !self.done
     }
 
     /// Whether the current episode is over.

@@ -34,6 +34,7 @@ pub mod params;
 pub mod region;
 pub mod reward;
 pub mod sensing;
+pub mod task;
 pub mod world;
 
 #[cfg(test)]
@@ -41,8 +42,11 @@ pub(crate) mod test_support;
 
 pub use error::{StepError, WorldError};
 pub use geometry::{box_corners_world, OrientedRect};
-pub use params::WorldParams;
+pub use params::{Scenery, WorldModel, WorldParams};
 pub use region::{random_regions, Region};
 pub use reward::Reward;
 pub use sensing::{sensing_cells_world, Observation, OBSERVATION_LEN};
-pub use world::{BoxPose, BoxWorld, StepOutcome, MAX_SUBSTEP_TRAVEL_FRACTION, MAX_TEAM_SIZE};
+pub use task::BoxWorld;
+pub use world::{
+    BoxPose, ReconstructionWorld, StepOutcome, MAX_SUBSTEP_TRAVEL_FRACTION, MAX_TEAM_SIZE,
+};

@@ -455,7 +455,7 @@ pub async fn run<F: Future<Output = ()>>(
             let outcome = world
                 .step_with_absent(regions)
                 .map_err(|err| WorldNodeError::World(err.to_string()))?;
-            let unit_deg = running_params.push.unit_rotation_deg;
+            let unit_deg = running_params.unit_rotation_deg();
             let event = RotationEvent {
                 episode,
                 step,

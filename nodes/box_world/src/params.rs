@@ -4,10 +4,33 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::authors::AuthorsParams;
+
+/// Which world a task runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WorldModel {
+    /// Our reconstruction from the paper's text ([`crate::world`]): metres, a
+    /// corridor with a disc, rejected colliding moves, agents walking the ring.
+    #[default]
+    Reconstruction,
+    /// The authors' own environment ([`crate::authors`]), restated from their
+    /// public code: pixels, a room, a funnel and a corridor, collisions that
+    /// end the episode.
+    Authors,
+}
+
 /// Everything the box world needs to know about one task.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+///
+/// `model` picks the world. The reconstruction reads `field` .. `reward`;
+/// the authors' world reads `authors`. A config names only the sections of
+/// its model (the config crate refuses the others), and a saved config
+/// writes only those, so the sections not read never pose as settings.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct WorldParams {
+    /// Which world: `reconstruction` (when absent) or `authors`.
+    pub model: WorldModel,
     /// The corridor the box is pushed along.
     pub field: FieldParams,
     /// The disc obstacle in the middle of the corridor.
@@ -25,8 +48,193 @@ pub struct WorldParams {
     pub episode: EpisodeParams,
     /// Weights of the four reward terms (paper: R = w1 R_dis + w2 R_rot + w3 R_col + w4 R_goal).
     pub reward: RewardParams,
+    /// The authors' world, read when `model` is `authors`.
+    pub authors: AuthorsParams,
     /// How the box_world node waits for the team over DDS (not used by the world itself).
     pub lockstep: LockstepParams,
+}
+
+/// The reconstruction's sections within [`WorldParams`], in file order.
+pub const RECONSTRUCTION_SECTIONS: [&str; 8] = [
+    "field", "obstacle", "box", "goal", "push", "sensing", "episode", "reward",
+];
+
+/// The authors' world's section within [`WorldParams`].
+pub const AUTHORS_SECTION: &str = "authors";
+
+impl Serialize for WorldParams {
+    /// Writes `model`, the sections its world reads, then `lockstep`.
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut out = serializer.serialize_struct("WorldParams", 11)?;
+        out.serialize_field("model", &self.model)?;
+        match self.model {
+            WorldModel::Reconstruction => {
+                out.serialize_field("field", &self.field)?;
+                out.serialize_field("obstacle", &self.obstacle)?;
+                out.serialize_field("box", &self.box_)?;
+                out.serialize_field("goal", &self.goal)?;
+                out.serialize_field("push", &self.push)?;
+                out.serialize_field("sensing", &self.sensing)?;
+                out.serialize_field("episode", &self.episode)?;
+                out.serialize_field("reward", &self.reward)?;
+            }
+            WorldModel::Authors => out.serialize_field(AUTHORS_SECTION, &self.authors)?,
+        }
+        out.serialize_field("lockstep", &self.lockstep)?;
+        out.end()
+    }
+}
+
+impl Default for WorldParams {
+    /// The reconstruction's strong task (`config/reconstruction.yaml`), with
+    /// the authors' numbers in `authors`.
+    fn default() -> WorldParams {
+        WorldParams {
+            model: WorldModel::Reconstruction,
+            field: FieldParams {
+                width_m: 24.0,
+                height_m: 10.0,
+            },
+            obstacle: ObstacleParams {
+                centre_x_m: 12.0,
+                centre_y_m: 5.0,
+                radius_m: 2.0,
+            },
+            box_: BoxParams {
+                width_m: 1.0,
+                length_m: 4.0,
+                start_x_m: 4.0,
+                start_y_m: 5.0,
+                start_heading_deg: 0.0,
+            },
+            goal: GoalParams {
+                x_m: 21.0,
+                y_m: 5.0,
+                finish_x_m: 21.0,
+            },
+            push: PushParams {
+                unit_rotation_deg: 5.0,
+                translation_m: 0.25,
+                ring_moves_per_step: 3,
+            },
+            sensing: SensingParams { range_m: 1.0 },
+            episode: EpisodeParams { max_steps: 150 },
+            reward: RewardParams {
+                w_distance: 1.0,
+                w_rotation: 1.0,
+                w_collision: 1.0,
+                w_goal: 10.0,
+            },
+            authors: AuthorsParams::default(),
+            lockstep: LockstepParams {
+                choice_timeout_ms: 1000,
+                startup_timeout_s: 30.0,
+            },
+        }
+    }
+}
+
+/// The field as a picture draws it, metres (the authors' pixels scaled by
+/// their `metres_per_px`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenery {
+    /// Field extent along x.
+    pub width_m: f64,
+    /// Field extent along y.
+    pub height_m: f64,
+    /// The disc obstacle's centre.
+    pub disc_centre_m: (f64, f64),
+    /// The disc obstacle's radius.
+    pub disc_radius_m: f64,
+    /// Success line: the box (centre, or in the authors' world any
+    /// checkpoint) beyond this x.
+    pub finish_x_m: f64,
+    /// The point the distance reward pulls towards.
+    pub goal_m: (f64, f64),
+    /// Inner walls as segments `[x0, y0, x1, y1]` (the reconstruction's
+    /// walls are the field's edges, so none).
+    pub walls_m: Vec<[f64; 4]>,
+    /// The box's corners at its start pose, in order around it.
+    pub start_box_m: [(f64, f64); 4],
+}
+
+impl WorldParams {
+    /// Degrees of one unit push rotation in the world in use.
+    pub fn unit_rotation_deg(&self) -> f64 {
+        match self.model {
+            WorldModel::Reconstruction => self.push.unit_rotation_deg,
+            WorldModel::Authors => self.authors.push.unit_rotation_deg,
+        }
+    }
+
+    /// The step limit of an episode in the world in use.
+    pub fn max_steps(&self) -> u32 {
+        match self.model {
+            WorldModel::Reconstruction => self.episode.max_steps,
+            WorldModel::Authors => self.authors.max_steps,
+        }
+    }
+
+    /// The field extent `(width, height)` in metres.
+    pub fn field_size_m(&self) -> (f64, f64) {
+        let s = self.scenery();
+        (s.width_m, s.height_m)
+    }
+
+    /// Whether each episode starts from initial regions drawn at random (the
+    /// reconstruction) or from one fixed start (the authors' world), where a
+    /// greedy team's every run is the same run.
+    pub fn random_starts(&self) -> bool {
+        self.model == WorldModel::Reconstruction
+    }
+
+    /// What a picture of the field shows, metres.
+    pub fn scenery(&self) -> Scenery {
+        match self.model {
+            WorldModel::Reconstruction => Scenery {
+                width_m: self.field.width_m,
+                height_m: self.field.height_m,
+                disc_centre_m: (self.obstacle.centre_x_m, self.obstacle.centre_y_m),
+                disc_radius_m: self.obstacle.radius_m,
+                finish_x_m: self.goal.finish_x_m,
+                goal_m: (self.goal.x_m, self.goal.y_m),
+                walls_m: Vec::new(),
+                start_box_m: crate::geometry::box_corners_world(
+                    &self.box_,
+                    self.box_.start_x_m,
+                    self.box_.start_y_m,
+                    self.box_.start_heading_deg,
+                )
+                .map(|p| (p.x, p.y)),
+            },
+            WorldModel::Authors => {
+                let a = &self.authors;
+                let m = a.metres_per_px;
+                Scenery {
+                    width_m: a.field_px[0] * m,
+                    height_m: a.field_px[1] * m,
+                    disc_centre_m: (a.obstacle.centre_x_px * m, a.obstacle.centre_y_px * m),
+                    disc_radius_m: a.obstacle.radius_px * m,
+                    finish_x_m: (a.target.x_px + a.target.finish_margin_px) * m,
+                    goal_m: (a.target.x_px * m, a.target.y_px * m),
+                    walls_m: a.walls_px.values().map(|w| w.map(|v| v * m)).collect(),
+                    start_box_m: {
+                        let b = &a.box_;
+                        let (s, c) = b.start_heading_deg.to_radians().sin_cos();
+                        let (hd, hw) = (b.depth_px / 2.0, b.width_px / 2.0);
+                        [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)].map(|(u, v)| {
+                            let (dx, dy) = (u * hd, v * hw);
+                            (
+                                (b.start_x_px + dx * c - dy * s) * m,
+                                (b.start_y_px + dx * s + dy * c) * m,
+                            )
+                        })
+                    },
+                }
+            }
+        }
+    }
 }
 
 /// The field: a corridor with walls along y = 0 and y = height_m, closed at

@@ -9,7 +9,7 @@
 //!    `<x, y, phi>`: a translation of `translation_m * (sum_x, sum_y)` in the
 //!    box frame at the heading before the step, and a rotation of `sum_phi`
 //!    units of `unit_rotation_deg`.
-//! 3. The move is checked for collisions along the way (see [`BoxWorld`]'s
+//! 3. The move is checked for collisions along the way (see [`ReconstructionWorld`]'s
 //!    "Collisions" section). A colliding move is rejected: the box stays
 //!    where it was (the agents keep their new regions) and R_col = -1.
 //! 4. The episode ends when the box centre reaches `goal.finish_x_m`
@@ -38,7 +38,7 @@ pub const MAX_TEAM_SIZE: usize = 10_000;
 
 /// Largest distance any point of the box may travel between two
 /// consecutive poses checked for collisions within one move, as a fraction
-/// of the box's shorter side (see [`BoxWorld`], "Collisions").
+/// of the box's shorter side (see [`ReconstructionWorld`], "Collisions").
 pub const MAX_SUBSTEP_TRAVEL_FRACTION: f64 = 0.25;
 
 /// Finest unit rotation accepted, degrees; bounds the heading table's size.
@@ -97,18 +97,24 @@ pub struct BoxPose {
     pub heading_deg: f64,
 }
 
-/// What one [`BoxWorld::step`] did.
+/// What one [`ReconstructionWorld::step`] did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepOutcome {
     /// The state after the step, `[s1, ..., s9]`.
     pub observation: Observation,
     /// The team reward for the step, total and raw terms.
     pub reward: Reward,
-    /// The episode is over (success or step limit); further steps are refused.
+    /// The episode is over (success, a collision that ends it, or the step
+    /// limit); further steps are refused.
     pub done: bool,
-    /// The box centre reached the finish line this step.
+    /// The episode ended in a state of the task itself (goal, or in the
+    /// authors' world a collision), not at the step limit: a learner must not
+    /// bootstrap past this transition.
+    pub terminal: bool,
+    /// The box reached the finish line this step.
     pub success: bool,
-    /// The move would have collided with the obstacle or a wall and was rejected.
+    /// The move collided with the obstacle or a wall: rejected in the
+    /// reconstruction, the end of the episode in the authors' world.
     pub collided: bool,
     /// The team rotation the agents' pushes produced this step, in units
     /// (the sum of the pushing regions' phi), whether or not it was applied.
@@ -126,7 +132,7 @@ pub struct StepOutcome {
     pub step_index: u32,
 }
 
-/// What [`BoxWorld::advance`] reports beyond the world's stored state.
+/// What [`ReconstructionWorld::advance`] reports beyond the world's stored state.
 struct Advance {
     reward: Reward,
     push: [i32; 3],
@@ -161,7 +167,7 @@ struct Advance {
 /// episodes. Every `reset` draws the next episode's regions from the same
 /// stream; `reset_with_regions` draws nothing.
 #[derive(Debug, Clone)]
-pub struct BoxWorld {
+pub struct ReconstructionWorld {
     params: WorldParams,
     team_size: usize,
     seed: u64,
@@ -277,19 +283,23 @@ fn check_params(p: &WorldParams) -> Result<(), WorldError> {
     Ok(())
 }
 
-impl BoxWorld {
+impl ReconstructionWorld {
     /// A world for a team of `team_size` agents whose initial regions are
     /// drawn from a [`ChaCha8Rng`] seeded with `seed`.
     ///
-    /// No episode is running yet: call [`BoxWorld::reset`] (or
-    /// [`BoxWorld::reset_with_regions`]) before stepping.
+    /// No episode is running yet: call [`ReconstructionWorld::reset`] (or
+    /// [`ReconstructionWorld::reset_with_regions`]) before stepping.
     ///
     /// Errors when the parameters are unusable: non-finite or out-of-range
     /// numbers, a unit rotation that does not divide 360, a start heading
     /// that is not a whole number of units, no ring moves, no steps, a team
     /// of 0 or more than [`MAX_TEAM_SIZE`], a start pose that touches the
     /// obstacle or a wall, or a start already on the finish line.
-    pub fn new(params: WorldParams, team_size: usize, seed: u64) -> Result<BoxWorld, WorldError> {
+    pub fn new(
+        params: WorldParams,
+        team_size: usize,
+        seed: u64,
+    ) -> Result<ReconstructionWorld, WorldError> {
         check_params(&params)?;
         if team_size == 0 {
             return Err(WorldError::EmptyTeam);
@@ -311,7 +321,7 @@ impl BoxWorld {
 
         let half = Vector2::new(params.box_.width_m / 2.0, params.box_.length_m / 2.0);
         let r = params.obstacle.radius_m;
-        let mut world = BoxWorld {
+        let mut world = ReconstructionWorld {
             team_size,
             seed,
             rng: ChaCha8Rng::seed_from_u64(seed),
@@ -418,9 +428,9 @@ impl BoxWorld {
     /// One time step in which some agents may be absent (`None`): an absent
     /// agent neither moves nor pushes, as when its choice did not arrive in
     /// time over the network. With every agent present this is exactly
-    /// [`BoxWorld::step`].
+    /// [`ReconstructionWorld::step`].
     ///
-    /// Errors like [`BoxWorld::step`].
+    /// Errors like [`ReconstructionWorld::step`].
     pub fn step_with_absent(
         &mut self,
         chosen: &[Option<Region>],
@@ -445,6 +455,7 @@ impl BoxWorld {
             observation: self.observation,
             reward: a.reward,
             done: self.done,
+            terminal: a.success,
             success: a.success,
             collided: a.collided,
             rotation_units: a.push[2],
@@ -474,7 +485,7 @@ impl BoxWorld {
         Ok(())
     }
 
-    /// The work of [`BoxWorld::step`], returning only what is not already
+    /// The work of [`ReconstructionWorld::step`], returning only what is not already
     /// stored in the world.
     #[inline]
     fn advance(&mut self, chosen: &[Region]) -> Result<Advance, StepError> {

@@ -502,7 +502,7 @@ pub fn run(args: LockstepBenchArgs) -> Result<(), Failure> {
     }
     let config_path = resolve_config(args.config.clone());
     let config = load_config(&config_path)?;
-    let max_steps = u64::from(config.world().episode.max_steps).max(1);
+    let max_steps = u64::from(config.world().max_steps()).max(1);
     let tmp = tempfile::tempdir().context("creating a temporary folder")?;
     let out = args.out.clone().unwrap_or_else(|| tmp.path().to_path_buf());
     let weights = match &args.weights {

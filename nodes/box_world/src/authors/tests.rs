@@ -90,7 +90,7 @@ fn walls_are_points_every_10_px_along_their_longer_axis() {
     assert!(close(p[1][1], 24.0 + 6.4));
     let total: usize = AuthorsParams::default()
         .walls_px
-        .iter()
+        .values()
         .map(|&w| wall_points(w, 10.0).len())
         .sum();
     assert_eq!(world(1).wall_points().len(), total);

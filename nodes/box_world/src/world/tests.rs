@@ -2,21 +2,21 @@ use super::*;
 use crate::test_support::default_strong_params;
 use Region::*;
 
-fn world(team: usize) -> BoxWorld {
-    BoxWorld::new(default_strong_params(), team, 7).expect("default params are valid")
+fn world(team: usize) -> ReconstructionWorld {
+    ReconstructionWorld::new(default_strong_params(), team, 7).expect("default params are valid")
 }
 
 /// A world whose box starts at the given pose.
-fn world_at(team: usize, x: f64, y: f64, heading_deg: f64) -> BoxWorld {
+fn world_at(team: usize, x: f64, y: f64, heading_deg: f64) -> ReconstructionWorld {
     let mut p = default_strong_params();
     p.box_.start_x_m = x;
     p.box_.start_y_m = y;
     p.box_.start_heading_deg = heading_deg;
-    BoxWorld::new(p, team, 7).expect("valid start pose")
+    ReconstructionWorld::new(p, team, 7).expect("valid start pose")
 }
 
 fn err(p: WorldParams, team: usize) -> WorldError {
-    BoxWorld::new(p, team, 0).expect_err("params should be refused")
+    ReconstructionWorld::new(p, team, 0).expect_err("params should be refused")
 }
 
 #[test]
@@ -93,12 +93,12 @@ fn new_accepts_other_units_and_headings() {
     ] {
         let mut p = default_strong_params();
         p.push.unit_rotation_deg = unit;
-        let w = BoxWorld::new(p, 4, 0).expect("unit divides 360");
+        let w = ReconstructionWorld::new(p, 4, 0).expect("unit divides 360");
         assert_eq!(w.units_per_turn(), turn, "unit {unit}");
     }
     let mut p = default_strong_params();
     p.box_.start_heading_deg = -180.0;
-    let mut w = BoxWorld::new(p, 2, 0).expect("-180 is a multiple of 5");
+    let mut w = ReconstructionWorld::new(p, 2, 0).expect("-180 is a multiple of 5");
     w.reset();
     assert_eq!(w.pose().heading_units, 36);
     assert_eq!(w.pose().heading_deg, 180.0);
@@ -218,7 +218,7 @@ fn heading_wraps_below_zero() {
 fn agents_walk_the_ring_before_pushing() {
     let mut p = default_strong_params();
     p.push.ring_moves_per_step = 1;
-    let mut w = BoxWorld::new(p, 1, 0).expect("valid");
+    let mut w = ReconstructionWorld::new(p, 1, 0).expect("valid");
     w.reset_with_regions(&[R1]).expect("one agent");
     // R1 -> R3 is 3 ring steps; one step per time step, counter-clockwise on the tie.
     let out = w.step(&[R3]).expect("running");
@@ -367,7 +367,7 @@ fn no_tunnelling_through_the_disc_by_translation() {
     p.box_.start_x_m = 12.0;
     p.box_.start_y_m = 8.0;
     p.box_.start_heading_deg = 90.0;
-    let mut w = BoxWorld::new(p, 6, 0).expect("valid");
+    let mut w = ReconstructionWorld::new(p, 6, 0).expect("valid");
     assert!(!w.collides_at(12.0, 2.0, 90.0));
     // Box -x is world -y at heading 90: R1 + R2 pairs push straight -x.
     let team = [R1, R2, R1, R2, R1, R2];
@@ -387,7 +387,7 @@ fn no_tunnelling_by_rotation() {
     p.box_.start_x_m = 12.0;
     p.box_.start_y_m = 7.6;
     p.box_.start_heading_deg = 90.0;
-    let mut w = BoxWorld::new(p.clone(), 36, 0).expect("valid");
+    let mut w = ReconstructionWorld::new(p.clone(), 36, 0).expect("valid");
     assert!(!w.collides_at(12.0, 7.6, 270.0));
     // R1 + R3 pairs: translations cancel, rotation +36 units = 180 deg.
     let team: Vec<Region> = (0..36).map(|i| if i % 2 == 0 { R1 } else { R3 }).collect();
@@ -404,7 +404,7 @@ fn no_tunnelling_by_rotation() {
     p.box_.start_x_m = 9.0;
     p.box_.start_y_m = 5.0;
     p.box_.start_heading_deg = 0.0;
-    let mut w = BoxWorld::new(p, 1, 0).expect("valid");
+    let mut w = ReconstructionWorld::new(p, 1, 0).expect("valid");
     assert!(!w.collides_at(9.0, 5.0, 180.0));
     w.reset_with_regions(&[R1]).expect("one agent");
     let out = w.step(&[R1]).expect("running");
@@ -416,7 +416,7 @@ fn no_tunnelling_by_rotation() {
 fn coarse_units_still_move_when_clear() {
     let mut p = default_strong_params();
     p.push.unit_rotation_deg = 90.0;
-    let mut w = BoxWorld::new(p, 2, 0).expect("valid");
+    let mut w = ReconstructionWorld::new(p, 2, 0).expect("valid");
     w.reset_with_regions(&[R1, R3]).expect("two agents");
     let out = w.step(&[R1, R3]).expect("running");
     assert!(!out.collided);
@@ -427,7 +427,7 @@ fn coarse_units_still_move_when_clear() {
 /// Runs `episodes` episodes with seeded random actions and returns every
 /// number the world produced, as bits.
 fn trace(seed: u64, action_seed: u64, episodes: usize) -> Vec<u64> {
-    let mut w = BoxWorld::new(default_strong_params(), 10, seed).expect("valid");
+    let mut w = ReconstructionWorld::new(default_strong_params(), 10, seed).expect("valid");
     let mut rng = ChaCha8Rng::seed_from_u64(action_seed);
     let mut chosen = [R1; 10];
     let mut bits = Vec::new();
@@ -465,7 +465,7 @@ fn same_seed_gives_bit_identical_episodes() {
 
 #[test]
 fn random_pushing_moves_collides_and_stays_in_the_field() {
-    let mut w = BoxWorld::new(default_strong_params(), 10, 3).expect("valid");
+    let mut w = ReconstructionWorld::new(default_strong_params(), 10, 3).expect("valid");
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut chosen = [R1; 10];
     let (mut collisions, mut moves) = (0, 0);
@@ -493,8 +493,8 @@ fn random_pushing_moves_collides_and_stays_in_the_field() {
 
 #[test]
 fn different_seeds_give_different_initial_regions() {
-    let mut a = BoxWorld::new(default_strong_params(), 10, 1).expect("valid");
-    let mut b = BoxWorld::new(default_strong_params(), 10, 2).expect("valid");
+    let mut a = ReconstructionWorld::new(default_strong_params(), 10, 1).expect("valid");
+    let mut b = ReconstructionWorld::new(default_strong_params(), 10, 2).expect("valid");
     a.reset();
     b.reset();
     assert_ne!(a.regions(), b.regions());
@@ -503,8 +503,8 @@ fn different_seeds_give_different_initial_regions() {
 
 #[test]
 fn successive_resets_continue_one_stream() {
-    let mut a = BoxWorld::new(default_strong_params(), 10, 9).expect("valid");
-    let mut b = BoxWorld::new(default_strong_params(), 10, 9).expect("valid");
+    let mut a = ReconstructionWorld::new(default_strong_params(), 10, 9).expect("valid");
+    let mut b = ReconstructionWorld::new(default_strong_params(), 10, 9).expect("valid");
     let first: Vec<Vec<Region>> = (0..3)
         .map(|_| {
             a.reset();
@@ -535,7 +535,7 @@ fn drawing_helpers_follow_the_pose() {
 fn skipping_substeps_on_a_clear_sweep_changes_nothing() {
     // The sweep bound must be conservative: a world that always checks the
     // substeps must make exactly the same decisions.
-    let mut fast = BoxWorld::new(default_strong_params(), 10, 11).expect("valid");
+    let mut fast = ReconstructionWorld::new(default_strong_params(), 10, 11).expect("valid");
     let mut checked = fast.clone();
     checked.force_substeps = true;
     let mut rng = ChaCha8Rng::seed_from_u64(12);
@@ -557,8 +557,8 @@ fn skipping_substeps_on_a_clear_sweep_changes_nothing() {
 #[test]
 fn the_substep_rule_rarely_misses_what_a_fine_sweep_catches() {
     // From the same state, compare the substep rule with a sweep 16 times
-    // finer. They may only disagree on shallow grazes (see BoxWorld docs).
-    let mut w = BoxWorld::new(default_strong_params(), 10, 21).expect("valid");
+    // finer. They may only disagree on shallow grazes (see ReconstructionWorld docs).
+    let mut w = ReconstructionWorld::new(default_strong_params(), 10, 21).expect("valid");
     let mut rng = ChaCha8Rng::seed_from_u64(22);
     let mut chosen = [R1; 10];
     let (mut steps, mut missed, mut collided) = (0u32, 0u32, 0u32);
