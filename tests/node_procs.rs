@@ -181,7 +181,7 @@ pub fn greedy_weights(dir: &Path, team: u32) -> PathBuf {
         text(&output.stdout),
         text(&output.stderr)
     );
-    let run = out.join(format!("strong__team{team}__seed0"));
+    let run = out.join(format!("reconstruction__team{team}__seed0"));
     for i in 0..team {
         assert!(run.join(format!("agent_{i}.safetensors")).exists());
     }
