@@ -229,7 +229,9 @@ fn bad_arguments_are_refused_naming_the_argument() {
     let dir = tmp.path();
     let config = tiny_config(dir, 4);
     let config = config.to_str().expect("utf-8");
-    let cases: [(&[&str], &str); 11] = [
+    std::fs::write(dir.join("ref_bad.csv"), "agents,published\n1,0.3\n2,1.7\n").expect("csv");
+    std::fs::write(dir.join("ref_short.csv"), "agents,a,b\n1,0.3\n").expect("csv");
+    let cases: [(&[&str], &str); 14] = [
         (&["--teams", "0..3"], "--teams"),
         (&["--teams", "5..2"], "--teams"),
         (&["--teams", "two"], "--teams"),
@@ -241,6 +243,9 @@ fn bad_arguments_are_refused_naming_the_argument() {
         (&["--jobs", "0"], "--jobs"),
         (&["--eval-runs", "0"], "--eval-runs"),
         (&["--predict-report", "no/such/report"], "--predict-report"),
+        (&["--reference", "no/such.csv"], "--reference no/such.csv"),
+        (&["--reference", "ref_bad.csv"], "line 3: score `1.7`"),
+        (&["--reference", "ref_short.csv"], "line 2: 2 fields"),
     ];
     for (extra, named) in cases {
         let mut args = vec!["sweep", "--config", config, "--out-dir", "out"];
@@ -254,7 +259,20 @@ fn bad_arguments_are_refused_naming_the_argument() {
 
     // A folder that holds a sweep with other settings is refused, and kept.
     let config = Path::new(config);
-    ok(&sweep_teams(dir, config, "out", "1", &[]));
+    // A good reference is drawn (and changes nothing else).
+    std::fs::write(
+        dir.join("ref.csv"),
+        "# published\nagents,series_a,series_b\n1,0.25,0.5\n",
+    )
+    .expect("csv");
+    ok(&sweep_teams(
+        dir,
+        config,
+        "out",
+        "1",
+        &["--reference", "ref.csv"],
+    ));
+    assert!(dir.join("out/score_vs_team_size.png").exists());
     let listing = cells(&dir.join("out"));
     let other = sweep_teams(dir, config, "out", "1", &["--eval-seed", "3"]);
     assert_eq!(other.status.code(), Some(2));

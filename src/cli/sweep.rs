@@ -33,7 +33,9 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context};
 use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
 use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT_FILE, Z_95};
-use boxpush_analyst::sweep_plot::{plot_sweep, SweepEntropyCurve, SweepFigure, SweepScorePoint};
+use boxpush_analyst::sweep_plot::{
+    plot_sweep, SweepEntropyCurve, SweepFigure, SweepReference, SweepScorePoint,
+};
 use boxpush_analyst::{write_bytes_atomically, EntropyTable, EntropyTableParams, MAX_TEAM_SIZE};
 use boxpush_config::TaskConfig;
 use clap::{Args, Subcommand};
@@ -113,6 +115,11 @@ struct SweepRunArgs {
     /// [default: runs/predict/<config stem>/report if it exists].
     #[arg(long)]
     predict_report: Option<PathBuf>,
+    /// Published scores to draw over the measured ones: a CSV whose first column is the
+    /// team size and each further column one series of scores in 0..1 (named by its
+    /// header; `#` lines are comments), e.g. docs/results/authors_success_rate.csv.
+    #[arg(long)]
+    reference: Option<PathBuf>,
     /// Output folder [default: runs/sweep/<config stem>].
     #[arg(long)]
     out_dir: Option<PathBuf>,
@@ -133,6 +140,9 @@ struct MergeArgs {
     /// if it exists].
     #[arg(long)]
     predict_report: Option<PathBuf>,
+    /// Published scores to draw over the measured ones (as `boxpush sweep --reference`).
+    #[arg(long)]
+    reference: Option<PathBuf>,
 }
 
 // ---------------------------------------------------------------- arguments
@@ -753,6 +763,62 @@ fn verdict_markdown(grid: &Manifest, sizes: &[SizeSummary], v: &Verdict) -> Stri
 
 // ---------------------------------------------------------------- outputs
 
+/// Reads a `--reference` CSV: a team-size column, then one column per series of scores
+/// in 0..=1, named by the header; `#` lines and blank lines are skipped.
+fn read_references(path: &Path) -> anyhow::Result<Vec<SweepReference>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("--reference {}: cannot read", path.display()))?;
+    let mut rows = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let (_, header) = rows
+        .next()
+        .ok_or_else(|| anyhow!("--reference {}: no header line", path.display()))?;
+    let names: Vec<&str> = header.split(',').map(str::trim).skip(1).collect();
+    if names.is_empty() {
+        bail!(
+            "--reference {}: the header needs a team-size column and at least one series",
+            path.display()
+        );
+    }
+    let mut series: Vec<SweepReference> = names
+        .iter()
+        .map(|n| SweepReference {
+            label: n.replace('_', " "),
+            points: Vec::new(),
+        })
+        .collect();
+    for (index, line) in rows {
+        let at = || format!("--reference {} line {}", path.display(), index + 1);
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if fields.len() != names.len() + 1 {
+            bail!(
+                "{}: {} fields, the header has {}",
+                at(),
+                fields.len(),
+                names.len() + 1
+            );
+        }
+        let team: usize = fields[0].parse().ok().filter(|&n| n >= 1).ok_or_else(|| {
+            anyhow!(
+                "{}: team size `{}` is not a whole number >= 1",
+                at(),
+                fields[0]
+            )
+        })?;
+        for (s, field) in series.iter_mut().zip(&fields[1..]) {
+            let score: f64 = field
+                .parse()
+                .ok()
+                .filter(|v: &f64| (0.0..=1.0).contains(v))
+                .ok_or_else(|| anyhow!("{}: score `{field}` is not a number in 0..1", at()))?;
+            s.points.push((team, score));
+        }
+    }
+    Ok(series)
+}
+
 /// The verdict (None while cells are missing) and the missing cells.
 type Outputs = (Option<Verdict>, Vec<(usize, u64)>);
 
@@ -764,6 +830,7 @@ fn write_outputs(
     grid: &Manifest,
     cells: &BTreeMap<(usize, u64), Cell>,
     predict_report: Option<&Path>,
+    references: &[SweepReference],
 ) -> Result<Outputs, Failure> {
     let mut csv = format!("{SWEEP_CSV_HEADER}\n");
     let mut timing = "team_size,seed,train_secs,train_cpu_secs,eval_secs\n".to_owned();
@@ -859,6 +926,7 @@ fn write_outputs(
             optimum: v.prediction.optimal_team_size,
         }),
         best: v.measured_best,
+        references: references.to_vec(),
     };
     plot_sweep(&dir.join(FIGURE), &figure).context("drawing the figure")?;
     write("verdict.md", &verdict_markdown(grid, &sizes, &v))?;
@@ -932,6 +1000,10 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
             "--eval-runs must be at least 1: the sweep measures scores"
         )));
     }
+    let references = match &args.reference {
+        Some(path) => read_references(path).map_err(bad)?,
+        None => Vec::new(),
+    };
     if let Some(dir) = &args.predict_report {
         // Refuse a bad report now, not after hours of training.
         read_report(dir)
@@ -1119,7 +1191,13 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
     print_timing(&finished, wall, concurrent);
 
     let cells = read_cells(&out_dir, &grid)?;
-    let result = write_outputs(&out_dir, &grid, &cells, args.predict_report.as_deref())?;
+    let result = write_outputs(
+        &out_dir,
+        &grid,
+        &cells,
+        args.predict_report.as_deref(),
+        &references,
+    )?;
     report_outputs(&out_dir, &result);
     let failures = failures.into_inner().unwrap_or_else(|e| e.into_inner());
     if failures.is_empty() {
@@ -1319,6 +1397,10 @@ fn run_stack(
 
 fn merge(args: MergeArgs) -> Result<(), Failure> {
     let bad = |e: anyhow::Error| Failure::bad_input(e);
+    let references = match &args.reference {
+        Some(path) => read_references(path).map_err(bad)?,
+        None => Vec::new(),
+    };
     let mut grid: Option<(PathBuf, Manifest)> = None;
     for dir in &args.shards {
         let manifest: Manifest = read_json(&dir.join(MANIFEST))
@@ -1382,7 +1464,13 @@ fn merge(args: MergeArgs) -> Result<(), Failure> {
         args.shards.len(),
         out.display()
     );
-    let result = write_outputs(out, &grid, &cells, args.predict_report.as_deref())?;
+    let result = write_outputs(
+        out,
+        &grid,
+        &cells,
+        args.predict_report.as_deref(),
+        &references,
+    )?;
     report_outputs(out, &result);
     if result.0.is_none() {
         return Err(anyhow!(

@@ -57,6 +57,18 @@ pub struct SweepFigure {
     pub entropy: Option<SweepEntropyCurve>,
     /// The measured best team size.
     pub best: usize,
+    /// Published scores to compare with (e.g. the authors' brute force),
+    /// drawn over the measured ones.
+    pub references: Vec<SweepReference>,
+}
+
+/// A published score curve: (team size, score in 0..=1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepReference {
+    /// For the legend.
+    pub label: String,
+    /// Ascending team size.
+    pub points: Vec<(usize, f64)>,
 }
 
 fn plot_failure<E: std::fmt::Display>(e: E) -> WriteFailure {
@@ -85,6 +97,13 @@ pub fn plot_sweep(path: &Path, figure: &SweepFigure) -> Result<(), OutputError> 
         if curve.points.is_empty() || curve.points.iter().any(|(_, b)| !b.is_finite()) {
             return Err(invalid("the entropy curve needs finite points"));
         }
+    }
+    if figure
+        .references
+        .iter()
+        .any(|r| r.points.iter().any(|&(_, s)| !finite(s)))
+    {
+        return Err(invalid("every reference score must be in 0..=1"));
     }
     let max_team = figure
         .scores
@@ -242,6 +261,28 @@ pub fn plot_sweep(path: &Path, figure: &SweepFigure) -> Result<(), OutputError> 
                 ShapeStyle::from(&BLUE.mix(0.5)).stroke_width(1),
             ))
             .map_err(plot_failure)?;
+        let reference_colours = [MAGENTA, RGBColor(230, 120, 0), CYAN, BLACK];
+        for (k, reference) in figure.references.iter().enumerate() {
+            let style =
+                ShapeStyle::from(&reference_colours[k % reference_colours.len()]).stroke_width(2);
+            let points: Vec<(f64, f64)> = reference
+                .points
+                .iter()
+                .map(|&(n, s)| (n as f64, 100.0 * s))
+                .collect();
+            chart
+                .draw_series(DashedLineSeries::new(points.iter().copied(), 8, 4, style))
+                .map_err(plot_failure)?
+                .label(reference.label.clone())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+            chart
+                .draw_series(
+                    points
+                        .iter()
+                        .map(|&p| TriangleMarker::new(p, 5, style.filled())),
+                )
+                .map_err(plot_failure)?;
+        }
         if let Some(best) = figure.scores.iter().find(|p| p.team_size == figure.best) {
             chart
                 .draw_series([Circle::new(
@@ -302,6 +343,10 @@ mod tests {
                 optimum: 2,
             }),
             best: 3,
+            references: vec![SweepReference {
+                label: "published".into(),
+                points: vec![(1, 0.2), (2, 0.6), (3, 0.9)],
+            }],
         }
     }
 
@@ -316,8 +361,12 @@ mod tests {
         bad.scores[1].high = 1.5;
         assert!(plot_sweep(&dir.path().join("bad.png"), &bad).is_err());
         assert!(!dir.path().join("bad.png").exists());
+        let mut off = figure();
+        off.references[0].points[1].1 = 1.2;
+        assert!(plot_sweep(&dir.path().join("off.png"), &off).is_err());
         let mut none = figure();
         none.entropy = None;
+        none.references.clear();
         plot_sweep(&dir.path().join("none.png"), &none).expect("plot without a curve");
     }
 }
