@@ -45,7 +45,7 @@ box_world:
       wall_point_spacing_px: 10.0  # [authors] one point every 10 px along the wall's longer axis
       push:
         translation_px: 5.0      # [authors] per push along or across the heading
-        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept: docs/task-model.md)
+        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept at 5 px: README, "Weak agents")
       collision:
         points_per_long_face: 9  # [authors] checkpoints on each 150 px face
         points_per_short_face: 3 # [authors] checkpoints on each 60 px face
