@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::util::{boxpush, config, text};
+use crate::util::{boxpush, config, ok};
 
 /// config/strong.yaml trained for `episodes` episodes, with the warm-up and
 /// the epsilon decay shortened in proportion.
@@ -30,17 +30,6 @@ pub fn tiny_authors_config(dir: &Path, episodes: u32) -> PathBuf {
     let path = dir.join("tinyauthors.yaml");
     std::fs::write(&path, text).expect("write tinyauthors.yaml");
     path
-}
-
-fn ok(output: &std::process::Output) -> String {
-    assert!(
-        output.status.success(),
-        "status {:?}\nstdout: {}\nstderr: {}",
-        output.status.code(),
-        text(&output.stdout),
-        text(&output.stderr)
-    );
-    text(&output.stdout)
 }
 
 fn read(path: &Path) -> Vec<u8> {

@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::train_cli::tiny_config;
-use crate::util::{boxpush, text};
+use crate::util::{boxpush, ok, text};
 
 /// Runs `boxpush sweep` on the tiny config over team sizes 1..3 and 2 seeds.
 fn sweep(dir: &Path, config: &Path, out: &str, extra: &[&str]) -> std::process::Output {
@@ -41,17 +41,6 @@ fn sweep_teams(
     ];
     args.extend_from_slice(extra);
     boxpush(dir, &args)
-}
-
-fn ok(output: &std::process::Output) -> String {
-    assert!(
-        output.status.success(),
-        "status {:?}\nstdout: {}\nstderr: {}",
-        output.status.code(),
-        text(&output.stdout),
-        text(&output.stderr)
-    );
-    text(&output.stdout)
 }
 
 fn read(path: &Path) -> String {

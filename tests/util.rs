@@ -28,6 +28,19 @@ pub fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
 
+/// A finished run's stdout, after asserting that it succeeded (its streams in the
+/// failure message otherwise).
+pub fn ok(output: &Output) -> String {
+    assert!(
+        output.status.success(),
+        "status {:?}\nstdout: {}\nstderr: {}",
+        output.status.code(),
+        text(&output.stdout),
+        text(&output.stderr)
+    );
+    text(&output.stdout)
+}
+
 /// Writes `config/reconstruction.yaml` with one line replaced into `dir`, returning
 /// the new file's path. Panics if `from` is not in the file, so a test can
 /// never silently check an unmodified config.
