@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::util::{boxpush, config, text};
+use crate::util::{boxpush, config, ok, text};
 
 /// config/reconstruction.yaml with a tiny network and short, few episodes:
 /// `episodes` per seed, a checkpoint every 4, 2 worlds side by side.
@@ -52,17 +52,6 @@ pub fn run_dir(dir: &Path, seed: u64) -> PathBuf {
     dir.join(format!("runs/train/tiny__team3__seed{seed}"))
 }
 
-fn assert_ok(output: &std::process::Output) -> String {
-    assert!(
-        output.status.success(),
-        "status {:?}\nstdout: {}\nstderr: {}",
-        output.status.code(),
-        text(&output.stdout),
-        text(&output.stderr)
-    );
-    text(&output.stdout)
-}
-
 fn read(path: &Path) -> Vec<u8> {
     std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
@@ -80,7 +69,7 @@ fn hidden_files(dir: &Path) -> Vec<String> {
 fn a_run_writes_weights_config_episodes_curve_and_checkpoint_per_seed() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = tiny_config(dir.path(), 6);
-    let stdout = assert_ok(&train(dir.path(), &config, &["--seeds", "0..2"]));
+    let stdout = ok(&train(dir.path(), &config, &["--seeds", "0..2"]));
     for seed in [0, 1] {
         let run = run_dir(dir.path(), seed);
         for agent in 0..3 {
@@ -136,13 +125,13 @@ fn seeds_give_the_same_bits_whatever_the_jobs_and_differ_from_each_other() {
     let one = tempfile::tempdir().expect("tempdir");
     let two = tempfile::tempdir().expect("tempdir");
     let config = tiny_config(one.path(), 6);
-    assert_ok(&train(
+    ok(&train(
         one.path(),
         &config,
         &["--seeds", "0..3", "--jobs", "1"],
     ));
     // Another order and another thread count.
-    assert_ok(&train(
+    ok(&train(
         two.path(),
         &config,
         &["--seeds", "2,0,1", "--jobs", "2"],
@@ -174,13 +163,13 @@ fn seeds_give_the_same_bits_whatever_the_jobs_and_differ_from_each_other() {
 fn a_seed_trains_the_same_bits_alone_in_any_stack_and_on_any_simd_level() {
     let dirs: Vec<tempfile::TempDir> = (0..5).map(|_| tempfile::tempdir().expect("dir")).collect();
     let config = tiny_config(dirs[0].path(), 6);
-    assert_ok(&train(dirs[0].path(), &config, &["--seeds", "1"]));
-    assert_ok(&train(
+    ok(&train(dirs[0].path(), &config, &["--seeds", "1"]));
+    ok(&train(
         dirs[1].path(),
         &config,
         &["--seeds", "0..4", "--stack", "4", "--jobs", "1"],
     ));
-    assert_ok(&train(
+    ok(&train(
         dirs[2].path(),
         &config,
         &["--seeds", "1,5", "--stack", "2"],
@@ -199,7 +188,7 @@ fn a_seed_trains_the_same_bits_alone_in_any_stack_and_on_any_simd_level() {
             ("MKL_ENABLE_INSTRUCTIONS", "SSE4_2"),
         ],
     );
-    assert_ok(&old_cpu);
+    ok(&old_cpu);
     // A newer one: every path libtorch and MKL have for this CPU.
     let new_cpu = boxpush_with_env(
         dirs[4].path(),
@@ -211,7 +200,7 @@ fn a_seed_trains_the_same_bits_alone_in_any_stack_and_on_any_simd_level() {
             ("MKL_CBWR", "AUTO"),
         ],
     );
-    assert_ok(&new_cpu);
+    ok(&new_cpu);
     assert!(text(&old_cpu.stdout).contains("baseline x86-64"));
     for file in [
         "agent_0.safetensors",
@@ -301,7 +290,7 @@ fn a_killed_run_resumes_to_the_planned_episodes_bit_for_bit() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = tiny_config(dir.path(), PLANNED as u32);
     let whole = tempfile::tempdir().expect("tempdir");
-    assert_ok(&train(whole.path(), &config, &["--seeds", "0"]));
+    ok(&train(whole.path(), &config, &["--seeds", "0"]));
 
     train_and_kill(dir.path(), &config);
     let run = run_dir(dir.path(), 0);
@@ -317,7 +306,7 @@ fn a_killed_run_resumes_to_the_planned_episodes_bit_for_bit() {
         "weights before the end"
     );
 
-    let stdout = assert_ok(&train(dir.path(), &config, &["--seeds", "0", "--resume"]));
+    let stdout = ok(&train(dir.path(), &config, &["--seeds", "0", "--resume"]));
     assert!(stdout.contains("resumed at episode "), "{stdout}");
     let rows = String::from_utf8(read(&run.join("episodes.csv"))).expect("utf-8");
     assert_eq!(rows.lines().count() - 1, PLANNED);
@@ -351,10 +340,10 @@ fn a_killed_run_resumes_to_the_planned_episodes_bit_for_bit() {
             "2",
         ],
     );
-    assert_ok(&eval);
+    ok(&eval);
 
     // Resuming a finished run changes nothing.
-    let again = assert_ok(&train(dir.path(), &config, &["--seeds", "0", "--resume"]));
+    let again = ok(&train(dir.path(), &config, &["--seeds", "0", "--resume"]));
     assert!(
         again.contains(&format!("resumed at episode {PLANNED}")),
         "{again}"
@@ -378,7 +367,7 @@ fn assert_refused(output: &std::process::Output, words: &[&str]) {
 fn an_existing_run_is_neither_overwritten_nor_resumed_from_bad_files() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = tiny_config(dir.path(), 4);
-    assert_ok(&train(dir.path(), &config, &["--seeds", "0"]));
+    ok(&train(dir.path(), &config, &["--seeds", "0"]));
     let run = run_dir(dir.path(), 0);
     let before = read(&run.join("agent_0.safetensors"));
 
@@ -422,7 +411,7 @@ fn an_existing_run_is_neither_overwritten_nor_resumed_from_bad_files() {
     assert_refused(&orphaned, &["no checkpoint.safetensors to resume from"]);
 
     // --overwrite starts again, from the same seed: the same weights.
-    assert_ok(&train(
+    ok(&train(
         dir.path(),
         &config,
         &["--seeds", "0", "--overwrite"],
