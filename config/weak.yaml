@@ -47,6 +47,7 @@ box_world:
         translation_px: 5.0      # [authors] per push along or across the heading
         unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept at 5 px: README, "Weak agents")
       collision:
+        rule: checkpoints        # [authors] `exact` (ours): the box's rectangle against the disc and the wall segments
         points_per_long_face: 9  # [authors] checkpoints on each 150 px face
         points_per_short_face: 3 # [authors] checkpoints on each 60 px face
         obstacle_distance_px: 15.0  # [authors] a checkpoint nearer the obstacle centre collides

@@ -27,6 +27,10 @@ pub struct DqnConfig {
     pub learning_rate_end: f64,
     /// Discount factor per step.
     pub gamma: f64,
+    /// How fresh networks draw their parameters: `torch_default` (the
+    /// default) or `glorot_uniform`, the authors' Keras layers (see [`WeightInit`]).
+    #[serde(default)]
+    pub init: WeightInit,
     /// The TD loss: `huber` (the default) or `mse`, the authors' (see [`TdLoss`]).
     #[serde(default)]
     pub loss: TdLoss,
@@ -77,6 +81,36 @@ pub enum TdLoss {
     /// the batch AND all six actions. Per sample that is `d^2 / 6`, and the
     /// gradient at the action taken `2 d / (6 batch)`.
     Mse,
+}
+
+/// How a fresh network's weights and biases are drawn, layer by layer, from
+/// the agent's own generator (weight first, then bias, so a seed gives the
+/// same network on every machine).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WeightInit {
+    /// PyTorch's `nn.Linear` default: weight and bias uniform in
+    /// +/- 1/sqrt(fan_in).
+    #[default]
+    TorchDefault,
+    /// Keras' `Dense` default, which the authors' `old_code/Boxer.py` uses
+    /// (`layers.Dense` with no initialiser given): weight uniform in
+    /// +/- sqrt(6 / (fan_in + fan_out)) (Glorot), bias zero.
+    GlorotUniform,
+}
+
+impl WeightInit {
+    /// The half-width of the weights' uniform range and the biases' (0 for
+    /// a zero bias) for a layer of `fan_in` inputs and `fan_out` outputs.
+    pub fn bounds(self, fan_in: i64, fan_out: i64) -> (f32, f32) {
+        match self {
+            Self::TorchDefault => {
+                let bound = 1.0 / (fan_in as f32).sqrt();
+                (bound, bound)
+            }
+            Self::GlorotUniform => ((6.0 / (fan_in + fan_out) as f32).sqrt(), 0.0),
+        }
+    }
 }
 
 /// How long and how wide one training run is.

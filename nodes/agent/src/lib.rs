@@ -50,7 +50,7 @@ pub mod weights;
 pub(crate) mod test_support;
 
 pub use checkpoint::{EpisodeRecord, CHECKPOINT_FILE};
-pub use config::{DqnConfig, TdLoss, TrainerParams};
+pub use config::{DqnConfig, TdLoss, TrainerParams, WeightInit};
 pub use error::AgentError;
 pub use evaluate::{evaluate_greedy, evaluate_random, Score, StepRecord, Z_95};
 pub use learner::TeamLearner;

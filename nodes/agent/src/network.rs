@@ -123,9 +123,8 @@ pub struct TeamQNetwork {
 
 impl TeamQNetwork {
     /// A team of `rngs.len()` freshly initialised networks: agent `i`'s
-    /// weights are drawn from `rngs[i]`, like PyTorch's `nn.Linear` default
-    /// (weight and bias uniform in +/- 1/sqrt(fan_in)), weight then bias,
-    /// layer by layer.
+    /// weights are drawn from `rngs[i]` as `config.init` says, weight then
+    /// bias, layer by layer.
     pub fn new_random(config: &DqnConfig, rngs: &mut [ChaCha8Rng], trainable: bool) -> Self {
         let specs = layer_specs(config);
         let agents: Vec<AgentParams> = rngs
@@ -134,12 +133,16 @@ impl TeamQNetwork {
                 layers: specs
                     .iter()
                     .map(|spec| {
-                        let bound = 1.0 / (spec.fan_in as f32).sqrt();
-                        let mut draw = |n: i64| -> Vec<f32> {
+                        let (weight_bound, bias_bound) =
+                            config.init.bounds(spec.fan_in, spec.fan_out);
+                        let mut draw = |n: i64, bound: f32| -> Vec<f32> {
+                            if bound == 0.0 {
+                                return vec![0.0; n as usize];
+                            }
                             (0..n).map(|_| rng.random_range(-bound..bound)).collect()
                         };
-                        let weight = draw(spec.fan_in * spec.fan_out);
-                        let bias = draw(spec.fan_out);
+                        let weight = draw(spec.fan_in * spec.fan_out, weight_bound);
+                        let bias = draw(spec.fan_out, bias_bound);
                         (weight, bias)
                     })
                     .collect(),
@@ -485,6 +488,51 @@ mod tests {
             let vs = nn::VarStore::new(Device::Cpu);
             let net = QNetwork::new(&vs.root(), &config);
             assert_eq!(net.q_values(&random_states(5)).size(), vec![5, NUM_ACTIONS]);
+        }
+    }
+
+    #[test]
+    fn each_initialisation_draws_in_its_own_range() {
+        // Per layer: (largest |weight|, largest |bias|) against the rule's bounds.
+        let extremes = |init: crate::WeightInit| {
+            let config = DqnConfig {
+                init,
+                ..tiny_config(true)
+            };
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 4), false);
+            let specs = team.specs().to_vec();
+            (0..4)
+                .flat_map(|agent| {
+                    let params = team.agent_params(agent);
+                    specs
+                        .clone()
+                        .into_iter()
+                        .zip(params.layers)
+                        .map(|(spec, (w, b))| {
+                            let max = |v: &[f32]| v.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+                            (spec.fan_in, spec.fan_out, max(&w), max(&b))
+                        })
+                })
+                .collect::<Vec<_>>()
+        };
+        for (fan_in, fan_out, w, b) in extremes(crate::WeightInit::GlorotUniform) {
+            let limit = (6.0 / (fan_in + fan_out) as f32).sqrt();
+            assert!(
+                w < limit && w > 0.5 * limit,
+                "{fan_in}x{fan_out}: |w| up to {w}, limit {limit}"
+            );
+            assert_eq!(b, 0.0, "Keras' Dense starts its biases at zero");
+        }
+        for (fan_in, fan_out, w, b) in extremes(crate::WeightInit::TorchDefault) {
+            let limit = 1.0 / (fan_in as f32).sqrt();
+            assert!(
+                w < limit && w > 0.5 * limit,
+                "{fan_in}x{fan_out}: |w| up to {w}, limit {limit}"
+            );
+            assert!(
+                b < limit && b > 0.0,
+                "{fan_in}x{fan_out}: |b| up to {b}, limit {limit}"
+            );
         }
     }
 

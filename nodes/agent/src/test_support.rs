@@ -12,6 +12,7 @@ pub fn tiny_config(dueling: bool) -> DqnConfig {
         learning_rate: 1e-2,
         learning_rate_end: 1e-2,
         gamma: 0.9,
+        init: crate::WeightInit::TorchDefault,
         loss: crate::TdLoss::Huber,
         huber_delta: 1.0,
         epsilon_start: 1.0,

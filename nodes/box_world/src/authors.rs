@@ -25,7 +25,9 @@
 //!   3 on each short face, offsets cut to whole pixels toward zero). A
 //!   checkpoint closer than 15 px to the obstacle's centre, or than 5 px to a
 //!   wall point, is a collision. The move is not undone: the collision ends
-//!   the episode.
+//!   the episode. `collision.rule: exact` replaces the points by an exact
+//!   test (the box's rectangle against the obstacle's disc and the wall
+//!   segments); it is ours, not the authors'.
 //! - **Goal**: any checkpoint beyond x = target x + 15 (465 px) ends the
 //!   episode with success.
 //! - **State**, the same for every agent: s1..s8 are the eight 45 deg
@@ -136,8 +138,9 @@ pub struct AuthorsBox {
     pub start_heading_deg: f64,
 }
 
-/// The disc obstacle. Only its centre matters to the rules: the collision
-/// distance is [`AuthorsCollision::obstacle_distance_px`].
+/// The disc obstacle. Under the authors' checkpoint rule only its centre
+/// matters (the collision distance is
+/// [`AuthorsCollision::obstacle_distance_px`]); the exact rule uses its radius.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AuthorsObstacle {
@@ -145,7 +148,7 @@ pub struct AuthorsObstacle {
     pub centre_x_px: f64,
     /// Centre y, pixels (authors: 240).
     pub centre_y_px: f64,
-    /// Drawn radius, pixels (authors: 15).
+    /// Radius, pixels (authors: 15): drawn, and the disc of the exact rule.
     pub radius_px: f64,
 }
 
@@ -173,10 +176,28 @@ pub struct AuthorsPush {
     pub unit_rotation_deg: f64,
 }
 
+/// Which test decides that the box collided (either way the collision ends
+/// the episode and the move stays).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CollisionRule {
+    /// The authors': a checkpoint within `obstacle_distance_px` of the
+    /// obstacle's centre or within `wall_distance_px` of a wall point.
+    #[default]
+    Checkpoints,
+    /// Ours, exact: the box's rectangle overlaps the obstacle's disc
+    /// (`obstacle.radius_px`) or touches a wall segment. No gaps between
+    /// checkpoints or wall points; the two distances are not read.
+    Exact,
+}
+
 /// The checkpoints and when they collide.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AuthorsCollision {
+    /// The collision test: `checkpoints` (the authors', the default) or `exact`.
+    #[serde(default)]
+    pub rule: CollisionRule,
     /// Checkpoints on each face across the heading, ends included (authors: 9).
     pub points_per_long_face: u32,
     /// Checkpoints on each face along the heading, ends excluded (authors: 3).
@@ -253,6 +274,7 @@ impl Default for AuthorsParams {
             collision: AuthorsCollision {
                 points_per_long_face: 9,
                 points_per_short_face: 3,
+                rule: CollisionRule::Checkpoints,
                 obstacle_distance_px: 15.0,
                 wall_distance_px: 5.0,
             },
@@ -339,6 +361,8 @@ pub struct AuthorsWorld {
     /// Checkpoint offsets in the box frame.
     checkpoints: Vec<[f64; 2]>,
     wall_points: Vec<[f64; 2]>,
+    /// The walls as segments `[x1, y1, x2, y2]`, for the exact rule.
+    wall_segments: Vec<[f64; 4]>,
     obstacle: [f64; 2],
     target: [f64; 2],
     sensing_range2: f64,
@@ -468,6 +492,7 @@ impl AuthorsWorld {
         }
         for (name, v) in [
             ("authors.target.finish_margin_px", p.target.finish_margin_px),
+            ("authors.obstacle.radius_px", p.obstacle.radius_px),
             ("authors.push.translation_px", p.push.translation_px),
             (
                 "authors.collision.obstacle_distance_px",
@@ -547,6 +572,7 @@ impl AuthorsWorld {
             start_units,
             checkpoints,
             wall_points,
+            wall_segments: p.walls_px.values().copied().collect(),
             obstacle: [p.obstacle.centre_x_px, p.obstacle.centre_y_px],
             target: [p.target.x_px, p.target.y_px],
             sensing_range2: square(p.sensing_range_px),
@@ -784,6 +810,9 @@ impl AuthorsWorld {
 
     /// Goal first, then collision, at the current pose; both can hold.
     fn goal_and_collision(&mut self) -> (bool, bool) {
+        if self.params.collision.rule == CollisionRule::Exact {
+            return self.goal_and_exact_collision();
+        }
         let finish = self.target[0] + self.params.target.finish_margin_px;
         let near = |p: [f64; 2], q: [f64; 2], r2: f64| {
             let (dx, dy) = (p[0] - q[0], p[1] - q[1]);
@@ -818,6 +847,64 @@ impl AuthorsWorld {
         self.field_checkpoints = field;
         (success, collided)
     }
+
+    /// The goal by checkpoints (the corners are checkpoints, so this is
+    /// also the rectangle's), the collision by [`CollisionRule::Exact`].
+    fn goal_and_exact_collision(&self) -> (bool, bool) {
+        let finish = self.target[0] + self.params.target.finish_margin_px;
+        let success = self
+            .checkpoints
+            .iter()
+            .any(|&o| self.to_field(o)[0] > finish);
+        let half = [
+            0.5 * self.params.box_.depth_px,
+            0.5 * self.params.box_.width_px,
+        ];
+        let local = |p: [f64; 2]| self.to_box([p[0] - self.centre[0], p[1] - self.centre[1]]);
+        let c = local(self.obstacle);
+        let gap = [
+            (c[0].abs() - half[0]).max(0.0),
+            (c[1].abs() - half[1]).max(0.0),
+        ];
+        let radius = self.params.obstacle.radius_px;
+        let mut collided = gap[0] * gap[0] + gap[1] * gap[1] < radius * radius;
+        collided = collided
+            || self
+                .wall_segments
+                .iter()
+                .any(|w| segment_meets_rectangle(local([w[0], w[1]]), local([w[2], w[3]]), half));
+        (success, collided)
+    }
+}
+
+/// Whether the segment from `a` to `b` has a point inside or on the
+/// rectangle `|x| <= half[0], |y| <= half[1]` (Liang-Barsky clipping).
+pub fn segment_meets_rectangle(a: [f64; 2], b: [f64; 2], half: [f64; 2]) -> bool {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for axis in 0..2 {
+        for (p, q) in [
+            (-d[axis], a[axis] + half[axis]),
+            (d[axis], half[axis] - a[axis]),
+        ] {
+            if p == 0.0 {
+                if q < 0.0 {
+                    return false;
+                }
+            } else {
+                let t = q / p;
+                if p < 0.0 {
+                    t0 = t0.max(t);
+                } else {
+                    t1 = t1.min(t);
+                }
+                if t0 > t1 {
+                    return false;
+                }
+            }
+        }
+    }
+    true
 }
 
 #[cfg(test)]

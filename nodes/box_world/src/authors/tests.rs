@@ -344,3 +344,75 @@ fn random_teams_end_like_the_independent_probe_and_never_reach_the_goal() {
         assert_eq!(goals, 0, "team {team}");
     }
 }
+
+#[test]
+fn a_segment_meets_a_rectangle_when_any_point_of_it_is_inside_or_on_it() {
+    let half = [30.0, 75.0];
+    // Through the middle, ends outside.
+    assert!(segment_meets_rectangle([-50.0, 0.0], [50.0, 0.0], half));
+    // Wholly inside.
+    assert!(segment_meets_rectangle([-1.0, -1.0], [1.0, 1.0], half));
+    // Touching a corner only.
+    assert!(segment_meets_rectangle([30.0, 75.0], [40.0, 90.0], half));
+    // Parallel to a face, 1 px outside it.
+    assert!(!segment_meets_rectangle(
+        [31.0, -100.0],
+        [31.0, 100.0],
+        half
+    ));
+    // Passing a corner diagonally, outside: x + y = 106 > 30 + 75.
+    assert!(!segment_meets_rectangle([106.0, 0.0], [0.0, 106.0], half));
+    // Ending short of the rectangle.
+    assert!(!segment_meets_rectangle([-100.0, 0.0], [-31.0, 0.0], half));
+}
+
+fn start_at(x_px: f64, y_px: f64, rule: CollisionRule) -> Result<AuthorsWorld, WorldError> {
+    let mut p = AuthorsParams::default();
+    p.box_.start_x_px = x_px;
+    p.box_.start_y_px = y_px;
+    p.collision.rule = rule;
+    AuthorsWorld::new(p, 1)
+}
+
+#[test]
+fn the_exact_rule_sees_the_disc_between_two_checkpoints() {
+    // Front face at x = 256, 14 px short of the obstacle's centre (270, 240),
+    // inside its 15 px radius. The front checkpoints nearest it sit at
+    // y = 249 and 231, 9 px off its y: sqrt(14^2 + 9^2) = 16.6 > 15, so the
+    // authors' rule sees no collision.
+    assert!(start_at(226.0, 249.0, CollisionRule::Checkpoints).is_ok());
+    assert!(matches!(
+        start_at(226.0, 249.0, CollisionRule::Exact),
+        Err(WorldError::StartPoseCollides { .. })
+    ));
+    // 2 px further back the disc is clear under both rules.
+    assert!(start_at(224.0, 249.0, CollisionRule::Exact).is_ok());
+}
+
+#[test]
+fn the_exact_rule_sees_a_wall_through_the_box() {
+    // The left wall (x = 20) runs 10 px inside the rear face (x = 10): every
+    // rear checkpoint is 10 px from the wall's points, more than 5.
+    assert!(start_at(40.0, 245.0, CollisionRule::Checkpoints).is_ok());
+    assert!(matches!(
+        start_at(40.0, 245.0, CollisionRule::Exact),
+        Err(WorldError::StartPoseCollides { .. })
+    ));
+    assert!(start_at(51.0, 245.0, CollisionRule::Exact).is_ok());
+}
+
+#[test]
+fn under_the_exact_rule_the_box_still_ends_its_episode_on_the_obstacle() {
+    let mut p = AuthorsParams::default();
+    p.collision.rule = CollisionRule::Exact;
+    let mut w = AuthorsWorld::new(p, 2).unwrap();
+    w.reset();
+    // Regions 2 and 3: 10 px straight ahead a step. The front face (x + 30)
+    // first overlaps the disc (270 - 15 = 255) at x = 230, step 11.
+    for step in 1..=11 {
+        let s = w.step(&[2, 3]).unwrap();
+        assert_eq!(s.collided, step == 11, "step {step}");
+        assert_eq!(s.terminal, step == 11);
+    }
+    assert!(w.is_done());
+}
