@@ -375,30 +375,37 @@ fn start_at(x_px: f64, y_px: f64, rule: CollisionRule) -> Result<AuthorsWorld, W
 }
 
 #[test]
-fn the_exact_rule_sees_the_disc_between_two_checkpoints() {
-    // Front face at x = 256, 14 px short of the obstacle's centre (270, 240),
-    // inside its 15 px radius. The front checkpoints nearest it sit at
-    // y = 249 and 231, 9 px off its y: sqrt(14^2 + 9^2) = 16.6 > 15, so the
-    // authors' rule sees no collision.
-    assert!(start_at(226.0, 249.0, CollisionRule::Checkpoints).is_ok());
-    assert!(matches!(
-        start_at(226.0, 249.0, CollisionRule::Exact),
-        Err(WorldError::StartPoseCollides { .. })
-    ));
-    // 2 px further back the disc is clear under both rules.
-    assert!(start_at(224.0, 249.0, CollisionRule::Exact).is_ok());
-}
-
-#[test]
-fn the_exact_rule_sees_a_wall_through_the_box() {
-    // The left wall (x = 20) runs 10 px inside the rear face (x = 10): every
-    // rear checkpoint is 10 px from the wall's points, more than 5.
-    assert!(start_at(40.0, 245.0, CollisionRule::Checkpoints).is_ok());
-    assert!(matches!(
-        start_at(40.0, 245.0, CollisionRule::Exact),
-        Err(WorldError::StartPoseCollides { .. })
-    ));
-    assert!(start_at(51.0, 245.0, CollisionRule::Exact).is_ok());
+fn the_exact_rule_sees_what_falls_between_the_checkpoints() {
+    // (start x, start y, why): poses that the authors' checkpoints miss and
+    // the exact test does not, each with a pose just clear of it.
+    let cases = [
+        // Front face at x = 256, 14 px short of the obstacle's centre (270,
+        // 240), inside its 15 px radius. The front checkpoints nearest it sit
+        // at y = 249 and 231, 9 px off its y: sqrt(14^2 + 9^2) = 16.6 > 15.
+        (
+            226.0,
+            249.0,
+            224.0,
+            "the disc between two front checkpoints",
+        ),
+        // The left wall (x = 20) runs 10 px inside the rear face (x = 10):
+        // every rear checkpoint is 10 px from the wall's points, more than 5.
+        (40.0, 245.0, 51.0, "a wall through the box"),
+    ];
+    for (x, y, clear_x, why) in cases {
+        assert!(start_at(x, y, CollisionRule::Checkpoints).is_ok(), "{why}");
+        assert!(
+            matches!(
+                start_at(x, y, CollisionRule::Exact),
+                Err(WorldError::StartPoseCollides { .. })
+            ),
+            "{why}"
+        );
+        assert!(
+            start_at(clear_x, y, CollisionRule::Exact).is_ok(),
+            "{why}: clear"
+        );
+    }
 }
 
 #[test]
