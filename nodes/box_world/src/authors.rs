@@ -53,8 +53,9 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{StepError, WorldError};
-use crate::geometry::HeadingTable;
+use crate::geometry::{aabb_hits_disc, segment_meets_rectangle, HeadingTable};
 use crate::world::{finite, non_negative, positive, whole_multiple};
+use nalgebra::Vector2;
 
 /// The state's length: eight sectors and the target's bearing.
 pub const STATE_LEN: usize = 9;
@@ -185,8 +186,8 @@ pub enum CollisionRule {
     /// obstacle's centre or within `wall_distance_px` of a wall point.
     #[default]
     Checkpoints,
-    /// Ours, exact: the box's rectangle overlaps the obstacle's disc
-    /// (`obstacle.radius_px`) or touches a wall segment. No gaps between
+    /// Ours, exact: the box's rectangle touches or overlaps the obstacle's
+    /// disc (`obstacle.radius_px`; the reconstruction's test) or a wall segment. No gaps between
     /// checkpoints or wall points; the two distances are not read.
     Exact,
 }
@@ -862,49 +863,19 @@ impl AuthorsWorld {
         ];
         let local = |p: [f64; 2]| self.to_box([p[0] - self.centre[0], p[1] - self.centre[1]]);
         let c = local(self.obstacle);
-        let gap = [
-            (c[0].abs() - half[0]).max(0.0),
-            (c[1].abs() - half[1]).max(0.0),
-        ];
         let radius = self.params.obstacle.radius_px;
-        let mut collided = gap[0] * gap[0] + gap[1] * gap[1] < radius * radius;
-        collided = collided
-            || self
-                .wall_segments
-                .iter()
-                .any(|w| segment_meets_rectangle(local([w[0], w[1]]), local([w[2], w[3]]), half));
-        (success, collided)
+        let hits_obstacle = aabb_hits_disc(
+            Vector2::new(-half[0], -half[1]),
+            Vector2::new(half[0], half[1]),
+            Vector2::new(c[0], c[1]),
+            radius * radius,
+        );
+        let hits_wall = self
+            .wall_segments
+            .iter()
+            .any(|w| segment_meets_rectangle(local([w[0], w[1]]), local([w[2], w[3]]), half));
+        (success, hits_obstacle || hits_wall)
     }
-}
-
-/// Whether the segment from `a` to `b` has a point inside or on the
-/// rectangle `|x| <= half[0], |y| <= half[1]` (Liang-Barsky clipping).
-pub fn segment_meets_rectangle(a: [f64; 2], b: [f64; 2], half: [f64; 2]) -> bool {
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for axis in 0..2 {
-        for (p, q) in [
-            (-d[axis], a[axis] + half[axis]),
-            (d[axis], half[axis] - a[axis]),
-        ] {
-            if p == 0.0 {
-                if q < 0.0 {
-                    return false;
-                }
-            } else {
-                let t = q / p;
-                if p < 0.0 {
-                    t0 = t0.max(t);
-                } else {
-                    t1 = t1.min(t);
-                }
-                if t0 > t1 {
-                    return false;
-                }
-            }
-        }
-    }
-    true
 }
 
 #[cfg(test)]

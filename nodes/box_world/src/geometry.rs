@@ -104,6 +104,36 @@ pub(crate) fn aabb_hits_disc(
     dx * dx + dy * dy <= r2
 }
 
+/// Whether the segment from `a` to `b` has a point inside or on the
+/// rectangle `|x| <= half[0], |y| <= half[1]` (Liang-Barsky clipping).
+pub fn segment_meets_rectangle(a: [f64; 2], b: [f64; 2], half: [f64; 2]) -> bool {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for axis in 0..2 {
+        for (p, q) in [
+            (-d[axis], a[axis] + half[axis]),
+            (d[axis], half[axis] - a[axis]),
+        ] {
+            if p == 0.0 {
+                if q < 0.0 {
+                    return false;
+                }
+            } else {
+                let t = q / p;
+                if p < 0.0 {
+                    t0 = t0.max(t);
+                } else {
+                    t1 = t1.min(t);
+                }
+                if t0 > t1 {
+                    return false;
+                }
+            }
+        }
+    }
+    true
+}
+
 /// Half extents along the world axes of a rectangle with half extents
 /// `(hx, hy)` in its own frame, rotated by `rot`.
 #[inline]
