@@ -28,7 +28,8 @@ pub struct DqnConfig {
     /// Discount factor per step.
     pub gamma: f64,
     /// How fresh networks draw their parameters: `torch_default` (the
-    /// default) or `glorot_uniform`, the authors' Keras layers (see [`WeightInit`]).
+    /// default), `glorot_uniform` (the authors' Keras layers) or
+    /// `tf1_normal` (their commented-out TensorFlow 1 graph; see [`WeightInit`]).
     #[serde(default)]
     pub init: WeightInit,
     /// The TD loss: `huber` (the default) or `mse`, the authors' (see [`TdLoss`]).
@@ -97,18 +98,60 @@ pub enum WeightInit {
     /// (`layers.Dense` with no initialiser given): weight uniform in
     /// +/- sqrt(6 / (fan_in + fan_out)) (Glorot), bias zero.
     GlorotUniform,
+    /// The TensorFlow 1 graph that the same file keeps commented out
+    /// (`_build_net`: `tf.random_normal_initializer(0., 0.3)` for weights,
+    /// `tf.constant_initializer(0.1)` for biases), and that the saver calls in
+    /// their `run_this.py` belong to: weight normal with mean 0 and standard
+    /// deviation [`TF1_WEIGHT_STD`], bias [`TF1_BIAS`]. The normal draws are
+    /// Box-Muller on two uniforms with `libm`'s `log` and `cos`, so the same
+    /// seed gives the same weights on every CPU.
+    Tf1Normal,
+}
+
+/// [`WeightInit::Tf1Normal`]'s weight standard deviation.
+pub const TF1_WEIGHT_STD: f64 = 0.3;
+/// [`WeightInit::Tf1Normal`]'s bias.
+pub const TF1_BIAS: f32 = 0.1;
+
+/// How one layer's parameters are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LayerDraw {
+    /// Weights uniform in +/- `weight`, biases uniform in +/- `bias` (all
+    /// zero for a bound of 0).
+    Uniform {
+        /// The weights' half-width.
+        weight: f32,
+        /// The biases' half-width.
+        bias: f32,
+    },
+    /// Weights normal(0, `weight_std`), biases all `bias`.
+    Normal {
+        /// The weights' standard deviation.
+        weight_std: f64,
+        /// Every bias.
+        bias: f32,
+    },
 }
 
 impl WeightInit {
-    /// The half-width of the weights' uniform range and the biases' (0 for
-    /// a zero bias) for a layer of `fan_in` inputs and `fan_out` outputs.
-    pub fn bounds(self, fan_in: i64, fan_out: i64) -> (f32, f32) {
+    /// How a layer of `fan_in` inputs and `fan_out` outputs is drawn.
+    pub fn layer_draw(self, fan_in: i64, fan_out: i64) -> LayerDraw {
         match self {
             Self::TorchDefault => {
                 let bound = 1.0 / (fan_in as f32).sqrt();
-                (bound, bound)
+                LayerDraw::Uniform {
+                    weight: bound,
+                    bias: bound,
+                }
             }
-            Self::GlorotUniform => ((6.0 / (fan_in + fan_out) as f32).sqrt(), 0.0),
+            Self::GlorotUniform => LayerDraw::Uniform {
+                weight: (6.0 / (fan_in + fan_out) as f32).sqrt(),
+                bias: 0.0,
+            },
+            Self::Tf1Normal => LayerDraw::Normal {
+                weight_std: TF1_WEIGHT_STD,
+                bias: TF1_BIAS,
+            },
         }
     }
 }

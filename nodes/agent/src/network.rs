@@ -23,7 +23,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
-use crate::DqnConfig;
+use crate::{DqnConfig, LayerDraw};
 
 /// Length of the state vector: 8 obstacle segments and the heading.
 pub const STATE_DIM: i64 = 9;
@@ -97,6 +97,14 @@ pub struct AgentParams {
 /// Q-values from the last hidden features: the advantage head, plus the
 /// value head minus the mean advantage when dueling (Wang et al. 2016; the
 /// subtraction makes V identifiable).
+/// One standard normal draw by Box-Muller from two uniforms of `rng`, with
+/// `libm`'s `log` and `cos` (glibc's pick their code by CPU; these do not).
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    // 1 - u lies in (0, 1], so the logarithm is finite.
+    let radius = (-2.0 * libm::log(1.0 - rng.random::<f64>())).sqrt();
+    radius * libm::cos(std::f64::consts::TAU * rng.random::<f64>())
+}
+
 fn combine_heads(advantage: Tensor, value: Option<Tensor>) -> Tensor {
     match value {
         Some(value) => value + &advantage - advantage.mean_dim(-1, true, Kind::Float),
@@ -133,16 +141,27 @@ impl TeamQNetwork {
                 layers: specs
                     .iter()
                     .map(|spec| {
-                        let (weight_bound, bias_bound) =
-                            config.init.bounds(spec.fan_in, spec.fan_out);
-                        let mut draw = |n: i64, bound: f32| -> Vec<f32> {
+                        let (weights, biases) =
+                            ((spec.fan_in * spec.fan_out) as usize, spec.fan_out as usize);
+                        let uniform = |rng: &mut ChaCha8Rng, n: usize, bound: f32| -> Vec<f32> {
                             if bound == 0.0 {
-                                return vec![0.0; n as usize];
+                                return vec![0.0; n];
                             }
                             (0..n).map(|_| rng.random_range(-bound..bound)).collect()
                         };
-                        let weight = draw(spec.fan_in * spec.fan_out, weight_bound);
-                        let bias = draw(spec.fan_out, bias_bound);
+                        let (weight, bias) = match config.init.layer_draw(spec.fan_in, spec.fan_out)
+                        {
+                            LayerDraw::Uniform { weight, bias } => {
+                                let w = uniform(rng, weights, weight);
+                                (w, uniform(rng, biases, bias))
+                            }
+                            LayerDraw::Normal { weight_std, bias } => (
+                                (0..weights)
+                                    .map(|_| (weight_std * standard_normal(rng)) as f32)
+                                    .collect(),
+                                vec![bias; biases],
+                            ),
+                        };
                         (weight, bias)
                     })
                     .collect(),
@@ -534,6 +553,34 @@ mod tests {
                 "{fan_in}x{fan_out}: |b| up to {b}, limit {limit}"
             );
         }
+        // The TF1 graph's: weights normal(0, 0.3), every bias 0.1.
+        let config = DqnConfig {
+            init: crate::WeightInit::Tf1Normal,
+            ..tiny_config(true)
+        };
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 40), false);
+        let mut weights = Vec::new();
+        for agent in 0..40 {
+            for (w, b) in team.agent_params(agent).layers {
+                assert!(b.iter().all(|&x| x == crate::TF1_BIAS), "biases {b:?}");
+                weights.extend(w.iter().map(|&x| f64::from(x)));
+            }
+        }
+        let n = weights.len() as f64;
+        let mean = weights.iter().sum::<f64>() / n;
+        let std = (weights.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        // Thousands of draws: the mean within 4 standard errors of 0, the
+        // spread within 5 % of 0.3, and some draws beyond 2 sigma (not uniform).
+        assert!(
+            mean.abs() < 4.0 * 0.3 / n.sqrt(),
+            "mean {mean} of {n} draws"
+        );
+        assert!(
+            (std / crate::TF1_WEIGHT_STD - 1.0).abs() < 0.05,
+            "std {std}"
+        );
+        let beyond = weights.iter().filter(|x| x.abs() > 0.6).count() as f64 / n;
+        assert!((0.03..0.07).contains(&beyond), "{beyond} beyond 2 sigma");
     }
 
     #[test]
