@@ -107,9 +107,28 @@ pub fn run(command: BenchCommand) -> Result<(), Failure> {
 const BENCH_REPLAY_ROWS: usize = 10_000;
 
 /// Side of the square matrices of the sgemm floor.
-const GEMM_SIZE: i64 = 512;
+pub const GEMM_SIZE: usize = 512;
 /// `mm` calls per sgemm sample.
-const GEMM_CALLS: u32 = 16;
+pub const GEMM_CALLS: u32 = 16;
+
+/// The floor's yardstick: libtorch's `mm` on two fixed `GEMM_SIZE` x
+/// `GEMM_SIZE` float32 matrices. The `boxpush` program supplies it
+/// (`src/main.rs`), the one place that links libtorch, so that this library,
+/// and with it `boxpush-node`, never loads libtorch.
+pub trait Sgemm {
+    /// One sample: GFLOP/s of `GEMM_CALLS` products.
+    fn sample(&mut self) -> f64;
+}
+
+/// Makes the yardstick from the two operands, row-major.
+pub type SgemmMaker = fn(a: &[f32], b: &[f32]) -> Box<dyn Sgemm>;
+
+static SGEMM: std::sync::OnceLock<SgemmMaker> = std::sync::OnceLock::new();
+
+/// Gives `boxpush bench update` its yardstick (once, before [`super::run`]).
+pub fn provide_sgemm(maker: SgemmMaker) {
+    let _ = SGEMM.set(maker);
+}
 
 /// FLOP of one agent's update at minibatch `batch`, counting the matrix
 /// products only (2 FLOP per multiply-add): per sample, the online and the
@@ -121,16 +140,6 @@ fn flop_per_agent_update(specs: &[boxpush_agent::LayerSpec], batch: usize) -> u6
     let all: u64 = specs.iter().map(macs).sum();
     let first = specs.first().map_or(0, macs);
     2 * batch as u64 * (3 * all + (all - first))
-}
-
-/// One sgemm sample: GFLOP/s of `GEMM_CALLS` products of `a` and `b`.
-fn sgemm_sample(a: &tch::Tensor, b: &tch::Tensor) -> f64 {
-    let started = Instant::now();
-    for _ in 0..GEMM_CALLS {
-        let _ = black_box(a.mm(b));
-    }
-    let flop = 2.0 * (GEMM_SIZE as f64).powi(3) * f64::from(GEMM_CALLS);
-    flop / started.elapsed().as_secs_f64() / 1e9
 }
 
 /// The median of `values` (sorted in place).
@@ -183,7 +192,6 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
             "--teams, --stack, --batch, --agent-updates and --repeats must be at least 1"
         )));
     }
-    tch::set_num_threads(1);
     let mut dqn = config.dqn().clone();
     dqn.batch_size = args.batch;
     let specs = layer_specs(&dqn);
@@ -215,16 +223,25 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
 
     // The floor's operands, from our own generator (not libtorch's).
     let mut gemm_rng = ChaCha8Rng::seed_from_u64(args.seed);
-    let mut operand = || {
+    let mut operand = || -> Vec<f32> {
         use rand::Rng;
-        let values: Vec<f32> = (0..GEMM_SIZE * GEMM_SIZE)
+        (0..GEMM_SIZE * GEMM_SIZE)
             .map(|_| gemm_rng.random_range(-1.0..1.0))
-            .collect();
-        tch::Tensor::from_slice(&values).reshape([GEMM_SIZE, GEMM_SIZE])
+            .collect()
     };
     let (a, b) = (operand(), operand());
-    if !args.no_floor {
-        let _ = sgemm_sample(&a, &b); // warm-up
+    let mut sgemm = match (args.no_floor, SGEMM.get()) {
+        (true, _) => None,
+        (false, Some(make)) => Some(make(&a, &b)),
+        (false, None) => {
+            return Err(Failure::from(anyhow::anyhow!(
+                "this program has no libtorch to measure the floor with; run `boxpush bench \
+                 update`, or pass --no-floor"
+            )))
+        }
+    };
+    if let Some(sgemm) = sgemm.as_mut() {
+        let _ = sgemm.sample(); // warm-up
     }
     let mut gemm_rates = Vec::new();
 
@@ -238,7 +255,7 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
             let networks: Vec<TeamQNetwork> = (0..stack)
                 .map(|m| {
                     let seed = args.seed.wrapping_add(m as u64);
-                    TeamQNetwork::new_random(&dqn, &mut team_rngs(seed, team), true)
+                    TeamQNetwork::new_random(&dqn, &mut team_rngs(seed, team))
                 })
                 .collect();
             let mut learner = TeamLearner::stacked(&dqn, &networks);
@@ -274,8 +291,8 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
             }
             let mut micros = Vec::with_capacity(args.repeats);
             for _ in 0..args.repeats {
-                if !args.no_floor {
-                    gemm_rates.push(sgemm_sample(&a, &b));
+                if let Some(sgemm) = sgemm.as_mut() {
+                    gemm_rates.push(sgemm.sample());
                 }
                 let started = Instant::now();
                 for _ in 0..updates {

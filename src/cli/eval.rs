@@ -130,7 +130,6 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
     let team_size = config.trainer().team_size as usize;
     let team =
         load_team(&args.weights, config.dqn(), team_size, &config_path).map_err(agent_failure)?;
-    tch::set_num_threads(1);
     let mut log = String::new();
     let logging = args.step_log.is_some();
     if logging {

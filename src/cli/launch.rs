@@ -1,6 +1,6 @@
 //! `boxpush launch`: the whole node set as separate processes, supervised. It starts
-//! `boxpush record` (with --record), `boxpush analyst`, one `boxpush agent` per team member
-//! and `boxpush world`, each with its own log file, waits for the world to finish its
+//! `record` (with --record), `analyst`, one `agent` per team member and `world`, each a
+//! `boxpush-node` subcommand (the node code without libtorch) with its own log file, waits for the world to finish its
 //! episodes, then stops the rest with SIGINT. SIGINT or SIGTERM to launch is forwarded to
 //! every node; a node that dies stops the run and makes launch exit non-zero, naming it.
 //! `launch_scripts/` holds the same launch as a ROS 2 Python launch file and a shell script.
@@ -24,9 +24,10 @@ const STOP_GRACE: Duration = Duration::from_secs(30);
 
 /// Run the world, N agent processes and the analyst as separate ROS 2 nodes.
 ///
-/// Every node is a child process of this one, running `boxpush world`, `boxpush agent --id
-/// I` (one per agent), `boxpush analyst` and, with --record, `boxpush record`, on one ROS
-/// domain. Each writes its log to OUT/logs/<node>.log. Launch waits for the world to finish
+/// Every node is a child process of this one, running `boxpush-node world`, `boxpush-node
+/// agent --id I` (one per agent), `boxpush-node analyst` and, with --record, `boxpush-node
+/// record`, on one ROS domain: the same nodes as `boxpush world`, `agent`, `analyst` and
+/// `record`, from a program that does not load libtorch, so they start in milliseconds. Each writes its log to OUT/logs/<node>.log. Launch waits for the world to finish
 /// --episodes, then stops the others with SIGINT. Ctrl-C (SIGINT) or SIGTERM stops every
 /// node cleanly. If a node exits on its own with an error or dies from a signal, launch
 /// stops the rest and exits 1, naming it and its log.
@@ -97,7 +98,9 @@ struct NodeProcess {
 }
 
 fn spawn(name: &str, args: &[String], logs: &Path) -> Result<NodeProcess, Failure> {
-    let exe = std::env::current_exe().context("finding the boxpush executable")?;
+    // `boxpush-node`: the same node code without libtorch, whose start-up cost a launch
+    // would otherwise pay once per node (docs/profile.md).
+    let exe = super::node_program()?;
     let log = logs.join(format!("{name}.log"));
     let file = std::fs::File::create(&log)
         .with_context(|| format!("creating the log file {}", log.display()))?;
@@ -299,9 +302,9 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
                 if args.manual_agent.contains(&id) {
                     eprintln!(
                         "launch: agent {id} is yours to start; run:\n  {} {}",
-                        std::env::current_exe()
+                        super::node_program()
                             .map(|p| p.display().to_string())
-                            .unwrap_or_else(|_| "boxpush".into()),
+                            .unwrap_or_else(|_| "boxpush-node".into()),
                         agent_args(id).join(" ")
                     );
                     continue;

@@ -4,7 +4,7 @@
 
 mod analyze;
 mod bag;
-mod bench;
+pub mod bench;
 mod entropy;
 mod eval;
 mod field;
@@ -145,6 +145,67 @@ pub fn run() -> Result<(), Failure> {
 /// RustDDS and ros2-client at warn (they log every socket and match at info) except the
 /// nodes' own rosout messages, and without ros2-client's warning that ROS_DISTRO is unset
 /// (no ROS 2 install is needed).
+/// `boxpush-node`: the node subcommands, in a program that does not load libtorch.
+#[derive(Debug, Parser)]
+#[command(
+    name = "boxpush-node",
+    version,
+    about = "boxpush's ROS 2 nodes (world, agent, analyst, record) in a program that loads no \
+             libtorch",
+    long_about = "boxpush's ROS 2 nodes (world, agent, analyst, record) in a program that \
+                  loads no libtorch. Each subcommand takes the arguments of the `boxpush` \
+                  subcommand of the same name and runs the same code; `boxpush launch` \
+                  starts its nodes from here.\n\n\
+                  Why a second program: nothing boxpush runs needs libtorch (the learner is \
+                  plain Rust) except the floor of `boxpush bench update`, yet libtorch's \
+                  static initialisers run in every process that loads it, about 0.4 s of \
+                  CPU each, and a launch of ten agents paid them twelve times \
+                  (docs/profile.md)."
+)]
+struct NodeCli {
+    #[command(subcommand)]
+    command: NodeCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum NodeCommand {
+    World(nodes::WorldArgs),
+    Agent(nodes::AgentArgs),
+    Analyst(nodes::AnalystArgs),
+    Record(record::RecordArgs),
+}
+
+/// The program file of `boxpush-node`, which sits next to `boxpush` in every build.
+pub fn node_program() -> Result<PathBuf, Failure> {
+    let exe = std::env::current_exe()
+        .map_err(|err| anyhow::anyhow!("finding the boxpush executable: {err}"))?;
+    let node = exe.with_file_name("boxpush-node");
+    if node.is_file() {
+        Ok(node)
+    } else {
+        Err(Failure::from(anyhow::anyhow!(
+            "{} is missing: build both programs (`cargo build --release --bins`)",
+            node.display()
+        )))
+    }
+}
+
+/// `boxpush-node`'s main.
+pub fn run_node() -> Result<(), Failure> {
+    let cli = NodeCli::parse();
+    let log_file = match &cli.command {
+        NodeCommand::Agent(args) => Some(nodes::log_file_of(&args.log_file())?),
+        _ => None,
+    };
+    init_tracing(log_file);
+    match cli.command {
+        NodeCommand::World(args) => nodes::run_world(args),
+        NodeCommand::Agent(args) => nodes::run_agent(args),
+        NodeCommand::Analyst(args) => nodes::run_analyst(args),
+        NodeCommand::Record(args) => record::run(args),
+    }
+}
+
 fn init_tracing(file: Option<std::fs::File>) {
     use tracing_subscriber::layer::SubscriberExt as _;
     use tracing_subscriber::util::SubscriberInitExt as _;

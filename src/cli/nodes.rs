@@ -292,7 +292,6 @@ pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
         ModeArg::Greedy => Mode::Greedy,
         ModeArg::Train => Mode::Train,
     };
-    tch::set_num_threads(1);
     let agent = match &args.weights {
         Some(dir) => {
             let file = dir.join(agent_file_name(args.id as usize));

@@ -287,9 +287,6 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
-                // One intra-op thread per stack: the cores go to stacks, and
-                // one-thread libtorch gives the same bits on every run.
-                tch::set_num_threads(1);
                 loop {
                     let index = next.fetch_add(1, Ordering::SeqCst);
                     let Some(stack) = stacks.get(index) else {

@@ -1,8 +1,7 @@
 //! The CPU settings training runs under: one code path for the arithmetic,
 //! so the same seed gives the same bits on any x86-64 CPU;
 //! glibc's allocator keeping freed memory; and subnormal floats flushed to
-//! zero during the update. Also the raw views of tensor memory that the
-//! optimiser works on. This module, the AVX2 dispatch of the kernels and of
+//! zero during the update. This module, the AVX2 dispatch of the kernels and of
 //! Adam, and the kernels' unchecked block loop are the only `unsafe` in the
 //! workspace.
 //!
@@ -152,47 +151,6 @@ impl Drop for FlushSubnormals {
         #[cfg(target_arch = "x86_64")]
         mxcsr::write(self.saved);
     }
-}
-
-/// The elements of a contiguous float32 CPU tensor, to read. `None` for
-/// any other tensor.
-#[allow(unsafe_code)]
-pub fn f32_slice(tensor: &tch::Tensor) -> Option<&[f32]> {
-    let ok = tensor.kind() == tch::Kind::Float
-        && tensor.device() == tch::Device::Cpu
-        && tensor.is_contiguous();
-    if !ok {
-        return None;
-    }
-    let n = tensor.numel();
-    if n == 0 {
-        return Some(&[]);
-    }
-    // SAFETY: a contiguous float CPU tensor's data pointer addresses
-    // `numel` initialised, aligned f32s that live as long as the tensor's
-    // storage, which `tensor` keeps alive for the borrow.
-    Some(unsafe { std::slice::from_raw_parts(tensor.data_ptr() as *const f32, n) })
-}
-
-/// The elements of a contiguous float32 CPU tensor, to write in place.
-/// `None` for any other tensor. The caller must hold no other view of the
-/// storage while writing (the optimiser owns its buffers).
-#[allow(unsafe_code)]
-pub fn f32_slice_mut(tensor: &mut tch::Tensor) -> Option<&mut [f32]> {
-    let ok = tensor.kind() == tch::Kind::Float
-        && tensor.device() == tch::Device::Cpu
-        && tensor.is_contiguous();
-    if !ok {
-        return None;
-    }
-    let n = tensor.numel();
-    if n == 0 {
-        return Some(&mut []);
-    }
-    // SAFETY: as in `f32_slice`; the exclusive borrow of the tensor stands
-    // for exclusive use of its storage, which is how the learner uses its
-    // flat buffers (no libtorch op runs on them while the slice lives).
-    Some(unsafe { std::slice::from_raw_parts_mut(tensor.data_ptr() as *mut f32, n) })
 }
 
 #[cfg(target_arch = "x86_64")]

@@ -228,11 +228,8 @@ mod tests {
     fn the_step_log_follows_the_runs() {
         let mut world = strong_world();
         world.episode.max_steps = 9;
-        let team = crate::network::TeamQNetwork::new_random(
-            &tiny_config(true),
-            &mut team_rngs(0, 4),
-            false,
-        );
+        let team =
+            crate::network::TeamQNetwork::new_random(&tiny_config(true), &mut team_rngs(0, 4));
         let mut log = Vec::new();
         let score = evaluate_greedy(&team, &world, 3, 0, &mut |r| log.push(*r)).expect("eval");
         assert_eq!(score.runs, 3);

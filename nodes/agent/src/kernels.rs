@@ -878,6 +878,7 @@ multiversion! {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::network::reference::LibtorchTeam;
     use crate::network::{layer_specs, TeamQNetwork};
     use crate::rng::{stream_rng, team_rngs};
     use crate::test_support::tiny_config;
@@ -892,7 +893,7 @@ mod tests {
         for (dueling, hidden) in [(true, vec![16, 8]), (false, vec![12]), (true, vec![64, 64])] {
             let mut config = tiny_config(dueling);
             config.hidden_sizes = hidden;
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(7, 3), false);
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(7, 3));
             let specs = layer_specs(&config);
             let shape = StackShape::new(&specs, config.hidden_sizes.len(), dueling, 3);
             let mut rng = stream_rng(2, 3);
@@ -925,8 +926,8 @@ mod tests {
     fn the_gradient_is_autograds() {
         for dueling in [true, false] {
             let config = tiny_config(dueling);
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(3, 2), true);
-            let target = TeamQNetwork::new_random(&config, &mut team_rngs(4, 2), false);
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(3, 2));
+            let target = TeamQNetwork::new_random(&config, &mut team_rngs(4, 2));
             let specs = layer_specs(&config);
             let shape = StackShape::new(&specs, config.hidden_sizes.len(), dueling, 2);
             let rows = 5;
@@ -943,14 +944,15 @@ mod tests {
 
             // libtorch autograd, as the earlier learner computed it.
             let t = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).view(shape);
+            let (team_t, target_t) = (LibtorchTeam::of(&team), LibtorchTeam::of(&target));
             let td = tch::no_grad(|| {
-                let next_q = target
+                let next_q = target_t
                     .q_values(&t(&next, &[2, rows as i64, 9]))
                     .amax(-1, false);
                 t(&rewards, &[2, rows as i64])
                     + next_q * t(&continues, &[2, rows as i64]) * f64::from(gamma)
             });
-            let q = team
+            let q = team_t
                 .q_values(&t(&states, &[2, rows as i64, 9]))
                 .gather(
                     -1,
@@ -961,9 +963,9 @@ mod tests {
             let losses = q
                 .huber_loss(&td, Reduction::None, f64::from(delta))
                 .mean_dim(-1, false, Kind::Float);
-            let params = team.parameters();
+            let params = team_t.parameters();
             let torch_grads =
-                Tensor::run_backward(&[&losses.sum(Kind::Float)], &params, false, false);
+                Tensor::run_backward(&[&losses.sum(Kind::Float)], params, false, false);
             let torch_flat: Vec<f32> = torch_grads
                 .iter()
                 .flat_map(|g| Vec::<f32>::try_from(&g.contiguous().view([-1])).expect("g"))
@@ -1007,8 +1009,8 @@ mod tests {
     #[test]
     fn the_squared_loss_gradient_is_autograds() {
         let config = tiny_config(true);
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(5, 1), true);
-        let target = TeamQNetwork::new_random(&config, &mut team_rngs(6, 1), false);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(5, 1));
+        let target = TeamQNetwork::new_random(&config, &mut team_rngs(6, 1));
         let specs = layer_specs(&config);
         let shape = StackShape::new(&specs, config.hidden_sizes.len(), true, 1);
         let rows = 7;
@@ -1023,19 +1025,20 @@ mod tests {
         let gamma = 0.99f32;
 
         let t = |v: &[f32], shape: &[i64]| Tensor::from_slice(v).view(shape);
+        let (team_t, target_t) = (LibtorchTeam::of(&team), LibtorchTeam::of(&target));
         let td = tch::no_grad(|| {
-            let next_q = target
+            let next_q = target_t
                 .q_values(&t(&next, &[1, rows as i64, 9]))
                 .amax(-1, false);
             t(&rewards, &[1, rows as i64])
                 + next_q * t(&continues, &[1, rows as i64]) * f64::from(gamma)
         });
-        let q = team.q_values(&t(&states, &[1, rows as i64, 9]));
+        let q = team_t.q_values(&t(&states, &[1, rows as i64, 9]));
         let index = Tensor::from_slice(&actions).view([1, rows as i64, 1]);
         let wanted = q.detach().scatter(-1, &index, &td.unsqueeze(-1));
         let loss = (&q - wanted).square().mean(Kind::Float);
-        let params = team.parameters();
-        let torch_grads = Tensor::run_backward(&[&loss], &params, false, false);
+        let params = team_t.parameters();
+        let torch_grads = Tensor::run_backward(&[&loss], params, false, false);
         let torch_flat: Vec<f32> = torch_grads
             .iter()
             .flat_map(|g| Vec::<f32>::try_from(&g.contiguous().view([-1])).expect("g"))

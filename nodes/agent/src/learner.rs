@@ -118,8 +118,8 @@ impl TeamLearner {
     pub fn stacked(config: &DqnConfig, members: &[TeamQNetwork]) -> Self {
         let team_size = members.first().map_or(0, TeamQNetwork::team_size);
         let refs: Vec<&TeamQNetwork> = members.iter().collect();
-        let online = TeamQNetwork::stack(config, &refs, true);
-        let target = online.duplicate(config, false);
+        let online = TeamQNetwork::stack(config, &refs);
+        let target = online.duplicate();
         let adam = FlatAdam::new(online.numel() as usize);
         let members = (0..members.len())
             .map(|m| Member {
@@ -310,7 +310,7 @@ impl TeamLearner {
     /// `member`'s trained team on its own (not trainable).
     pub fn member_network(&self, member: usize) -> TeamQNetwork {
         let values = gather(self.online.flat_slice(), &self.members[member].ranges);
-        TeamQNetwork::from_values(&self.config, self.team_size, &values, false)
+        TeamQNetwork::from_values(&self.config, self.team_size, &values)
     }
 
     /// `member`'s whole learning state, for its checkpoint.
@@ -404,7 +404,7 @@ mod tests {
     }
 
     fn learner(config: &DqnConfig, seed: u64, team: usize) -> TeamLearner {
-        let online = TeamQNetwork::new_random(config, &mut team_rngs(seed, team), true);
+        let online = TeamQNetwork::new_random(config, &mut team_rngs(seed, team));
         TeamLearner::new(config, online)
     }
 
@@ -419,12 +419,11 @@ mod tests {
         // minibatch indices. After several updates agents 0 and 1 are bit
         // for bit those of the first team, and agent 2 is not.
         let config = tiny_config(true);
-        let a_start = TeamQNetwork::new_random(&config, &mut team_rngs(5, 3), true);
+        let a_start = TeamQNetwork::new_random(&config, &mut team_rngs(5, 3));
         let mut b_agents: Vec<AgentParams> = (0..3).map(|i| a_start.agent_params(i)).collect();
-        b_agents[2] =
-            TeamQNetwork::new_random(&config, &mut team_rngs(77, 3), false).agent_params(2);
+        b_agents[2] = TeamQNetwork::new_random(&config, &mut team_rngs(77, 3)).agent_params(2);
         let mut a = TeamLearner::new(&config, a_start);
-        let mut b = TeamLearner::new(&config, TeamQNetwork::from_agents(&config, &b_agents, true));
+        let mut b = TeamLearner::new(&config, TeamQNetwork::from_agents(&config, &b_agents));
         let (memory_a, memory_b) = (replay(3, 1.0), replay_with(3, 1.0, 3));
         let mut rngs_a = team_rngs(5, 3);
         let mut rngs_b = team_rngs(5, 3);
@@ -453,10 +452,8 @@ mod tests {
         let config = tiny_config(true);
         let mut team = learner(&config, 8, 3);
         let alone_params = vec![params(&team, 1)];
-        let mut alone = TeamLearner::new(
-            &config,
-            TeamQNetwork::from_agents(&config, &alone_params, true),
-        );
+        let mut alone =
+            TeamLearner::new(&config, TeamQNetwork::from_agents(&config, &alone_params));
         // Agent 1's memory, alone: the shared rows with agent 1's actions.
         let shared = replay(3, 1.0);
         let mut own = TeamReplay::new(64, 1);

@@ -1,16 +1,18 @@
-//! Box-pushing agents: independent deep Q-learners in libtorch (tch), the
+//! Box-pushing agents: independent deep Q-learners in plain Rust, the
 //! in-process trainer that drives them against the box world, their greedy
-//! evaluation, their weight files and checkpoints.
+//! evaluation, their weight files and checkpoints. libtorch is only the
+//! tests' reference (`network/reference.rs`): nothing here links it, so
+//! training, evaluation and the nodes never load it.
 //!
 //! Every agent is an independent learner (paper, Sec. 3): it sees the
 //! shared state and the team reward, and owns its Q-network, its target
 //! network, its replay memory, its epsilon-greedy exploration and its Adam
 //! optimiser; it shares no parameters with its teammates. For speed, a
-//! team's networks are stacked on an agent axis so that one libtorch call
-//! serves all agents, and the modules below say, each for its part, why
-//! the stacking changes nothing about who learns what.
+//! team's networks are stacked on an agent axis so that one pass of the
+//! kernels serves all agents, and the modules below say, each for its part,
+//! why the stacking changes nothing about who learns what.
 //!
-//! - [`network`]: the stacked team network and the lone [`QNetwork`].
+//! - [`network`]: the stacked team network. [`kernels`]: its arithmetic.
 //! - [`replay`]: the replay memories. [`epsilon`]: exploration.
 //! - [`learner`]: the DQN update, in one function. [`adam`]: the optimiser.
 //! - [`trainer`]: training one seed in E worlds side by side.
@@ -22,8 +24,8 @@
 //! - [`cpu`]: the allocator and subnormal settings that make updates cheaper.
 //!
 //! What it must not do, outside [`node`]: talk to ROS, read configs (it gets parameters
-//! from the config crate through its caller), or use libtorch's global
-//! random generator (see [`rng`]). Results depend only on the parameters
+//! from the config crate through its caller), or draw from any generator but
+//! its own seeded streams (see [`rng`]). Results depend only on the parameters
 //! and the seed, never on threads or timing.
 
 #![deny(missing_docs)]
@@ -57,7 +59,7 @@ pub use error::AgentError;
 pub use evaluate::{evaluate_greedy, evaluate_random, Score, StepRecord, Z_95};
 pub use learner::TeamLearner;
 pub use lone::{Decision, LoneAgent};
-pub use network::{layer_specs, LayerSpec, QNetwork, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
+pub use network::{layer_specs, LayerSpec, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
 pub use policy::GreedyPolicy;
 pub use replay::TeamReplay;
 pub use trainer::{train_run, write_episodes_csv, RunOutcome, RunSpec, EPISODES_CSV};

@@ -48,7 +48,7 @@ impl LoneAgent {
     /// trainer's initialisation for that agent).
     pub fn new_random(config: &DqnConfig, seed: u64, index: usize) -> Self {
         let mut rng = [agent_rng(seed, index)];
-        let online = TeamQNetwork::new_random(config, &mut rng, true);
+        let online = TeamQNetwork::new_random(config, &mut rng);
         Self::with_network(config, online, rng)
     }
 
@@ -56,7 +56,7 @@ impl LoneAgent {
     /// [`crate::weights::load_agent`]); exploration and minibatches draw from the agent's
     /// stream of `seed`.
     pub fn from_params(config: &DqnConfig, params: &AgentParams, seed: u64, index: usize) -> Self {
-        let online = TeamQNetwork::from_agents(config, std::slice::from_ref(params), true);
+        let online = TeamQNetwork::from_agents(config, std::slice::from_ref(params));
         Self::with_network(config, online, [agent_rng(seed, index)])
     }
 
@@ -159,12 +159,13 @@ mod tests {
     #[test]
     fn a_lone_agent_acts_as_it_does_in_its_team() {
         let config = tiny_config(true);
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(3, 5), false);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(3, 5));
         let mut rng = crate::rng::stream_rng(9, 99);
         for _ in 0..200 {
             let state: [f32; 9] =
                 std::array::from_fn(|_| rand::Rng::random_range(&mut rng, -1.0..1.0));
-            let team_actions = team.greedy_actions(&state);
+            let team_actions =
+                crate::network::reference::LibtorchTeam::of(&team).greedy_actions(&state);
             for (index, &team_action) in team_actions.iter().enumerate() {
                 let lone = LoneAgent::from_params(&config, &team.agent_params(index), 0, index);
                 let (_, greedy) = lone.q_values(&state);

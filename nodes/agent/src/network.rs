@@ -1,18 +1,20 @@
 //! The agents' Q-networks: for each agent an MLP from the 9-element state to
 //! one Q-value per push region, with an optional dueling head.
 //!
-//! [`TeamQNetwork`] holds a whole team's networks stacked on an agent axis,
-//! so one libtorch call serves every agent: layer `l` of agent `i` is the
-//! slice `i` of a `[A, in, out]` weight and a `[A, 1, out]` bias, and a
-//! forward pass is one `baddbmm` per layer. The slices never mix: a batched
-//! matrix product multiplies each agent's inputs by that agent's weights
-//! only, so agent `i`'s Q-values (and, through them, its gradients) depend on
-//! nothing but its own slice. All parameters of the team live in one flat
-//! buffer, which is what the optimiser and the checkpoints see.
+//! [`TeamQNetwork`] holds a whole team's networks stacked on an agent axis, all
+//! parameters in one flat `f32` buffer: layer `l` of agent `i` is slice `i` of
+//! that layer's `[A, in, out]` weights and `[A, out]` biases. The slices never
+//! mix: [`crate::kernels`] multiplies each agent's inputs by that agent's
+//! weights only, so agent `i`'s Q-values (and, through them, its gradients)
+//! depend on nothing but its own slice. The flat buffer is what the optimiser
+//! and the checkpoints see.
 //!
-//! [`QNetwork`] is one agent's network on its own (a `tch::nn` module), for a
-//! process that runs a single agent, such as the agent node. It reads the
-//! files the trainer writes.
+//! No libtorch here, nor anywhere on the learner's path: the arithmetic is
+//! [`crate::kernels`]' (see there why). libtorch is the reference the tests
+//! hold the kernels to (`network/reference.rs`: the same networks as
+//! `baddbmm` layers and as `tch::nn` modules) and the yardstick of `boxpush
+//! bench update`, so a process that only trains, evaluates or runs nodes never
+//! loads it.
 //!
 //! Layers and their names are those of PyTorch `nn.Linear` modules named
 //! `hidden0 .. hidden{k-1}`, `advantage` and (dueling) `value`, with weights
@@ -20,8 +22,6 @@
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use tch::nn::{self, Module};
-use tch::{Kind, Tensor};
 
 use crate::{DqnConfig, LayerDraw};
 
@@ -94,22 +94,12 @@ pub struct AgentParams {
     pub layers: Vec<(Vec<f32>, Vec<f32>)>,
 }
 
-/// Q-values from the last hidden features: the advantage head, plus the
-/// value head minus the mean advantage when dueling (Wang et al. 2016; the
-/// subtraction makes V identifiable).
 /// One standard normal draw by Box-Muller from two uniforms of `rng`, with
 /// `libm`'s `log` and `cos` (glibc's pick their code by CPU; these do not).
 fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
     // 1 - u lies in (0, 1], so the logarithm is finite.
     let radius = (-2.0 * libm::log(1.0 - rng.random::<f64>())).sqrt();
     radius * libm::cos(std::f64::consts::TAU * rng.random::<f64>())
-}
-
-fn combine_heads(advantage: Tensor, value: Option<Tensor>) -> Tensor {
-    match value {
-        Some(value) => value + &advantage - advantage.mean_dim(-1, true, Kind::Float),
-        None => advantage,
-    }
 }
 
 /// A team's Q-networks stacked on an agent axis (see the module docs).
@@ -119,21 +109,16 @@ pub struct TeamQNetwork {
     specs: Vec<LayerSpec>,
     hidden_layers: usize,
     dueling: bool,
-    /// Every parameter of the team, layer by layer; within a layer the
-    /// weight `[A, in, out]` then the bias `[A, 1, out]`.
-    flat: Tensor,
-    /// Views of `flat`, `[A, in, out]` per layer; leaves of the autograd
-    /// graph when the network is trainable.
-    weights: Vec<Tensor>,
-    /// Views of `flat`, `[A, 1, out]` per layer.
-    biases: Vec<Tensor>,
+    /// Every parameter of the team, layer by layer; within a layer every
+    /// agent's weight `[in, out]` row-major, then every agent's bias `[out]`.
+    flat: Vec<f32>,
 }
 
 impl TeamQNetwork {
     /// A team of `rngs.len()` freshly initialised networks: agent `i`'s
     /// weights are drawn from `rngs[i]` as `config.init` says, weight then
     /// bias, layer by layer.
-    pub fn new_random(config: &DqnConfig, rngs: &mut [ChaCha8Rng], trainable: bool) -> Self {
+    pub fn new_random(config: &DqnConfig, rngs: &mut [ChaCha8Rng]) -> Self {
         let specs = layer_specs(config);
         let agents: Vec<AgentParams> = rngs
             .iter_mut()
@@ -167,13 +152,13 @@ impl TeamQNetwork {
                     .collect(),
             })
             .collect();
-        Self::from_agents(config, &agents, trainable)
+        Self::from_agents(config, &agents)
     }
 
     /// A team whose agent `i` has the parameters `agents[i]`. The caller
     /// guarantees each matches [`layer_specs`] (the loaders check files
     /// before calling this).
-    pub fn from_agents(config: &DqnConfig, agents: &[AgentParams], trainable: bool) -> Self {
+    pub fn from_agents(config: &DqnConfig, agents: &[AgentParams]) -> Self {
         let specs = layer_specs(config);
         let team = agents.len();
         let mut flat =
@@ -193,29 +178,28 @@ impl TeamQNetwork {
                 flat.extend_from_slice(&agent.layers[layer].1);
             }
         }
-        Self::from_flat(config, team as i64, Tensor::from_slice(&flat), trainable)
+        Self::from_flat(config, team as i64, flat)
     }
 
     /// A stack of several teams of one size: `members[m]`'s agent `i` is
     /// agent `m * n + i` of the result. Each member's parameters occupy the
     /// ranges [`Self::member_ranges`] gives, in its own flat order.
-    pub fn stack(config: &DqnConfig, members: &[&TeamQNetwork], trainable: bool) -> Self {
+    pub fn stack(config: &DqnConfig, members: &[&TeamQNetwork]) -> Self {
         let specs = layer_specs(config);
         let team: i64 = members.iter().map(|m| m.team_size).sum();
         let total: usize = members.iter().map(|m| m.numel() as usize).sum();
-        let values: Vec<Vec<f32>> = members.iter().map(|m| m.flat_values()).collect();
         let mut flat = Vec::with_capacity(total);
         let mut offsets = vec![0usize; members.len()];
         for spec in &specs {
             for part in [spec.fan_in * spec.fan_out, spec.fan_out] {
                 for (m, member) in members.iter().enumerate() {
                     let n = (member.team_size * part) as usize;
-                    flat.extend_from_slice(&values[m][offsets[m]..offsets[m] + n]);
+                    flat.extend_from_slice(&member.flat[offsets[m]..offsets[m] + n]);
                     offsets[m] += n;
                 }
             }
         }
-        Self::from_flat(config, team, Tensor::from_slice(&flat), trainable)
+        Self::from_flat(config, team, flat)
     }
 
     /// The flat ranges of agents `first .. first + k` (a member of a stack),
@@ -237,60 +221,29 @@ impl TeamQNetwork {
 
     /// The team of `k` agents from flat values in its own layout (a
     /// member's parameters, concatenated from [`Self::member_ranges`]).
-    pub fn from_values(config: &DqnConfig, k: usize, values: &[f32], trainable: bool) -> Self {
-        Self::from_flat(config, k as i64, Tensor::from_slice(values), trainable)
+    pub fn from_values(config: &DqnConfig, k: usize, values: &[f32]) -> Self {
+        Self::from_flat(config, k as i64, values.to_vec())
     }
 
-    /// The flat buffer's elements, to read without a copy.
+    /// The flat buffer's elements.
     pub fn flat_slice(&self) -> &[f32] {
-        crate::cpu::f32_slice(&self.flat).unwrap_or(&[])
+        &self.flat
     }
 
-    /// The flat buffer's elements, to write in place. Only the optimiser
-    /// and the target sync write here, outside any autograd graph.
+    /// The flat buffer's elements, to write in place (the optimiser, the
+    /// target sync, a checkpoint's restore).
     pub fn flat_slice_mut(&mut self) -> &mut [f32] {
-        crate::cpu::f32_slice_mut(&mut self.flat).unwrap_or(&mut [])
-    }
-
-    /// The weight and bias leaves of every layer, narrowed to agents
-    /// `first .. first + k`, in flat order: what the update differentiates.
-    pub fn parameters_of(&self, first: usize, k: usize) -> Vec<Tensor> {
-        self.weights
-            .iter()
-            .zip(&self.biases)
-            .flat_map(|(w, b)| [w, b])
-            .map(|t| t.narrow(0, first as i64, k as i64))
-            .collect()
+        &mut self.flat
     }
 
     /// Wraps a flat parameter buffer in the stacked layout (see `flat`).
-    fn from_flat(config: &DqnConfig, team_size: i64, flat: Tensor, trainable: bool) -> Self {
-        let specs = layer_specs(config);
-        let mut weights = Vec::with_capacity(specs.len());
-        let mut biases = Vec::with_capacity(specs.len());
-        let mut offset = 0;
-        let view = |offset: i64, shape: [i64; 3]| {
-            let n = shape.iter().product::<i64>();
-            // `detach` makes a leaf that shares `flat`'s memory, so the
-            // optimiser can update all views with one in-place op on `flat`.
-            let v = flat.narrow(0, offset, n).view(shape).detach();
-            (v.set_requires_grad(trainable), offset + n)
-        };
-        for spec in &specs {
-            let (w, next) = view(offset, [team_size, spec.fan_in, spec.fan_out]);
-            let (b, next) = view(next, [team_size, 1, spec.fan_out]);
-            weights.push(w);
-            biases.push(b);
-            offset = next;
-        }
+    fn from_flat(config: &DqnConfig, team_size: i64, flat: Vec<f32>) -> Self {
         Self {
             team_size,
             hidden_layers: config.hidden_sizes.len(),
             dueling: config.dueling,
-            specs,
+            specs: layer_specs(config),
             flat,
-            weights,
-            biases,
         }
     }
 
@@ -304,88 +257,14 @@ impl TeamQNetwork {
         self.dueling
     }
 
+    /// Hidden layers per network.
+    pub fn hidden_layers(&self) -> usize {
+        self.hidden_layers
+    }
+
     /// The layers of every agent's network.
     pub fn specs(&self) -> &[LayerSpec] {
         &self.specs
-    }
-
-    /// Q-values `[A, B, 6]` for states `[A, B, 9]`: agent `i` evaluates its
-    /// own network on row `i` of the states. For states shared by all
-    /// agents, pass `[1, B, 9]` expanded to `[A, B, 9]`.
-    pub fn q_values(&self, states: &Tensor) -> Tensor {
-        self.q_values_of(0, self.team_size as usize, states)
-    }
-
-    /// Q-values `[k, B, 6]` of agents `first .. first + k` for states
-    /// `[k, B, 9]`: the same layers narrowed to those agents' slices, so a
-    /// part of a stack costs only its own arithmetic.
-    pub fn q_values_of(&self, first: usize, k: usize, states: &Tensor) -> Tensor {
-        if first == 0 && k as i64 == self.team_size {
-            let whole: Vec<Tensor> = self
-                .parameters()
-                .into_iter()
-                .map(Tensor::shallow_clone)
-                .collect();
-            return self.q_values_with(&whole, states);
-        }
-        self.q_values_with(&self.parameters_of(first, k), states)
-    }
-
-    /// Q-values for states `[k, B, 9]` from `params` (weight, bias, layer
-    /// by layer, each `[k, ..]`: [`Self::parameters_of`] or
-    /// [`Self::parameters`]), so the caller can differentiate with respect
-    /// to exactly those tensors.
-    pub fn q_values_with(&self, params: &[Tensor], states: &Tensor) -> Tensor {
-        let affine = |layer: usize, x: &Tensor| {
-            params[2 * layer + 1].baddbmm(x, &params[2 * layer], 1.0, 1.0)
-        };
-        let mut x = states.shallow_clone();
-        for layer in 0..self.hidden_layers {
-            x = affine(layer, &x).relu();
-        }
-        let advantage = affine(self.hidden_layers, &x);
-        let value = self.dueling.then(|| affine(self.hidden_layers + 1, &x));
-        combine_heads(advantage, value)
-    }
-
-    /// Greedy actions for states shared by the whole team: `states` is
-    /// `[B, 9]` row-major, the result `[A][B]` flattened agent-major (the
-    /// first action of the lowest index wins a tie).
-    pub fn greedy_actions(&self, states: &[f32]) -> Vec<i64> {
-        self.greedy_actions_of(0, self.team_size as usize, states)
-    }
-
-    /// [`Self::greedy_actions`] of agents `first .. first + k` only (one
-    /// member of a stack).
-    pub fn greedy_actions_of(&self, first: usize, k: usize, states: &[f32]) -> Vec<i64> {
-        let batch = (states.len() as i64) / STATE_DIM;
-        tch::no_grad(|| {
-            let x = Tensor::from_slice(states)
-                .view([1, batch, STATE_DIM])
-                .expand([k as i64, batch, STATE_DIM], false);
-            let actions = self.q_values_of(first, k, &x).argmax(-1, false);
-            // A freshly computed [A, B] i64 tensor converts without failure.
-            Vec::<i64>::try_from(&actions.view([-1])).unwrap_or_default()
-        })
-    }
-
-    /// The trainable tensors, in flat order (weight, bias, layer by layer).
-    pub fn parameters(&self) -> Vec<&Tensor> {
-        self.weights
-            .iter()
-            .zip(&self.biases)
-            .flat_map(|(w, b)| [w, b])
-            .collect()
-    }
-
-    /// The flat parameter buffer.
-    pub fn flat(&self) -> &Tensor {
-        &self.flat
-    }
-
-    /// The flat parameter buffer, for in-place updates (under `no_grad`).
-    pub fn flat_mut(&mut self) -> &mut Tensor {
-        &mut self.flat
     }
 
     /// Number of parameters of the whole team.
@@ -395,29 +274,34 @@ impl TeamQNetwork {
 
     /// Overwrites every parameter with `other`'s (the target-network sync).
     pub fn copy_from(&mut self, other: &TeamQNetwork) {
-        tch::no_grad(|| self.flat.copy_(&other.flat));
+        self.flat.copy_from_slice(&other.flat);
     }
 
-    /// A copy with its own memory, trainable or not.
-    pub fn duplicate(&self, config: &DqnConfig, trainable: bool) -> Self {
-        Self::from_flat(config, self.team_size, self.flat.detach().copy(), trainable)
+    /// A copy with its own memory.
+    pub fn duplicate(&self) -> Self {
+        Self {
+            team_size: self.team_size,
+            specs: self.specs.clone(),
+            hidden_layers: self.hidden_layers,
+            dueling: self.dueling,
+            flat: self.flat.clone(),
+        }
     }
 
     /// Replaces the flat buffer's contents with `values` (from a
     /// checkpoint); `values` must have [`Self::numel`] elements.
     pub fn load_flat(&mut self, values: &[f32]) {
-        let source = Tensor::from_slice(values);
-        tch::no_grad(|| self.flat.copy_(&source));
+        self.flat.copy_from_slice(values);
     }
 
     /// The flat buffer's contents.
     pub fn flat_values(&self) -> Vec<f32> {
-        Vec::<f32>::try_from(&self.flat.detach()).unwrap_or_default()
+        self.flat.clone()
     }
 
     /// Agent `agent`'s parameters in PyTorch layout (see [`AgentParams`]).
     pub fn agent_params(&self, agent: usize) -> AgentParams {
-        let flat = self.flat_values();
+        let flat = &self.flat;
         let team = self.team_size as usize;
         let mut offset = 0usize;
         let mut layers = Vec::with_capacity(self.specs.len());
@@ -440,55 +324,19 @@ impl TeamQNetwork {
     }
 }
 
-/// One agent's Q-network on its own. Its variables live under the path it
-/// was built on, named like the trainer's agent files, so
-/// `VarStore::load("agent_<i>.safetensors")` fills it.
-#[derive(Debug)]
-pub struct QNetwork {
-    trunk: nn::Sequential,
-    advantage: nn::Linear,
-    value: Option<nn::Linear>,
-}
-
-impl QNetwork {
-    /// Builds the network's variables under `path`.
-    pub fn new(path: &nn::Path, config: &DqnConfig) -> Self {
-        let specs = layer_specs(config);
-        let linear = |spec: &LayerSpec| {
-            nn::linear(
-                path / spec.name.as_str(),
-                spec.fan_in,
-                spec.fan_out,
-                Default::default(),
-            )
-        };
-        let hidden = config.hidden_sizes.len();
-        let mut trunk = nn::seq();
-        for spec in &specs[..hidden] {
-            trunk = trunk.add(linear(spec)).add_fn(|x| x.relu());
-        }
-        Self {
-            trunk,
-            advantage: linear(&specs[hidden]),
-            value: specs.get(hidden + 1).map(linear),
-        }
-    }
-
-    /// Q-values, shape `[batch, 6]`, for states of shape `[batch, 9]`.
-    pub fn q_values(&self, states: &Tensor) -> Tensor {
-        let features = self.trunk.forward(states);
-        let advantage = self.advantage.forward(&features);
-        combine_heads(advantage, self.value.as_ref().map(|v| v.forward(&features)))
-    }
-}
+#[cfg(test)]
+pub(crate) mod reference;
 
 #[cfg(test)]
 mod tests {
+    use super::reference::{LibtorchTeam, QNetwork};
     use super::*;
     use crate::rng::team_rngs;
     use crate::test_support::tiny_config;
+    use tch::nn;
     use tch::nn::OptimizerConfig;
     use tch::Device;
+    use tch::{Kind, Tensor};
 
     fn random_states(batch: i64) -> Tensor {
         tch::manual_seed(3);
@@ -499,11 +347,14 @@ mod tests {
     fn outputs_one_q_value_per_region() {
         for dueling in [false, true] {
             let config = tiny_config(dueling);
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(0, 3), false);
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(0, 3));
             let x = random_states(5)
                 .unsqueeze(0)
                 .expand([3, 5, STATE_DIM], false);
-            assert_eq!(team.q_values(&x).size(), vec![3, 5, NUM_ACTIONS]);
+            assert_eq!(
+                LibtorchTeam::of(&team).q_values(&x).size(),
+                vec![3, 5, NUM_ACTIONS]
+            );
             let vs = nn::VarStore::new(Device::Cpu);
             let net = QNetwork::new(&vs.root(), &config);
             assert_eq!(net.q_values(&random_states(5)).size(), vec![5, NUM_ACTIONS]);
@@ -518,7 +369,7 @@ mod tests {
                 init,
                 ..tiny_config(true)
             };
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 4), false);
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 4));
             let specs = team.specs().to_vec();
             (0..4)
                 .flat_map(|agent| {
@@ -558,7 +409,7 @@ mod tests {
             init: crate::WeightInit::Tf1Normal,
             ..tiny_config(true)
         };
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 40), false);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 40));
         let mut weights = Vec::new();
         for agent in 0..40 {
             for (w, b) in team.agent_params(agent).layers {
@@ -586,9 +437,9 @@ mod tests {
     #[test]
     fn the_files_layout_round_trips_through_the_stacked_one() {
         let config = tiny_config(true);
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(4, 3), false);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(4, 3));
         let agents: Vec<AgentParams> = (0..3).map(|i| team.agent_params(i)).collect();
-        let again = TeamQNetwork::from_agents(&config, &agents, false);
+        let again = TeamQNetwork::from_agents(&config, &agents);
         assert_eq!(team.flat_values(), again.flat_values());
         assert_ne!(agents[0], agents[1], "agents of one team start alike");
     }
@@ -598,9 +449,10 @@ mod tests {
         // Agent i's Q-values from the stack equal those of a lone QNetwork
         // holding agent i's parameters, whatever the other agents hold.
         let config = tiny_config(true);
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(1, 3), false);
+        let team = TeamQNetwork::new_random(&config, &mut team_rngs(1, 3));
         let states = random_states(7);
-        let stacked = team.q_values(&states.unsqueeze(0).expand([3, 7, STATE_DIM], false));
+        let stacked =
+            LibtorchTeam::of(&team).q_values(&states.unsqueeze(0).expand([3, 7, STATE_DIM], false));
         for agent in 0..3 {
             let mut vs = nn::VarStore::new(Device::Cpu);
             let net = QNetwork::new(&vs.root(), &config);

@@ -6,8 +6,8 @@
 //! agent processes on two cores that halved the lockstep rate). The forward pass here is
 //! 9-64-64-6 multiply-adds in `f32`, in a fixed order, so every caller that acts greedily —
 //! [`crate::evaluate_greedy`] in-process and the agent nodes over DDS — gets bit-identical
-//! Q-values and actions from it. It agrees with libtorch's forward to rounding (tested);
-//! learning stays in libtorch ([`crate::learner`]).
+//! Q-values and actions from it, the same bits as the learner's own forward pass
+//! ([`crate::kernels`]); it agrees with libtorch's forward to rounding (tested).
 
 use crate::network::{AgentParams, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
 use crate::DqnConfig;
@@ -113,7 +113,7 @@ mod tests {
     fn the_plain_forward_pass_is_libtorchs_to_rounding() {
         for dueling in [true, false] {
             let config = tiny_config(dueling);
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(5, 3), false);
+            let team = TeamQNetwork::new_random(&config, &mut team_rngs(5, 3));
             let mut rng = stream_rng(1, 7);
             let (mut agree, mut total) = (0, 0);
             for _ in 0..300 {
@@ -121,14 +121,15 @@ mod tests {
                 let x = tch::Tensor::from_slice(&state)
                     .view([1, 1, 9])
                     .expand([3, 1, 9], false);
-                let torch_q = Vec::<f32>::try_from(&team.q_values(&x).view([-1])).expect("q");
+                let reference = crate::network::reference::LibtorchTeam::of(&team);
+                let torch_q = Vec::<f32>::try_from(&reference.q_values(&x).view([-1])).expect("q");
                 for agent in 0..3 {
                     let policy = GreedyPolicy::new(&config, &team.agent_params(agent));
                     let (action, q) = policy.act(&state);
                     for (a, b) in q.iter().zip(&torch_q[agent * 6..agent * 6 + 6]) {
                         assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{a} vs {b}");
                     }
-                    let torch_best = team.greedy_actions(&state)[agent] as u8;
+                    let torch_best = reference.greedy_actions(&state)[agent] as u8;
                     total += 1;
                     agree += usize::from(action == torch_best);
                 }

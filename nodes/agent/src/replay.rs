@@ -13,14 +13,16 @@
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+#[cfg(test)]
 use tch::Tensor;
 
 use crate::network::STATE_DIM;
 
 const STATE: usize = STATE_DIM as usize;
 
-/// A minibatch for the whole team, agent-major: row `i` is agent `i`'s own
-/// sample.
+/// A minibatch for the whole team as libtorch tensors, agent-major: row `i`
+/// is agent `i`'s own sample (for the tests' libtorch reference).
+#[cfg(test)]
 #[derive(Debug)]
 pub struct TeamBatch {
     /// `[A, B, 9]` states.
@@ -37,7 +39,7 @@ pub struct TeamBatch {
 }
 
 /// Minibatch rows of a whole stack of agents, agent-major, as plain
-/// buffers: what [`TeamReplay::sample_into`] fills and [`TeamBatch`] wraps.
+/// buffers: what [`TeamReplay::sample_into`] fills and the kernels read.
 /// Rows of an agent that draws nothing this step stay as they are: the
 /// learner ignores that agent's gradients.
 #[derive(Debug, Clone)]
@@ -78,6 +80,7 @@ impl BatchRows {
     }
 
     /// The rows of agents `first .. first + agents` as tensors.
+    #[cfg(test)]
     pub fn to_batch(&self, first: usize, agents: usize) -> TeamBatch {
         let b = self.batch_size;
         let (lo, hi) = (first * b, (first + agents) * b);
@@ -184,8 +187,9 @@ impl TeamReplay {
             .collect()
     }
 
-    /// One minibatch per agent, agent `i` sampling with `rngs[i]`. Needs a
-    /// non-empty memory.
+    /// One minibatch per agent, agent `i` sampling with `rngs[i]`, as tensors.
+    /// Needs a non-empty memory.
+    #[cfg(test)]
     pub fn sample(&self, rngs: &mut [ChaCha8Rng], batch_size: usize) -> TeamBatch {
         let mut rows = BatchRows::zeros(rngs.len(), batch_size);
         self.sample_into(rngs, &mut rows, 0);

@@ -186,7 +186,7 @@ fn parse_word(path: &Path, text: &str) -> Result<u128, AgentError> {
 /// A member's fresh start: its agents' initial networks and generators.
 fn fresh_network(spec: &RunSpec<'_>) -> (TeamQNetwork, Vec<ChaCha8Rng>) {
     let mut agent_rngs = team_rngs(spec.seed, spec.trainer.team_size as usize);
-    let online = TeamQNetwork::new_random(spec.dqn, &mut agent_rngs, true);
+    let online = TeamQNetwork::new_random(spec.dqn, &mut agent_rngs);
     (online, agent_rngs)
 }
 

@@ -292,7 +292,7 @@ pub fn load_team(
         }
         agents.push(load_agent(&path, config, config_source)?);
     }
-    Ok(TeamQNetwork::from_agents(config, &agents, false))
+    Ok(TeamQNetwork::from_agents(config, &agents))
 }
 
 #[cfg(test)]
@@ -302,7 +302,7 @@ mod tests {
     use crate::test_support::tiny_config;
 
     fn saved_team(dir: &Path, config: &DqnConfig, team: usize) -> TeamQNetwork {
-        let net = TeamQNetwork::new_random(config, &mut team_rngs(3, team), false);
+        let net = TeamQNetwork::new_random(config, &mut team_rngs(3, team));
         save_team(dir, &net).expect("save");
         net
     }
@@ -322,11 +322,12 @@ mod tests {
         let config = tiny_config(false);
         let net = saved_team(dir.path(), &config, 2);
         let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
-        let lone = crate::QNetwork::new(&vs.root(), &config);
+        let lone = crate::network::reference::QNetwork::new(&vs.root(), &config);
         vs.load(dir.path().join(agent_file_name(1)))
             .expect("VarStore::load");
         let states = tch::Tensor::ones([1, 9], (tch::Kind::Float, tch::Device::Cpu));
-        let stacked = net.q_values(&states.unsqueeze(0).expand([2, 1, 9], false));
+        let stacked = crate::network::reference::LibtorchTeam::of(&net)
+            .q_values(&states.unsqueeze(0).expand([2, 1, 9], false));
         let diff = (lone.q_values(&states) - stacked.get(1))
             .abs()
             .max()
@@ -370,7 +371,7 @@ mod tests {
                 let other = tiny_config(true);
                 let mut other = other;
                 other.hidden_sizes = vec![16, 5];
-                let net = TeamQNetwork::new_random(&other, &mut team_rngs(0, 3), false);
+                let net = TeamQNetwork::new_random(&other, &mut team_rngs(0, 3));
                 save_agent(&d.join("agent_0.safetensors"), &net, 0).expect("save");
             },
             3,
@@ -380,7 +381,7 @@ mod tests {
         check(
             &|d| {
                 let lone = tiny_config(false);
-                let net = TeamQNetwork::new_random(&lone, &mut team_rngs(0, 3), false);
+                let net = TeamQNetwork::new_random(&lone, &mut team_rngs(0, 3));
                 save_agent(&d.join("agent_2.safetensors"), &net, 2).expect("save");
             },
             3,

@@ -259,7 +259,6 @@ async fn follower(
 ) -> anyhow::Result<()> {
     let agent = match &args.q_values_from {
         Some(dir) => {
-            tch::set_num_threads(1);
             let config_path = dir.join("config.yaml");
             let config = load_config(&config_path).map_err(|f| f.error)?;
             let file = dir.join(boxpush_agent::weights::agent_file_name(args.id as usize));
@@ -310,7 +309,7 @@ async fn follower(
                     let action = plain.greedy(&observation);
                     checked += 1;
                     if checked % 16 == 0 {
-                        // Now and then, the libtorch answer for the same state.
+                        // Now and then, the learner's own forward pass on the same state.
                         let (_, torch) = agent
                             .as_ref()
                             .map(|(a, _)| a.q_values(&observation))
@@ -338,7 +337,7 @@ async fn follower(
     drop((states, choices));
     ros.shutdown().await;
     if args.plain_forward {
-        println!("follower {}: plain forward and libtorch disagreed on {mismatches} of {compared} states", args.id);
+        println!("follower {}: plain forward and the learner's forward disagreed on {mismatches} of {compared} states", args.id);
     }
     result
 }
