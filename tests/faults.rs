@@ -21,8 +21,8 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 
 use crate::node_procs::{
-    count_after, evaluated_steps, exe, greedy_weights, node_log, python, read_step_log, signal_pid,
-    wait_until_stepping, world_summary, Running, WAIT,
+    count_after, evaluated_steps, exe, greedy_weights, node_log, processes_on_domain, python,
+    read_step_log, signal_pid, wait_until_stepping, world_summary, Running, WAIT,
 };
 use crate::util::{boxpush, root, strong_config_edited, text};
 
@@ -104,28 +104,6 @@ fn cpu_seconds(pid: u32) -> f64 {
     let ticks: f64 =
         fields[11].parse::<f64>().expect("utime") + fields[12].parse::<f64>().expect("stime");
     ticks / 100.0
-}
-
-/// Pids of the processes whose command line holds `--domain-id <domain>`.
-fn processes_on_domain(domain: u16) -> Vec<u32> {
-    let want = domain.to_string();
-    let mut pids = Vec::new();
-    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
-        if args
-            .windows(2)
-            .any(|w| w[0] == b"--domain-id" && w[1] == want.as_bytes())
-        {
-            pids.push(pid);
-        }
-    }
-    pids
 }
 
 /// A team run node by node (not through `boxpush launch`, which stops the whole run when an

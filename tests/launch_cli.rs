@@ -55,6 +55,65 @@ fn the_node_set_and_the_evaluator_give_bit_identical_trajectories() {
     }
 }
 
+/// Every node a launch starts runs `boxpush-node`, which maps no libtorch (docs/profile.md:
+/// its static initialisers cost each node process about 0.4 s of CPU), while `boxpush`
+/// itself, which links it for the bench's floor, does: the check can tell them apart.
+#[test]
+fn the_launched_nodes_run_without_libtorch() {
+    const DOMAIN: u16 = 66;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = greedy_weights(d, 2);
+    let mut run = launch(d, &weights, 0, 0, DOMAIN, &["--record"]);
+    wait_until_stepping(d, &mut run);
+    let maps = |pid: u32| std::fs::read_to_string(format!("/proc/{pid}/maps")).unwrap_or_default();
+    let program = |pid: u32| {
+        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        let first = cmdline
+            .split(|&b| b == 0)
+            .next()
+            .unwrap_or_default()
+            .to_vec();
+        let name = String::from_utf8_lossy(&first).into_owned();
+        Path::new(&name)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let (mut nodes, mut launchers) = (0, 0);
+    for pid in crate::node_procs::processes_on_domain(DOMAIN) {
+        match program(pid).as_str() {
+            "boxpush-node" => {
+                nodes += 1;
+                let mapped = maps(pid);
+                assert!(!mapped.is_empty(), "no maps for node {pid}");
+                assert!(
+                    !mapped.contains("libtorch"),
+                    "node {pid} maps libtorch:\n{}",
+                    mapped
+                        .lines()
+                        .filter(|l| l.contains("libtorch"))
+                        .collect::<Vec<_>>()
+                        .join("\n")
+                );
+            }
+            "boxpush" => {
+                launchers += 1;
+                assert!(
+                    maps(pid).contains("libtorch_cpu"),
+                    "launch {pid} without libtorch"
+                );
+            }
+            other => panic!("an unexpected process {pid} ({other}) on domain {DOMAIN}"),
+        }
+    }
+    // The world, the recorder and two agents; and launch itself.
+    assert_eq!((nodes, launchers), (4, 1), "{}", run.logs());
+    run.signal("INT");
+    let status = run.wait(WAIT);
+    assert!(status.success(), "launch after SIGINT\n{}", run.logs());
+}
+
 #[test]
 fn ctrl_c_stops_every_node_cleanly() {
     let dir = tempfile::tempdir().expect("tempdir");

@@ -371,3 +371,25 @@ pub fn wait_for_log(what: &str, log: impl Fn() -> String, needle: &str) {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// Pids of the processes whose command line holds `--domain-id <domain>`.
+pub fn processes_on_domain(domain: u16) -> Vec<u32> {
+    let want = domain.to_string();
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<&[u8]> = cmdline.split(|&b| b == 0).collect();
+        if args
+            .windows(2)
+            .any(|w| w[0] == b"--domain-id" && w[1] == want.as_bytes())
+        {
+            pids.push(pid);
+        }
+    }
+    pids
+}

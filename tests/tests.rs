@@ -22,8 +22,8 @@
 //!   `param`): bit-identical to the evaluator, Ctrl-C, a crashed agent, hostile
 //!   choices from Cyclone DDS, an agent started by hand, the live analyst against
 //!   `boxpush analyze` of the recorded bag, an agent's decisions, absent, dead,
-//!   stalled and restarted agents, train mode, the reset service. Uses ROS
-//!   domains 79 to 89.
+//!   stalled and restarted agents, train mode, the reset service, and no libtorch in
+//!   any node process. Uses ROS domains 66 and 79 to 89.
 //! - `launch_scripts`: `launch_scripts/launch.sh` run to the end, with a killed
 //!   agent and with SIGTERM; `boxpush.launch.py` compiled, described without ROS
 //!   and its commands run as a team. ROS domains 73 to 76.
