@@ -150,12 +150,13 @@ pub fn run() -> Result<(), Failure> {
 #[command(
     name = "boxpush-node",
     version,
-    about = "boxpush's ROS 2 nodes (world, agent, analyst, record) in a program that loads no \
-             libtorch",
-    long_about = "boxpush's ROS 2 nodes (world, agent, analyst, record) in a program that \
-                  loads no libtorch. Each subcommand takes the arguments of the `boxpush` \
-                  subcommand of the same name and runs the same code; `boxpush launch` \
-                  starts its nodes from here.\n\n\
+    about = "boxpush's ROS 2 nodes (world, agent, analyst, record) and their launcher in a \
+             program that loads no libtorch",
+    long_about = "boxpush's ROS 2 nodes (world, agent, analyst, record) and their launcher \
+                  (launch) in a program that loads no libtorch. Each subcommand takes the \
+                  arguments of the `boxpush` subcommand of the same name and runs the same \
+                  code; `boxpush launch` starts its nodes from here, and `boxpush predict` \
+                  its launches.\n\n\
                   Why a second program: nothing boxpush runs needs libtorch (the learner is \
                   plain Rust) except the floor of `boxpush bench update`, yet libtorch's \
                   static initialisers run in every process that loads it, about 0.4 s of \
@@ -173,6 +174,7 @@ enum NodeCommand {
     Agent(nodes::AgentArgs),
     Analyst(nodes::AnalystArgs),
     Record(record::RecordArgs),
+    Launch(launch::LaunchArgs),
 }
 
 /// The program file of `boxpush-node`, which sits next to `boxpush` in every build.
@@ -203,6 +205,7 @@ pub fn run_node() -> Result<(), Failure> {
         NodeCommand::Agent(args) => nodes::run_agent(args),
         NodeCommand::Analyst(args) => nodes::run_analyst(args),
         NodeCommand::Record(args) => record::run(args),
+        NodeCommand::Launch(args) => launch::run(args),
     }
 }
 

@@ -150,6 +150,22 @@ impl Children {
     /// log's end), else to predict's own.
     fn run(&mut self, what: &str, args: &[String], log: Option<&Path>) -> Result<(), Failure> {
         let exe = std::env::current_exe().context("finding the boxpush executable")?;
+        self.run_program(exe, what, args, log)
+    }
+
+    /// Runs `boxpush-node ARGS` (the launches: no libtorch to load, one launch a seed).
+    fn run_node(&mut self, what: &str, args: &[String], log: Option<&Path>) -> Result<(), Failure> {
+        let exe = super::node_program()?;
+        self.run_program(exe, what, args, log)
+    }
+
+    fn run_program(
+        &mut self,
+        exe: PathBuf,
+        what: &str,
+        args: &[String],
+        log: Option<&Path>,
+    ) -> Result<(), Failure> {
         let mut command = tokio::process::Command::new(exe);
         command.args(args).process_group(0).kill_on_drop(true);
         if let Some(log) = log {
@@ -354,7 +370,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
             }
             std::fs::create_dir_all(&run_dir)
                 .with_context(|| format!("creating {}", run_dir.display()))?;
-            let launched = children.run(
+            let launched = children.run_node(
                 &format!("boxpush launch (seed {seed})"),
                 &[
                     "launch".into(),
