@@ -298,6 +298,19 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
                 ];
                 nodes.push(spawn("analyst", &v, &logs)?);
             }
+            for id in 0..team {
+                if args.manual_agent.contains(&id) {
+                    eprintln!(
+                        "launch: agent {id} is yours to start; run:\n  {} {}",
+                        super::node_program()
+                            .map(|p| p.display().to_string())
+                            .unwrap_or_else(|_| "boxpush-node".into()),
+                        agent_args(id).join(" ")
+                    );
+                    continue;
+                }
+                nodes.push(spawn(&format!("agent_{id}"), &agent_args(id), &logs)?);
+            }
             let mut v = vec!["world".to_owned()];
             v.extend(common(&[
                 "--episodes".to_owned(),
@@ -314,32 +327,12 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
             stop_all(&mut nodes).await;
             return Err(failure);
         }
+        eprintln!(
+            "launch: {} nodes on ROS domain {domain_id}; logs in {}",
+            nodes.len(),
+            logs.display()
+        );
         let world = nodes.len() - 1;
-        // The agents start once the world has created its endpoints: RustDDS 0.15.1 can
-        // deadlock a participant that creates endpoints while many others are being
-        // discovered (Atostek/RustDDS#440), and a world started after ten agents did so in
-        // about one launch in ten. The world waits for its team either way.
-        let start_agents = |nodes: &mut Vec<NodeProcess>| -> Result<(), Failure> {
-            for id in 0..team {
-                if args.manual_agent.contains(&id) {
-                    eprintln!(
-                        "launch: agent {id} is yours to start; run:\n  {} {}",
-                        super::node_program()
-                            .map(|p| p.display().to_string())
-                            .unwrap_or_else(|_| "boxpush-node".into()),
-                        agent_args(id).join(" ")
-                    );
-                    continue;
-                }
-                nodes.push(spawn(&format!("agent_{id}"), &agent_args(id), &logs)?);
-            }
-            eprintln!(
-                "launch: {} nodes on ROS domain {domain_id}; logs in {}",
-                nodes.len(),
-                logs.display()
-            );
-            Ok(())
-        };
         let world_up_deadline = tokio::time::Instant::now() + world_up_timeout;
         let mut world_up = false;
         // Wait for the world to finish, a node to exit, or a signal.
@@ -364,12 +357,6 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
             if !world_up {
                 world_up = std::fs::read_to_string(&nodes[world].log)
                     .is_ok_and(|text| text.contains(WORLD_UP_LINE));
-                if world_up && exited.is_none() {
-                    if let Err(failure) = start_agents(&mut nodes) {
-                        stop_all(&mut nodes).await;
-                        return Err(failure);
-                    }
-                }
                 if !world_up && exited.is_none() && tokio::time::Instant::now() >= world_up_deadline
                 {
                     // Stuck in RustDDS (see WORLD_UP_LINE): SIGINT would go unanswered.

@@ -74,8 +74,11 @@ pub struct PredictArgs {
     /// --paper-scale].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Passed to each `launch`: seconds its world gets to come up.
-    #[arg(long, default_value_t = 30.0, hide = true)]
+    /// Passed to each `launch`: seconds its world gets to come up. Shorter than launch's
+    /// own 30 s: the nodes start in milliseconds (`boxpush-node`), and a world stuck in
+    /// RustDDS#440 (about one launch in twelve here, docs/lockstep.md) costs predict this
+    /// long before it launches that seed again.
+    #[arg(long, default_value_t = 10.0, hide = true)]
     world_up_timeout_s: f64,
 }
 
