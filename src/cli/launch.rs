@@ -312,7 +312,12 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
                 nodes.push(spawn(&format!("agent_{id}"), &agent_args(id), &logs)?);
             }
             let mut v = vec!["world".to_owned()];
+            // The recorder and the analyst read the states too: the world waits for them
+            // as for the team, so the bag and the live analysis miss no first step.
+            let observers = usize::from(args.record) + usize::from(!args.no_analyst);
             v.extend(common(&[
+                "--observers".to_owned(),
+                observers.to_string(),
                 "--episodes".to_owned(),
                 args.episodes.to_string(),
                 "--seed".to_owned(),

@@ -133,6 +133,10 @@ pub struct WorldArgs {
     /// Stop when the process that started this one goes away (set by `boxpush launch`).
     #[arg(long, hide = true)]
     exit_with_parent: bool,
+    /// Readers of /box_world/state besides the team (a recorder, an analyst) to wait for
+    /// before the first step, as the team is waited for (set by `boxpush launch`).
+    #[arg(long, default_value_t = 0, hide = true)]
+    observers: usize,
 }
 
 pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
@@ -146,6 +150,7 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         seed: args.seed,
         episodes: (args.episodes > 0).then_some(args.episodes),
         domain_id,
+        observers: args.observers,
     };
     let mut log = String::new();
     log.push_str(STEP_LOG_HEADER);

@@ -60,6 +60,10 @@ pub struct WorldNodeOptions {
     pub episodes: Option<u64>,
     /// The DDS domain.
     pub domain_id: u16,
+    /// Readers of the state topic besides the team (a recorder, an analyst) to wait for
+    /// at start-up with the team: nodes start in milliseconds, so without this the world
+    /// could publish its first states before they have matched its writers.
+    pub observers: usize,
 }
 
 /// Why the node stopped.
@@ -310,14 +314,14 @@ pub async fn run<F: Future<Output = ()>>(
     let mut reset_stream = Box::pin(reset_server.receive_request_stream());
 
     // Wait for the team: every agent's choice publisher discovered, and as many state
-    // readers matched, or the startup timeout.
+    // readers matched (plus the observers'), or the startup timeout.
     let startup = Duration::from_secs_f64(options.params.lockstep.startup_timeout_s);
     let started = tokio::time::Instant::now();
     let team_seen_at_start = loop {
         let writers = ros.node().publisher_count(PUSH_CHOICE_TOPIC);
         // By topic name: a GUID lookup errors until the spinner has seen our own writer.
         let readers = ros.node().subscription_count(STATE_TOPIC);
-        if writers >= team_size && readers >= team_size {
+        if writers >= team_size && readers >= team_size + options.observers {
             // Discovery runs both ways: give the agents a moment to match our state writer.
             tokio::time::sleep(Duration::from_millis(200)).await;
             break true;
