@@ -54,7 +54,9 @@ pub struct WorldBenchArgs {
 /// size, a learner of one member (one team) and one of `--stack` members
 /// (as a sweep or `predict` stacks its seeds) on one thread: each stack
 /// update is one full step of every agent of every member (sample its own
-/// minibatch from its member's own replay memory of random transitions,
+/// minibatch from its member's own full replay memory of random transitions
+/// (`replay_capacity` of the config, so that the stack's memories weigh on
+/// the caches as in training),
 /// target, gather, Huber loss, Adam, target sync). The floor is the FLOP
 /// count of the update's matrix products (from the layer specs) at the
 /// sgemm rate that libtorch's `mm` reaches in this process, on this core,
@@ -103,9 +105,6 @@ pub fn run(command: BenchCommand) -> Result<(), Failure> {
     }
 }
 
-/// Transitions in the benchmark's replay memory.
-const BENCH_REPLAY_ROWS: usize = 10_000;
-
 /// Side of the square matrices of the sgemm floor.
 pub const GEMM_SIZE: usize = 512;
 /// `mm` calls per sgemm sample.
@@ -148,14 +147,14 @@ fn median(values: &mut [f64]) -> f64 {
     values[values.len() / 2]
 }
 
-/// A replay memory of `BENCH_REPLAY_ROWS` random transitions for `team`.
-fn random_replay(team: usize, rng: &mut ChaCha8Rng) -> boxpush_agent::TeamReplay {
+/// A full replay memory of `rows` random transitions for `team`.
+fn random_replay(team: usize, rows: usize, rng: &mut ChaCha8Rng) -> boxpush_agent::TeamReplay {
     use rand::Rng;
-    let mut replay = boxpush_agent::TeamReplay::new(BENCH_REPLAY_ROWS, team);
+    let mut replay = boxpush_agent::TeamReplay::new(rows, team);
     let mut state = [0.0f32; 9];
     let mut next = [0.0f32; 9];
     let mut actions = vec![0u8; team];
-    for _ in 0..BENCH_REPLAY_ROWS {
+    for _ in 0..rows {
         for v in state.iter_mut().chain(next.iter_mut()) {
             *v = rng.random_range(-1.0..1.0);
         }
@@ -201,10 +200,11 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
         .map(|s| format!("{} {}x{}", s.name, s.fan_in, s.fan_out))
         .collect();
     println!(
-        "DQN update: hidden {:?}, dueling {}, batch {} per agent, gamma {}, target sync every {} steps, 1 thread, kernels {}",
+        "DQN update: hidden {:?}, dueling {}, batch {} per agent from a full memory of {} transitions per member, gamma {}, target sync every {} steps, 1 thread, kernels {}",
         dqn.hidden_sizes,
         dqn.dueling,
         args.batch,
+        dqn.replay_capacity,
         dqn.gamma,
         dqn.target_update_steps,
         boxpush_agent::cpu::simd_level().label()
@@ -264,7 +264,7 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
                 .map(|m| {
                     let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
                     rng.set_stream(m as u64);
-                    random_replay(team, &mut rng)
+                    random_replay(team, dqn.replay_capacity, &mut rng)
                 })
                 .collect();
             let mut rngs: Vec<Vec<ChaCha8Rng>> = (0..stack)

@@ -36,6 +36,23 @@ struct Scalars {
     step_size: f32,
 }
 
+impl Scalars {
+    /// The scalars of step number `step` (1-based) at `learning_rate`.
+    fn of(step: u64, learning_rate: f64) -> Self {
+        let t = i32::try_from(step).unwrap_or(i32::MAX);
+        let bias1 = 1.0 - BETA1.powi(t);
+        let bias2 = 1.0 - BETA2.powi(t);
+        Self {
+            lerp_weight: (1.0 - BETA1) as f32,
+            beta2: BETA2 as f32,
+            one_minus_beta2: (1.0 - BETA2) as f32,
+            bias2: bias2 as f32,
+            eps: EPS as f32,
+            step_size: (-learning_rate / bias1) as f32,
+        }
+    }
+}
+
 /// The elementwise step. Every operation is IEEE-rounded (no fused
 /// multiply-add; sqrt and division are exact-rounded at any vector width),
 /// so the AVX2 build and the baseline one give the same bits.
@@ -69,50 +86,38 @@ impl FlatAdam {
         }
     }
 
-    /// Step number `step` (1-based) of the parameters `params[range]`, whose
-    /// gradients are `grads` (of the range's length):
-    /// `p -= lr * m_hat / (sqrt(v_hat) + eps)`, in place.
-    pub fn step(
+    /// Step number `step` (1-based) of one member: the parameters
+    /// `params[r]` for each `r` of `ranges`, with gradients `grads[r]`. The
+    /// step's scalars (two powers) are worked out once for all the ranges.
+    pub fn step_ranges(
         &mut self,
         params: &mut [f32],
         grads: &[f32],
-        range: Range<usize>,
+        ranges: &[Range<usize>],
         step: u64,
         learning_rate: f64,
     ) {
-        let t = i32::try_from(step).unwrap_or(i32::MAX);
-        let bias1 = 1.0 - BETA1.powi(t);
-        let bias2 = 1.0 - BETA2.powi(t);
-        // The scalars as libtorch casts them for a float tensor.
-        let lerp_weight = (1.0 - BETA1) as f32;
-        let (beta2, one_minus_beta2) = (BETA2 as f32, (1.0 - BETA2) as f32);
-        let (bias2, eps) = (bias2 as f32, EPS as f32);
-        let step_size = (-learning_rate / bias1) as f32;
-        let step = Scalars {
-            lerp_weight,
-            beta2,
-            one_minus_beta2,
-            bias2,
-            eps,
-            step_size,
-        };
-        let p = &mut params[range.clone()];
-        let m = &mut self.exp_avg[range.clone()];
-        let v = &mut self.exp_avg_sq[range];
-        #[cfg(target_arch = "x86_64")]
-        if crate::cpu::simd_level() == crate::cpu::SimdLevel::Avx2 {
-            #[target_feature(enable = "avx2")]
-            fn avx2(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], s: Scalars) {
-                update(p, m, v, g, s);
+        let scalars = Scalars::of(step, learning_rate);
+        for range in ranges {
+            let p = &mut params[range.clone()];
+            let m = &mut self.exp_avg[range.clone()];
+            let v = &mut self.exp_avg_sq[range.clone()];
+            let g = &grads[range.clone()];
+            #[cfg(target_arch = "x86_64")]
+            if crate::cpu::simd_level() == crate::cpu::SimdLevel::Avx2 {
+                #[target_feature(enable = "avx2")]
+                fn avx2(p: &mut [f32], m: &mut [f32], v: &mut [f32], g: &[f32], s: Scalars) {
+                    update(p, m, v, g, s);
+                }
+                // SAFETY: simd_level() reports AVX2 only where the CPU has it.
+                #[allow(unsafe_code)]
+                unsafe {
+                    avx2(p, m, v, g, scalars)
+                };
+                continue;
             }
-            // SAFETY: simd_level reports AVX2 only when the CPU has it.
-            #[allow(unsafe_code)]
-            unsafe {
-                avx2(p, m, v, grads, step)
-            };
-            return;
+            update(p, m, v, g, scalars);
         }
-        update(p, m, v, grads, step);
     }
 
     /// The moments `(m, v)` of the whole buffer.
@@ -156,7 +161,7 @@ mod tests {
                 .zip(&target_values)
                 .map(|(p, t)| (p - t) * 2.0)
                 .collect();
-            ours.step(&mut ours_params, &grads, 0..50, step, 3e-3);
+            ours.step_ranges(&mut ours_params, &grads, &[0..50], step, 3e-3);
         }
         let theirs_values = Vec::<f32>::try_from(&w.detach()).expect("w");
         for (a, b) in ours_params.iter().zip(&theirs_values) {
@@ -165,13 +170,17 @@ mod tests {
     }
 
     #[test]
-    fn a_step_touches_its_range_only() {
-        let mut params = vec![1.0f32; 10];
-        let mut adam = FlatAdam::new(10);
-        adam.step(&mut params, &[0.5; 4], 3..7, 1, 0.1);
-        assert!(params[3..7].iter().all(|&p| p < 1.0));
-        assert!(params[..3].iter().chain(&params[7..]).all(|&p| p == 1.0));
+    fn a_step_touches_its_ranges_only() {
+        let mut params = vec![1.0f32; 12];
+        let mut adam = FlatAdam::new(12);
+        adam.step_ranges(&mut params, &[0.5; 12], &[3..5, 7..9], 1, 0.1);
+        let stepped = |i: usize| (3..5).contains(&i) || (7..9).contains(&i);
+        for (i, &p) in params.iter().enumerate() {
+            assert_eq!(p < 1.0, stepped(i), "parameter {i}: {p}");
+        }
         let (m, v) = adam.moments();
-        assert!(m[..3].iter().chain(&v[7..]).all(|&x| x == 0.0));
+        for i in (0..12).filter(|&i| !stepped(i)) {
+            assert_eq!((m[i], v[i]), (0.0, 0.0), "moments of parameter {i}");
+        }
     }
 }

@@ -94,6 +94,14 @@ pub struct Workspace {
     grad_in: Vec<f32>,
     transposed: Vec<f32>,
     grad_value: Vec<f32>,
+    /// Per row: the dueling head's mean advantage, then the loss's share
+    /// of each advantage (dQ / 6). Each in a pass of its own, so the
+    /// rows' divisions overlap instead of waiting on each other.
+    row_means: Vec<f32>,
+    /// Per row: the TD target, then the loss's gradient at Q(s, a).
+    td: Vec<f32>,
+    grad_q: Vec<f32>,
+    taken: Vec<usize>,
 }
 
 /// One agent's minibatch: `rows` transitions.
@@ -486,15 +494,27 @@ fn forward<L: Level>(
         &mut ws.head,
     );
     ws.q.clear();
-    for i in 0..rows {
-        let a = &ws.head[i * HEAD..i * HEAD + ACTIONS];
-        if layers > shape.hidden + 1 {
-            // Q = V + (A - mean A), the mean summed in action order.
-            let value = ws.head[i * HEAD + ACTIONS];
-            let mean = a.iter().sum::<f32>() / ACTIONS as f32;
-            ws.q.extend(a.iter().map(|&v| value + (v - mean)));
-        } else {
-            ws.q.extend_from_slice(a);
+    ws.q.resize(rows * ACTIONS, 0.0);
+    if layers > shape.hidden + 1 {
+        // Q = V + (A - mean A), the mean summed in action order.
+        let head = &ws.head;
+        ws.row_means.clear();
+        ws.row_means.extend(
+            (0..rows).map(|i| head[i * HEAD..i * HEAD + ACTIONS].iter().sum::<f32>()),
+        );
+        for mean in &mut ws.row_means {
+            *mean /= ACTIONS as f32;
+        }
+        for (i, q) in ws.q.chunks_exact_mut(ACTIONS).enumerate() {
+            let row = &head[i * HEAD..(i + 1) * HEAD];
+            let (value, mean) = (row[ACTIONS], ws.row_means[i]);
+            for (q, &a) in q.iter_mut().zip(&row[..ACTIONS]) {
+                *q = value + (a - mean);
+            }
+        }
+    } else {
+        for (i, q) in ws.q.chunks_exact_mut(ACTIONS).enumerate() {
+            q.copy_from_slice(&ws.head[i * HEAD..i * HEAD + ACTIONS]);
         }
     }
 }
@@ -586,24 +606,26 @@ fn agent_gradient_body<L: Level>(
     let rows = batch.rewards.len();
     // TD targets from the target network.
     forward::<L>(shape, target, agent, batch.next_states, rows, ws);
-    let td: Vec<f32> = (0..rows)
-        .map(|i| {
-            let q = &ws.q[i * ACTIONS..(i + 1) * ACTIONS];
-            let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            batch.rewards[i] + best * batch.continues[i] * gamma
-        })
-        .collect();
+    ws.td.clear();
+    ws.td.extend(ws.q.chunks_exact(ACTIONS).enumerate().map(|(i, q)| {
+        let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        batch.rewards[i] + best * batch.continues[i] * gamma
+    }));
 
     // Online pass, and the loss's gradient at Q(s, a) of the action taken.
     forward::<L>(shape, online, agent, batch.states, rows, ws);
     let scale = 1.0 / rows as f32;
     let mut loss = 0.0f32;
-    let mut grad_q = vec![0.0f32; rows];
-    let mut taken = vec![0usize; rows];
+    ws.taken.clear();
+    ws.taken.extend(
+        batch.actions[..rows]
+            .iter()
+            .map(|&a| a.clamp(0, ACTIONS as i64 - 1) as usize),
+    );
+    ws.grad_q.clear();
+    ws.grad_q.resize(rows, 0.0);
     for i in 0..rows {
-        let a = (batch.actions[i].clamp(0, ACTIONS as i64 - 1)) as usize;
-        taken[i] = a;
-        let d = ws.q[i * ACTIONS + a] - td[i];
+        let d = ws.q[i * ACTIONS + ws.taken[i]] - ws.td[i];
         match loss_fn {
             LossFn::Huber { delta } => {
                 loss += if d.abs() < delta {
@@ -611,11 +633,11 @@ fn agent_gradient_body<L: Level>(
                 } else {
                     delta * (d.abs() - 0.5 * delta)
                 };
-                grad_q[i] = scale * d.clamp(-delta, delta);
+                ws.grad_q[i] = scale * d.clamp(-delta, delta);
             }
             LossFn::MseAllActions => {
                 loss += d * d / ACTIONS as f32;
-                grad_q[i] = scale * (2.0 * d / ACTIONS as f32);
+                ws.grad_q[i] = scale * (2.0 * d / ACTIONS as f32);
             }
         }
     }
@@ -626,22 +648,22 @@ fn agent_gradient_body<L: Level>(
     // padded layer: [dA | dV | 0] against [W_A | W_V | 0].
     let head = shape.hidden;
     let (fi, _) = shape.layers[head];
+    ws.row_means.clear();
+    ws.row_means
+        .extend(ws.grad_q.iter().map(|&g| g / ACTIONS as f32));
     ws.grad_out.clear();
-    for i in 0..rows {
-        for j in 0..HEAD {
-            let hot = if j == taken[i] { grad_q[i] } else { 0.0 };
-            let g = if j < ACTIONS {
-                if shape.dueling {
-                    hot - grad_q[i] / ACTIONS as f32
-                } else {
-                    hot
-                }
-            } else if j == ACTIONS && shape.dueling {
-                grad_q[i]
-            } else {
-                0.0
-            };
-            ws.grad_out.push(g);
+    ws.grad_out.resize(rows * HEAD, 0.0);
+    for (i, out) in ws.grad_out.chunks_exact_mut(HEAD).enumerate() {
+        let (g, taken) = (ws.grad_q[i], ws.taken[i]);
+        if shape.dueling {
+            let share = ws.row_means[i];
+            for (j, out) in out[..ACTIONS].iter_mut().enumerate() {
+                let hot = if j == taken { g } else { 0.0 };
+                *out = hot - share;
+            }
+            out[ACTIONS] = g;
+        } else {
+            out[taken] = g;
         }
     }
     ws.grad_value.clear();
@@ -656,12 +678,7 @@ fn agent_gradient_body<L: Level>(
     );
     let mut bias_grad = [0.0f32; HEAD];
     for i in 0..rows {
-        for (g, &d) in bias_grad
-            .iter_mut()
-            .zip(&ws.grad_out[i * HEAD..(i + 1) * HEAD])
-        {
-            *g += d;
-        }
+        add_block(&mut bias_grad, &ws.grad_out[i * HEAD..]);
     }
     {
         let dw = &mut grads[shape.weight(head, agent)];
@@ -783,12 +800,30 @@ fn weight_gradients<L: Level>(
         fo,
         &mut grads[shape.weight(l, agent)],
     );
+    // Each bias's sum over rows, from zero, in a register block of its own
+    // (summed in place, every row waited on the store of the one before).
+    const BLOCK: usize = 8;
     let db = &mut grads[shape.bias(l, agent)];
-    db.fill(0.0);
-    for i in 0..rows {
-        for (g, &d) in db.iter_mut().zip(&grad_out[i * fo..(i + 1) * fo]) {
-            *g += d;
+    let full = fo - fo % BLOCK;
+    for first in (0..full).step_by(BLOCK) {
+        let mut sums = [0.0f32; BLOCK];
+        for i in 0..rows {
+            add_block(&mut sums, &grad_out[i * fo + first..]);
         }
+        db[first..first + BLOCK].copy_from_slice(&sums);
+    }
+    for (j, db) in db.iter_mut().enumerate().skip(full) {
+        *db = (0..rows).fold(0.0, |sum, i| sum + grad_out[i * fo + j]);
+    }
+}
+
+/// `sums[k] += d[k]` for the first 8 of `d`, in a fixed-size block the
+/// compiler keeps in one register.
+#[inline(always)]
+fn add_block(sums: &mut [f32; 8], d: &[f32]) {
+    let d: &[f32; 8] = d[..8].try_into().expect("a block of 8");
+    for k in 0..8 {
+        sums[k] += d[k];
     }
 }
 

@@ -206,16 +206,13 @@ impl TeamLearner {
             let member = &mut self.members[w.member];
             member.adam_steps += 1;
             member.gradient_steps += 1;
-            let params = self.online.flat_slice_mut();
-            for range in &member.ranges {
-                self.adam.step(
-                    params,
-                    &self.grads[range.clone()],
-                    range.clone(),
-                    member.adam_steps,
-                    member.learning_rate,
-                );
-            }
+            self.adam.step_ranges(
+                self.online.flat_slice_mut(),
+                &self.grads,
+                &member.ranges,
+                member.adam_steps,
+                member.learning_rate,
+            );
             if member.gradient_steps.is_multiple_of(sync_every) {
                 let online = self.online.flat_slice();
                 let target = self.target.flat_slice_mut();

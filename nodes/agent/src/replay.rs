@@ -179,14 +179,6 @@ impl TeamReplay {
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    /// Minibatch indices of one agent: `batch_size` rows drawn uniformly,
-    /// with replacement, from the agent's own generator.
-    pub fn sample_indices(&self, rng: &mut ChaCha8Rng, batch_size: usize) -> Vec<usize> {
-        (0..batch_size)
-            .map(|_| rng.random_range(0..self.len))
-            .collect()
-    }
-
     /// One minibatch per agent, agent `i` sampling with `rngs[i]`, as tensors.
     /// Needs a non-empty memory.
     #[cfg(test)]
@@ -203,7 +195,9 @@ impl TeamReplay {
         let b = rows.batch_size;
         for (i, rng) in rngs.iter_mut().enumerate() {
             let agent = first_agent + i;
-            for (j, k) in self.sample_indices(rng, b).into_iter().enumerate() {
+            for j in 0..b {
+                // Uniform, with replacement, from the agent's own generator.
+                let k = rng.random_range(0..self.len);
                 let row = agent * b + j;
                 rows.states[row * STATE..(row + 1) * STATE]
                     .copy_from_slice(&self.states[k * STATE..(k + 1) * STATE]);
