@@ -161,7 +161,13 @@ mod tests {
                 .zip(&target_values)
                 .map(|(p, t)| (p - t) * 2.0)
                 .collect();
-            ours.step_ranges(&mut ours_params, &grads, &[0..50], step, 3e-3);
+            ours.step_ranges(
+                &mut ours_params,
+                &grads,
+                std::slice::from_ref(&(0..50)),
+                step,
+                3e-3,
+            );
         }
         let theirs_values = Vec::<f32>::try_from(&w.detach()).expect("w");
         for (a, b) in ours_params.iter().zip(&theirs_values) {

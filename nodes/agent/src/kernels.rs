@@ -499,9 +499,8 @@ fn forward<L: Level>(
         // Q = V + (A - mean A), the mean summed in action order.
         let head = &ws.head;
         ws.row_means.clear();
-        ws.row_means.extend(
-            (0..rows).map(|i| head[i * HEAD..i * HEAD + ACTIONS].iter().sum::<f32>()),
-        );
+        ws.row_means
+            .extend((0..rows).map(|i| head[i * HEAD..i * HEAD + ACTIONS].iter().sum::<f32>()));
         for mean in &mut ws.row_means {
             *mean /= ACTIONS as f32;
         }
@@ -607,10 +606,11 @@ fn agent_gradient_body<L: Level>(
     // TD targets from the target network.
     forward::<L>(shape, target, agent, batch.next_states, rows, ws);
     ws.td.clear();
-    ws.td.extend(ws.q.chunks_exact(ACTIONS).enumerate().map(|(i, q)| {
-        let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        batch.rewards[i] + best * batch.continues[i] * gamma
-    }));
+    ws.td
+        .extend(ws.q.chunks_exact(ACTIONS).enumerate().map(|(i, q)| {
+            let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            batch.rewards[i] + best * batch.continues[i] * gamma
+        }));
 
     // Online pass, and the loss's gradient at Q(s, a) of the action taken.
     forward::<L>(shape, online, agent, batch.states, rows, ws);
