@@ -38,6 +38,12 @@ pub struct DqnConfig {
     /// Huber loss transition point between quadratic and linear, in Q units
     /// (unused with `loss: mse`).
     pub huber_delta: f64,
+    /// What the TD target is at a transition that ended the episode (goal
+    /// or collision): `reward` (the default: the reward alone) or
+    /// `bootstrap` (the reward plus the discounted next-state value, as if
+    /// the episode went on; see [`TerminalTarget`]).
+    #[serde(default)]
+    pub terminal_target: TerminalTarget,
     /// Exploration rate at the first episode.
     pub epsilon_start: f64,
     /// Exploration rate after the decay.
@@ -82,6 +88,24 @@ pub enum TdLoss {
     /// the batch AND all six actions. Per sample that is `d^2 / 6`, and the
     /// gradient at the action taken `2 d / (6 batch)`.
     Mse,
+}
+
+/// The TD target at a transition that ended the episode at the goal or in a
+/// collision (the step cap only truncates, and always bootstraps).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerminalTarget {
+    /// `r`: nothing follows the end (the authors' Keras `learn`, with its
+    /// `(1 - done)`).
+    #[default]
+    Reward,
+    /// `r + gamma * max_a' Q_target(s', a')`, as at any other step: the
+    /// DQN that the authors' TensorFlow 1 learner descends from
+    /// (MorvanZhou's `RL_brain.py`, whose initialisers and dueling heads
+    /// `Boxer.py`'s commented-out graph repeats, and whose memory rows
+    /// `[s, a, r, s_]` that file's comment still describes) has no
+    /// terminal mask. Which one made the authors' numbers is not recorded.
+    Bootstrap,
 }
 
 /// How a fresh network's weights and biases are drawn, layer by layer, from

@@ -34,7 +34,7 @@ use crate::cpu::FlushSubnormals;
 use crate::kernels::{self, agent_gradient, LossFn, StackShape, Workspace};
 use crate::network::{layer_specs, TeamQNetwork, STATE_DIM};
 use crate::replay::{BatchRows, TeamReplay};
-use crate::DqnConfig;
+use crate::{DqnConfig, TerminalTarget};
 
 /// The learning rate for episode `episode` (0-based) of a run of
 /// `episodes`: `learning_rate` while epsilon decays, then linear down to
@@ -176,6 +176,9 @@ impl TeamLearner {
         // ALGO LOGIC: each agent samples its own minibatch from its team's memory.
         for w in work.iter_mut() {
             w.replay.sample_into(w.rngs, &mut self.rows, w.member * n);
+            if c.terminal_target == TerminalTarget::Bootstrap {
+                self.rows.continue_all(w.member * n..(w.member + 1) * n);
+            }
         }
 
         // Each agent's gradient of its own mean Huber loss against the TD
@@ -400,6 +403,20 @@ mod tests {
         replay_with(team, reward_scale, 0)
     }
 
+    /// `replay(team, 1.0)` with no transition marked terminal.
+    fn replay_without_terminals(team: usize) -> TeamReplay {
+        let with = replay(team, 1.0);
+        let mut contents = with.contents();
+        assert!(
+            contents.terminals.contains(&1.0),
+            "the memory has terminals"
+        );
+        contents.terminals.fill(0.0);
+        let mut without = TeamReplay::new(64, team);
+        without.restore(&contents).expect("same shape");
+        without
+    }
+
     fn learner(config: &DqnConfig, seed: u64, team: usize) -> TeamLearner {
         let online = TeamQNetwork::new_random(config, &mut team_rngs(seed, team));
         TeamLearner::new(config, online)
@@ -509,6 +526,28 @@ mod tests {
         let _ = l.update(&memory, &mut rngs);
         assert_eq!(l.target().flat_values(), l.online().flat_values());
         assert_ne!(l.online().flat_values(), initial);
+    }
+
+    /// `terminal_target: bootstrap` learns from an ended episode exactly
+    /// what the default learns from one that went on; the default learns
+    /// something else.
+    #[test]
+    fn a_bootstrapping_target_ignores_the_end_of_the_episode() {
+        let run = |target: TerminalTarget, memory: &TeamReplay| {
+            let mut config = tiny_config(true);
+            config.terminal_target = target;
+            let mut l = learner(&config, 4, 2);
+            let mut rngs = team_rngs(4, 2);
+            let losses: Vec<u32> = (0..30)
+                .flat_map(|_| l.update(memory, &mut rngs))
+                .map(f32::to_bits)
+                .collect();
+            (losses, l.online().flat_values())
+        };
+        let (ended, went_on) = (replay(2, 1.0), replay_without_terminals(2));
+        let bootstrapped = run(TerminalTarget::Bootstrap, &ended);
+        assert_eq!(bootstrapped, run(TerminalTarget::Reward, &went_on));
+        assert_ne!(bootstrapped, run(TerminalTarget::Reward, &ended));
     }
 
     #[test]

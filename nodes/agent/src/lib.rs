@@ -53,7 +53,8 @@ pub(crate) mod test_support;
 
 pub use checkpoint::{EpisodeRecord, CHECKPOINT_FILE};
 pub use config::{
-    DqnConfig, LayerDraw, TdLoss, TrainerParams, WeightInit, TF1_BIAS, TF1_WEIGHT_STD,
+    DqnConfig, LayerDraw, TdLoss, TerminalTarget, TrainerParams, WeightInit, TF1_BIAS,
+    TF1_WEIGHT_STD,
 };
 pub use error::AgentError;
 pub use evaluate::{evaluate_greedy, evaluate_random, Score, StepRecord, Z_95};

@@ -66,6 +66,13 @@ impl BatchRows {
         }
     }
 
+    /// Marks every row of the agents `agents` as one the target bootstraps
+    /// from, ended episode or not (`TerminalTarget::Bootstrap`).
+    pub fn continue_all(&mut self, agents: std::ops::Range<usize>) {
+        let b = self.batch_size;
+        self.continues[agents.start * b..agents.end * b].fill(1.0);
+    }
+
     /// Agent `agent`'s rows.
     pub fn agent(&self, agent: usize) -> crate::kernels::AgentBatch<'_> {
         let b = self.batch_size;

@@ -15,6 +15,7 @@ pub fn tiny_config(dueling: bool) -> DqnConfig {
         init: crate::WeightInit::TorchDefault,
         loss: crate::TdLoss::Huber,
         huber_delta: 1.0,
+        terminal_target: crate::TerminalTarget::Reward,
         epsilon_start: 1.0,
         epsilon_end: 0.1,
         epsilon_decay_episodes: 10,
