@@ -64,6 +64,9 @@ pub struct Failure {
     /// True when a node never came up (see [`launch`]'s start-up watchdog): nothing ran,
     /// and the same command can simply run again.
     pub node_never_came_up: bool,
+    /// True when a run finished with a team member absent (see `predict`): its outputs
+    /// are not the team's, and the same command can run again.
+    pub team_incomplete: bool,
 }
 
 impl Failure {
@@ -85,6 +88,17 @@ impl Failure {
             error: error.into(),
             bad_input: true,
             node_never_came_up: false,
+            team_incomplete: false,
+        }
+    }
+
+    /// A run with a team member absent; running again is safe.
+    pub fn team_incomplete(error: impl Into<anyhow::Error>) -> Self {
+        Self {
+            error: error.into(),
+            bad_input: false,
+            node_never_came_up: false,
+            team_incomplete: true,
         }
     }
 
@@ -94,6 +108,7 @@ impl Failure {
             error: error.into(),
             bad_input: false,
             node_never_came_up: true,
+            team_incomplete: false,
         }
     }
 }
@@ -107,6 +122,7 @@ impl From<anyhow::Error> for Failure {
             error,
             bad_input: false,
             node_never_came_up: false,
+            team_incomplete: false,
         }
     }
 }

@@ -102,6 +102,22 @@ fn runtime(threads: usize) -> Result<tokio::runtime::Runtime, Failure> {
         .map_err(Failure::from)
 }
 
+/// What precedes the count of absent agent-steps in the world's closing summary line.
+pub const ABSENT_AGENT_STEPS: &str = "absent agent-steps ";
+
+/// The absent agent-steps that a world's log reports in its closing summary (the last
+/// one, if the log holds several), or `None` when the log has no summary: the world did
+/// not finish.
+pub fn absent_agent_steps(world_log: &str) -> Option<u64> {
+    let line = world_log
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("box_world: ") && l.contains(ABSENT_AGENT_STEPS))?;
+    let after = &line[line.find(ABSENT_AGENT_STEPS)? + ABSENT_AGENT_STEPS.len()..];
+    let digits: String = after.chars().take_while(char::is_ascii_digit).collect();
+    digits.parse().ok()
+}
+
 /// Run the box_world node: the world in lockstep with the team over DDS.
 ///
 /// Publishes /box_world/state each step, waits for one /team/push_choice per agent (up to
@@ -181,7 +197,7 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
     })?;
     let status = &summary.status;
     println!(
-        "box_world: {} episodes ({} at the goal), {} steps; absent agent-steps {}, dropped \
+        "box_world: {} episodes ({} at the goal), {} steps; {ABSENT_AGENT_STEPS}{}, dropped \
          choices: late {}, future {}, duplicate {}, invalid region {}, unknown agent {}; {:.1} \
          steps/s ({})",
         summary.episodes,
@@ -479,4 +495,26 @@ pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
         Err(why) => println!("analyst: no analysis written: {why}"),
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The closing line of a real world log (predict_strong, seed 0), and variants.
+    const CLEAN: &str = "box_world: 5 episodes (5 at the goal), 60 steps; absent agent-steps 0, \
+         dropped choices: late 0, future 0, duplicate 0, invalid region 0, unknown agent 0; \
+         407.0 steps/s (episodes done)";
+
+    #[test]
+    fn the_summary_gives_the_absent_agent_steps() {
+        assert_eq!(absent_agent_steps(CLEAN), Some(0));
+        let absent = CLEAN.replace("agent-steps 0,", "agent-steps 1234,");
+        let log = format!("INFO box_world is up\n{absent}\n");
+        assert_eq!(absent_agent_steps(&log), Some(1234));
+        // The last summary counts; a log without one has none.
+        assert_eq!(absent_agent_steps(&format!("{absent}\n{CLEAN}")), Some(0));
+        assert_eq!(absent_agent_steps("INFO box_world is up\n"), None);
+        assert_eq!(absent_agent_steps("box_world: absent agent-steps x"), None);
+    }
 }

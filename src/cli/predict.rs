@@ -24,13 +24,34 @@ use clap::Args;
 use serde::Serialize;
 use serde_json::Value;
 
-use super::nodes::resolve_domain;
+use super::nodes::{absent_agent_steps, resolve_domain, ABSENT_AGENT_STEPS};
 use super::train::GREEDY_SCORE_JSON;
 use super::{load_config, resolve_config, Failure, NEVER_CAME_UP_EXIT_CODE};
 use boxpush_node::{parse_domain_id, ShutdownSignal, ShutdownSignals};
 
-/// Tries per kept seed at `launch`, for a world that never comes up (exit status 3).
+/// Tries per kept seed at `launch`, for a world that never comes up (exit status 3) or a
+/// team member that ran absent.
 const LAUNCH_ATTEMPTS: u32 = 3;
+
+/// Checks that every agent of the launched team pushed at every step: the world's log
+/// in `run_dir` must report no absent agent-steps.
+fn full_team_ran(run_dir: &Path) -> Result<(), Failure> {
+    let log_path = run_dir.join("logs").join("world.log");
+    let log = std::fs::read_to_string(&log_path)
+        .with_context(|| format!("reading the world's log {}", log_path.display()))?;
+    match absent_agent_steps(&log) {
+        Some(0) => Ok(()),
+        Some(absent) => Err(Failure::team_incomplete(anyhow!(
+            "the world counted {absent} absent agent-steps ({}): an agent did not push, so \
+             the bag is not this team's",
+            log_path.display()
+        ))),
+        None => Err(Failure::from(anyhow!(
+            "{} has no closing summary (\"{ABSENT_AGENT_STEPS}...\"): the world did not finish",
+            log_path.display()
+        ))),
+    }
+}
 
 /// Seeds trained by `--paper-scale` (paper, Sec. 4.2: 100 runs of the large team).
 const PAPER_SEEDS: u32 = 100;
@@ -394,8 +415,18 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
                 ],
                 Some(&run_dir.join("launch.log")),
             );
+            // A team member that never got a state (RustDDS stuck) runs absent and
+            // does not push: the recorded run is then not this team's, so run it again.
+            let launched = launched.and_then(|()| full_team_ran(&run_dir));
             match launched {
                 Ok(()) => break,
+                Err(failure) if failure.team_incomplete && attempt < LAUNCH_ATTEMPTS => {
+                    eprintln!(
+                        "predict:   seed {seed}: {:#}; running it again ({}/{LAUNCH_ATTEMPTS})",
+                        failure.error,
+                        attempt + 1
+                    );
+                }
                 // Nothing ran (the RustDDS start-up deadlock), so a new try loses nothing.
                 // The next try replaces run_dir and its launch.log, so say here what it said.
                 Err(failure) if failure.node_never_came_up && attempt < LAUNCH_ATTEMPTS => {
@@ -722,4 +753,45 @@ fn push_counts(md: &mut String, report: &Value, verdict: impl Fn(&Value) -> Stri
          in `action_map_counts.csv`, the entropy table in `entropy.csv`, the bootstrap's \
          tallies in `bootstrap.json`.\n",
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run_dir_with_world_log(text: Option<&str>) -> tempfile::TempDir {
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::create_dir_all(dir.path().join("logs")).expect("logs");
+        if let Some(text) = text {
+            std::fs::write(dir.path().join("logs/world.log"), text).expect("world.log");
+        }
+        dir
+    }
+
+    #[test]
+    fn a_run_with_an_absent_agent_is_run_again_and_one_without_a_summary_fails() {
+        let summary = |absent: u64| {
+            format!(
+                "box_world: 5 episodes (5 at the goal), 60 steps; {ABSENT_AGENT_STEPS}{absent}, \
+                 dropped choices: late 0, future 0, duplicate 0, invalid region 0, unknown \
+                 agent 0; 407.0 steps/s (episodes done)\n"
+            )
+        };
+        let clean = run_dir_with_world_log(Some(&summary(0)));
+        assert!(full_team_ran(clean.path()).is_ok());
+
+        let absent = run_dir_with_world_log(Some(&summary(60)));
+        let failure = full_team_ran(absent.path()).expect_err("an absent agent");
+        assert!(failure.team_incomplete);
+        assert!(format!("{:#}", failure.error).contains("60 absent agent-steps"));
+
+        for dir in [
+            run_dir_with_world_log(Some("INFO box_world is up\n")),
+            run_dir_with_world_log(None),
+        ] {
+            let failure = full_team_ran(dir.path()).expect_err("no summary");
+            assert!(!failure.team_incomplete, "nothing says a rerun would help");
+            assert!(format!("{:#}", failure.error).contains("world.log"));
+        }
+    }
 }

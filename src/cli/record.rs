@@ -100,6 +100,7 @@ pub fn run(args: RecordArgs) -> Result<(), Failure> {
             error,
             bad_input,
             node_never_came_up: false,
+            team_incomplete: false,
         }
     })?;
     print_summary(&summary);
