@@ -13,24 +13,25 @@ use clap::Args;
 
 use super::{load_config, resolve_config, Failure};
 
-/// Greedy performance score of a trained team: the share of `--runs` runs,
-/// each from initial agent regions drawn at random, in which the box
-/// reaches the finish line, with a Wilson 95 % interval.
+/// Greedy performance score of a trained team: the share of `--runs` runs
+/// in which the box reaches the goal, with a Wilson 95 % interval.
 ///
 /// Reads DIR/config.yaml (as `boxpush train` wrote it: the world, the
 /// network and the team size) and DIR/agent_<i>.safetensors, one per agent.
-/// With the default `ring_moves_per_step` of 3 every region is reachable in
-/// one step, so initial regions do not change a greedy team's run and the
-/// score is 0 % or 100 %.
+/// In the authors' world (the default configs) the box always starts from
+/// the same pose, so every greedy run is the same run: eval runs one,
+/// whatever `--runs` asks, and the score is 0 % or 100 % (the authors' own
+/// test). In the reconstruction's world each run starts from initial agent
+/// regions drawn at random (`--seed`).
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// A training run's folder (runs/train/<config>__team<N>__seed<S>).
     #[arg(long)]
     weights: PathBuf,
-    /// Greedy runs.
+    /// Greedy runs (one in a world with a fixed start).
     #[arg(long, default_value_t = 100)]
     runs: u32,
-    /// Seed of the initial regions.
+    /// Seed of the initial regions (worlds with random starts).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Also write every step as CSV (run, step, box pose before the step,
