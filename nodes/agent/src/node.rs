@@ -22,8 +22,8 @@ use boxpush_msgs::{
     agent_decision_topic, agent_node_name, AgentDecision, BoxState, PushChoice, PUSH_CHOICE_TOPIC,
     STATE_TOPIC, TEAM_NAMESPACE,
 };
-use boxpush_node::ros2_client::{NodeOptions, ParameterValue};
-use boxpush_node::{ros_log, topic, NodeError, RosNode};
+use boxpush_node::ros2_client::ParameterValue;
+use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
 use futures::StreamExt;
 
 use crate::epsilon::epsilon;
@@ -136,7 +136,10 @@ fn apply_setting(
     Ok(())
 }
 
-fn node_options(options: &AgentNodeOptions, settings: &Arc<Mutex<Settings>>) -> NodeOptions {
+/// The parameters a set may not change while the agent runs (the first ones declared).
+const READ_ONLY: [&str; 4] = ["id", "team_size", "weights_path", "seed"];
+
+fn node_options(options: &AgentNodeOptions, settings: &Arc<Mutex<Settings>>) -> NodeParameters {
     // Declared with the values in force, so a rebuilt node (after SIGCONT) keeps what
     // `ros2 param set` changed.
     let now = settings.lock().map(|s| s.clone()).unwrap_or(Settings {
@@ -178,9 +181,9 @@ fn node_options(options: &AgentNodeOptions, settings: &Arc<Mutex<Settings>>) -> 
             ParameterValue::Boolean(now.publish_decisions),
         ),
     ];
-    let read_only: Vec<(String, ParameterValue)> = declared[..4].to_vec();
+    let read_only: Vec<(String, ParameterValue)> = declared[..READ_ONLY.len()].to_vec();
     let read_only_check = read_only.clone();
-    let mut node_options = NodeOptions::new();
+    let mut node_options = NodeParameters::new().read_only(&READ_ONLY);
     for (name, value) in &declared {
         node_options = node_options.declare_parameter(name, value.clone());
     }
@@ -272,7 +275,7 @@ pub async fn run<F: Future<Output = ()>>(
             Ok(ros) => ros,
             Err(err) => break 'session Err(err.into()),
         };
-        let log = ros.node().logging_handle();
+        let log = ros.logger();
         let node = ros.node_mut();
         // The state subscription first: once box_world sees our choice publisher, it can
         // count on our state reader too (docs/lockstep.md, start-up).

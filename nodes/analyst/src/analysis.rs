@@ -589,6 +589,19 @@ pub fn analyse(
     maps: &ActionMaps,
     entropy: &EntropyParams,
 ) -> Result<AnalysisReport, AnalysisError> {
+    analyse_reusing(maps, entropy, None)
+}
+
+/// [`analyse`], taking the entropy table from `previous` when it was computed for the same
+/// settings and threshold. The table does not depend on the data, only on them, and its
+/// Monte Carlo estimate is seeded, so the result is the same bit for bit; a live analyst
+/// that reports every few episodes then pays for the estimate only when the threshold moves
+/// (it is most of an analysis: seconds per report, and at the stop, docs/jazzy.md).
+pub fn analyse_reusing(
+    maps: &ActionMaps,
+    entropy: &EntropyParams,
+    previous: Option<&AnalysisReport>,
+) -> Result<AnalysisReport, AnalysisError> {
     let unit = maps.unit_rotation_deg();
     let counts = maps.counts();
     let threshold = decide_threshold(&counts, maps.params().min_count_per_run, unit)?;
@@ -606,11 +619,11 @@ pub fn analyse(
             },
         )));
     }
-    let table = EntropyTable::compute(&EntropyTableParams::from_config(
-        entropy,
-        unit,
-        threshold.threshold_deg,
-    ))?;
+    let params = EntropyTableParams::from_config(entropy, unit, threshold.threshold_deg);
+    let table = match previous {
+        Some(report) if *report.table.params() == params => report.table.clone(),
+        _ => EntropyTable::compute(&params)?,
+    };
     let optimal = table.optimal_team_size();
     let message = EntropyReport {
         unit_rotation_deg: unit,

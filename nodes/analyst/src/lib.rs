@@ -40,10 +40,10 @@ pub use action_map::{
     MapEvent, RejectedEvents, MAX_MAGNITUDE_UNITS,
 };
 pub use analysis::{
-    action_map_file_name, analyse, decide_threshold, min_runs_for_threshold, write_analysis,
-    write_counts_csv, write_undetermined_analysis, AnalysisError, AnalysisReport, AnalysisSource,
-    MagnitudeRate, RateVerdict, ThresholdDecision, UndeterminedAnalysis, WrittenFiles,
-    ACTION_MAP_CSV_HEADER,
+    action_map_file_name, analyse, analyse_reusing, decide_threshold, min_runs_for_threshold,
+    write_analysis, write_counts_csv, write_undetermined_analysis, AnalysisError, AnalysisReport,
+    AnalysisSource, MagnitudeRate, RateVerdict, ThresholdDecision, UndeterminedAnalysis,
+    WrittenFiles, ACTION_MAP_CSV_HEADER,
 };
 pub use entropy::{
     EntropyError, EntropyEstimate, EntropyRow, EntropyTable, EntropyTableParams,

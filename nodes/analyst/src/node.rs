@@ -17,11 +17,11 @@ use std::future::Future;
 use boxpush_msgs::{
     BoxState, EntropyReport, RotationEvent, ENTROPY_REPORT_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
 };
-use boxpush_node::ros2_client::{NodeOptions, ParameterValue};
-use boxpush_node::{ros_log, topic, NodeError, RosNode};
+use boxpush_node::ros2_client::ParameterValue;
+use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
 use futures::StreamExt;
 
-use crate::{analyse, ActionMaps, AnalysisReport, EntropyParams};
+use crate::{analyse_reusing, ActionMaps, AnalysisReport, EntropyParams};
 
 /// The node's name (no namespace: `/analyst`).
 pub const NODE_NAME: &str = "analyst";
@@ -72,8 +72,9 @@ pub async fn run<F: Future<Output = ()>>(
         options.domain_id,
         "/",
         NODE_NAME,
-        NodeOptions::new()
+        NodeParameters::new()
             .declare_parameter("episodes_per_report", declared)
+            .read_only(&["episodes_per_report"])
             .parameter_validator(Box::new(move |name, value| {
                 // The declared value passes once, at creation.
                 if *value == allowed {
@@ -84,7 +85,7 @@ pub async fn run<F: Future<Output = ()>>(
                 ))
             })),
     )?;
-    let log = ros.node().logging_handle();
+    let log = ros.logger();
     let node = ros.node_mut();
     let rotations = topic::subscription::<RotationEvent>(node, ROTATION_TOPIC)?;
     let states = topic::subscription::<BoxState>(node, STATE_TOPIC)?;
@@ -101,6 +102,8 @@ pub async fn run<F: Future<Output = ()>>(
     let mut next_report_at = batch;
     let mut pending: Option<tokio::task::JoinHandle<Result<AnalysisReport, String>>> = None;
     let (mut published, mut refused, mut said_why) = (0u64, 0u64, false);
+    // The last analysis done: the next one reuses its entropy table if the threshold holds.
+    let mut last: Option<AnalysisReport> = None;
     let entropy = options.entropy.clone();
     loop {
         tokio::select! {
@@ -136,6 +139,7 @@ pub async fn run<F: Future<Output = ()>>(
                                 report.message.optimal_team_size
                             );
                         }
+                        last = Some(report);
                     }
                     Ok(Err(why)) if !said_why => {
                         said_why = true;
@@ -150,8 +154,10 @@ pub async fn run<F: Future<Output = ()>>(
             next_report_at = (maps.episodes_ended() / batch + 1) * batch;
             let snapshot = maps.clone();
             let entropy = entropy.clone();
+            let previous = last.clone();
             pending = Some(tokio::task::spawn_blocking(move || {
-                analyse(&snapshot, &entropy).map_err(|err| err.to_string())
+                analyse_reusing(&snapshot, &entropy, previous.as_ref())
+                    .map_err(|err| err.to_string())
             }));
         }
     }
@@ -164,12 +170,17 @@ pub async fn run<F: Future<Output = ()>>(
     while let Ok(Some((state, _))) = states.take() {
         maps.add_state(&state);
     }
+    // A blocking task cannot be aborted (abort() was a no-op here, and the runtime then
+    // waited for it on exit after the final analysis): let it finish, so that the final
+    // analysis can reuse its entropy table instead of computing a second one.
     if let Some(task) = pending.take() {
-        task.abort();
+        if let Ok(Ok(report)) = task.await {
+            last = Some(report);
+        }
     }
     let final_maps = maps.clone();
     let report = tokio::task::spawn_blocking(move || {
-        analyse(&final_maps, &entropy).map_err(|err| err.to_string())
+        analyse_reusing(&final_maps, &entropy, last.as_ref()).map_err(|err| err.to_string())
     })
     .await
     .unwrap_or_else(|err| Err(format!("the analysis task failed: {err}")));

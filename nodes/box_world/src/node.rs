@@ -29,9 +29,9 @@ use boxpush_msgs::{
 };
 use boxpush_node::params::{declare, with_parameter};
 use boxpush_node::ros2_client::{
-    Message, Name, NodeOptions, ParameterValue, Publisher, ServiceMapping, ServiceTypeName,
+    Message, Name, ParameterValue, Publisher, ServiceMapping, ServiceTypeName,
 };
-use boxpush_node::{ros_log, topic, NodeError, RosNode};
+use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
 use futures::StreamExt;
 use serde::{Deserialize, Serialize};
 
@@ -135,9 +135,10 @@ struct LiveParams {
 fn node_options(
     options: &WorldNodeOptions,
     live: &Arc<LiveParams>,
-) -> Result<NodeOptions, NodeError> {
+) -> Result<NodeParameters, NodeError> {
     let as_int = |v: u64| ParameterValue::Integer(i64::try_from(v).unwrap_or(i64::MAX));
-    let mut node_options = NodeOptions::new()
+    let mut node_options = NodeParameters::new()
+        .read_only(&READ_ONLY)
         .declare_parameter("team_size", as_int(options.team_size as u64))
         .declare_parameter("seed", as_int(options.seed))
         .declare_parameter("episodes", as_int(options.episodes.unwrap_or(0)));
@@ -284,7 +285,7 @@ pub async fn run<F: Future<Output = ()>>(
         NODE_NAME,
         node_options(&options, &live)?,
     )?;
-    let log = ros.node().logging_handle();
+    let log = ros.logger();
     let node = ros.node_mut();
     let state_pub = topic::publisher::<BoxState>(node, STATE_TOPIC)?;
     let rotation_pub = topic::publisher::<RotationEvent>(node, ROTATION_TOPIC)?;

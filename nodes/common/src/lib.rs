@@ -4,8 +4,11 @@
 //!
 //! - [`domain`]: the ROS domain id, read the way rcl reads `ROS_DOMAIN_ID` (ros2-client's
 //!   `Context::new()` ignores it and always uses 0).
-//! - [`RosNode`]: a context on an explicit domain, one node with rosout and parameter
-//!   services, and its spinner, started and torn down in the order ros2-client needs.
+//! - [`RosNode`]: a context on an explicit domain, one node with rosout (under rcl's logger
+//!   name) and parameter services, and its spinner, started and torn down in the order
+//!   ros2-client needs.
+//! - [`param_services`]: a node's parameters over the rcl_interfaces services, served here
+//!   so that read-only parameters are described as such and `use_sim_time` is refused.
 //! - [`topic`]: publishers and subscriptions of the boxpush messages with the QoS each topic's
 //!   intent in `boxpush_msgs::topics` states, and a publish that waits out DDS back-pressure.
 //! - [`params`]: a config section as declared ROS 2 parameters (`push.unit_rotation_deg`,
@@ -20,13 +23,15 @@
 pub mod domain;
 mod error;
 mod node;
+pub mod param_services;
 pub mod params;
 pub mod signals;
 pub mod topic;
 
 pub use domain::{domain_id_from_env, parse_domain_id, MAX_DOMAIN_ID};
 pub use error::NodeError;
-pub use node::RosNode;
+pub use node::{logger_name, RosLogger, RosNode};
+pub use param_services::NodeParameters;
 pub use signals::{ShutdownSignal, ShutdownSignals};
 
 /// Re-exported so node crates name one ros2-client.

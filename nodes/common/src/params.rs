@@ -8,7 +8,9 @@
 //! types and `deny_unknown_fields` judge the new value, and the caller then runs the same
 //! validation as for the file.
 
-use ros2_client::{NodeOptions, ParameterValue};
+use ros2_client::ParameterValue;
+
+use crate::NodeParameters;
 use serde::{de::DeserializeOwned, Serialize};
 use serde_yaml_ng::{Mapping, Number, Value};
 
@@ -121,10 +123,10 @@ pub fn parse_value(text: &str) -> Result<ParameterValue, String> {
 
 /// Declares every leaf of `section` on `options`, named `prefix` + dotted name.
 pub fn declare<T: Serialize>(
-    mut options: NodeOptions,
+    mut options: NodeParameters,
     prefix: &str,
     section: &T,
-) -> Result<NodeOptions, String> {
+) -> Result<NodeParameters, String> {
     for (name, value) in flatten(section)? {
         options = options.declare_parameter(&format!("{prefix}{name}"), value);
     }

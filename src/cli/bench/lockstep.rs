@@ -13,7 +13,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context as _};
 use boxpush_msgs::{BoxState, PushChoice, PUSH_CHOICE_TOPIC, STATE_TOPIC};
-use boxpush_node::ros2_client::NodeOptions;
 use boxpush_node::{parse_domain_id, topic, RosNode, ShutdownSignals};
 use clap::{Args, ValueEnum};
 
@@ -187,7 +186,7 @@ async fn leader(
         args.domain_id,
         "/bench",
         "exchange_leader",
-        NodeOptions::new(),
+        boxpush_node::NodeParameters::new(),
     )?;
     let node = ros.node_mut();
     let states = topic::publisher::<BoxState>(node, STATE_TOPIC)?;
@@ -278,7 +277,7 @@ async fn follower(
         args.domain_id,
         "/bench",
         &format!("exchange_follower_{}", args.id),
-        NodeOptions::new(),
+        boxpush_node::NodeParameters::new(),
     )?;
     let node = ros.node_mut();
     // As an agent does: the state reader before the choice publisher.

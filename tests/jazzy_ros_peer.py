@@ -1,0 +1,438 @@
+#!/usr/bin/env python3
+"""A real ROS 2 Jazzy peer: an rclpy 7.1.6 node on rmw_fastrtps_cpp (Fast DDS), with the
+boxpush_msgs types the Jazzy toolchain generated from msgs/, beside real boxpush nodes, for
+tests/jazzy_interop.rs. Run it with .venv-jazzy/bin/jazzy-python (scripts/jazzy-env.sh).
+
+Usage: jazzy_ros_peer.py PLAN.json
+
+PLAN.json has "mode", "domain_id", "timeout_s" and "out" (where the JSON results go), and:
+
+mode "team", beside `boxpush launch --manual-agent K` (it stands in for agent K):
+  "agent_id": K, "episodes": E, "expect_nodes": [fully qualified names],
+  "param_nodes": [nodes whose parameters to list, get and describe],
+  "param_sets": [[node, name, type, value], ...] (type: bool, int, double, string), set one
+  by one before joining the team, each followed by a get.
+  Before its PushChoice publisher exists (so the world, which waits for the whole team, has
+  not started), it waits for the graph to show every expected node and does the parameter
+  calls. Then it answers every state that is not the end of an episode with region
+  1 + (3 * episode + step) % 6 for (episode, step), until it has seen E episodes end.
+  Meanwhile it records: every state on a subscription with rclpy's default QoS; every
+  choice on /team/push_choice; every rotation event; diagnostics; decisions of
+  /team/agent_0; and /rosout.
+mode "reset", beside a running team: waits for /box_world/reset, calls it with
+  "reset_seed", then waits for the state (episode, 0) of the episode the reply names.
+mode "publish": "messages": [{"topic", "kind", "value"}] with kind a boxpush_msgs message
+  type; "expect_readers": {topic: n}. Waits for n subscriptions on each topic, publishes
+  everything (reliable, keep-all), then waits until every reader acknowledged it.
+
+Prints "ready" once its subscriptions exist. Exits 0 when it did all of it, 4 on timeout
+(the results are written either way).
+"""
+
+import json
+import sys
+import time
+
+try:
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rcl_interfaces.msg import Log, Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
+                                    SetParameters)
+    from boxpush_msgs import msg as bmsg
+    from boxpush_msgs.srv import ResetWorld
+except ImportError as err:  # pragma: no cover - environment problem
+    sys.exit(f"rclpy or boxpush_msgs is not importable from {sys.executable} ({err}); "
+             "run scripts/jazzy-env.sh")
+
+
+def say(text: str) -> None:
+    print(text, flush=True)
+
+
+def reliable(depth: int, transient: bool = False) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+
+
+def plain(msg):
+    """A message as JSON values (numpy arrays and array.array become lists)."""
+    out = {}
+    for field in msg.get_fields_and_field_types():
+        v = getattr(msg, field)
+        if hasattr(v, "get_fields_and_field_types"):
+            v = plain(v)
+        elif not isinstance(v, (bool, int, float, str)):
+            v = [plain(x) if hasattr(x, "get_fields_and_field_types")
+                 else (x.item() if hasattr(x, "item") else x) for x in v]
+        out[field] = v
+    return out
+
+
+def build(cls, value: dict):
+    msg = cls()
+    for field, field_type in cls.get_fields_and_field_types().items():
+        v = value[field]
+        if "boxpush_msgs/" in field_type:
+            nested = getattr(bmsg, field_type.split("/")[1].rstrip(">"))
+            v = [build(nested, x) for x in v] if isinstance(v, list) else build(nested, v)
+        elif field_type.startswith(("double", "float")):
+            # JSON writes 240.0 as 240; the generated setters insist on a float.
+            v = [float(x) for x in v] if isinstance(v, list) else float(v)
+        setattr(msg, field, v)
+    return msg
+
+
+def to_value(kind: str, value) -> ParameterValue:
+    pv = ParameterValue()
+    if kind == "bool":
+        pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, bool(value)
+    elif kind == "int":
+        pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, int(value)
+    elif kind == "double":
+        pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
+    elif kind == "string":
+        pv.type, pv.string_value = ParameterType.PARAMETER_STRING, str(value)
+    else:
+        raise ValueError(f"parameter type {kind}")
+    return pv
+
+
+def from_value(pv: ParameterValue):
+    t = pv.type
+    return {
+        ParameterType.PARAMETER_NOT_SET: None,
+        ParameterType.PARAMETER_BOOL: lambda: pv.bool_value,
+        ParameterType.PARAMETER_INTEGER: lambda: pv.integer_value,
+        ParameterType.PARAMETER_DOUBLE: lambda: pv.double_value,
+        ParameterType.PARAMETER_STRING: lambda: pv.string_value,
+        ParameterType.PARAMETER_BOOL_ARRAY: lambda: list(pv.bool_array_value),
+        ParameterType.PARAMETER_INTEGER_ARRAY: lambda: list(pv.integer_array_value),
+        ParameterType.PARAMETER_DOUBLE_ARRAY: lambda: list(pv.double_array_value),
+        ParameterType.PARAMETER_STRING_ARRAY: lambda: list(pv.string_array_value),
+    }.get(t, lambda: f"type {t}")() if t != ParameterType.PARAMETER_NOT_SET else None
+
+
+class Peer:
+    def __init__(self, plan: dict):
+        self.plan = plan
+        self.deadline = time.monotonic() + float(plan.get("timeout_s", 60))
+        self.node = Node("jazzy_peer")
+        self.results = {"problems": []}
+        self.clients = {}
+
+    def spin_until(self, done, what: str) -> bool:
+        while not done():
+            if time.monotonic() > self.deadline:
+                self.results["problems"].append(f"timed out waiting for {what}")
+                return False
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+        return True
+
+    def call(self, srv_type, name: str, request):
+        """Calls a service, asking again after 3 s without a reply: a server may see the
+        request before it has matched our reply reader, and a reply sent then is lost
+        (volatile), as with any rmw."""
+        # One client per service for the whole run, as a ROS 2 tool keeps it: each new
+        # client is new DDS endpoints that the server must discover first.
+        client = self.clients.get(name)
+        if client is None:
+            client = self.clients[name] = self.node.create_client(srv_type, name)
+        if not self.spin_until(lambda: client.service_is_ready(), f"service {name}"):
+            return None
+        # Each call gets at most 30 s, so that one service that never answers does not use
+        # up the others' time.
+        give_up = min(self.deadline, time.monotonic() + 30.0)
+        while time.monotonic() < give_up:
+            future = client.call_async(request)
+            end = min(give_up, time.monotonic() + 3.0)
+            while not future.done() and time.monotonic() < end:
+                rclpy.spin_once(self.node, timeout_sec=0.01)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+            self.results.setdefault("retried", []).append(name)
+        self.results["problems"].append(f"timed out waiting for a reply from {name}")
+        return None
+
+    def write(self) -> None:
+        with open(self.plan["out"], "w") as f:
+            json.dump(self.results, f, indent=1)
+
+    # -- the graph and the parameters ------------------------------------------------
+    def graph(self) -> None:
+        """The graph as a ROS 2 tool started after the node set sees it. rclpy's graph
+        comes from the ros_discovery_info samples each participant publishes; a participant
+        that was already up when a boxpush node started can miss that node's sample for
+        good (docs/jazzy.md), so this node, up from the start, only waits for the services
+        of the nodes whose parameters it reads (endpoint discovery, which does not have that
+        problem), and a second node in a new context, started then, reads the graph."""
+        expected = sorted(self.plan["expect_nodes"])
+        for node in self.plan.get("param_nodes", []):
+            client = self.node.create_client(ListParameters, f"{node}/list_parameters")
+            self.spin_until(client.service_is_ready, f"the services of {node}")
+            self.node.destroy_client(client)
+        self.results["early_nodes"] = sorted(
+            ns.rstrip("/") + "/" + n for n, ns in self.node.get_node_names_and_namespaces())
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=int(self.plan["domain_id"]))
+        try:
+            late = Node("jazzy_graph", context=context)
+            executor = rclpy.executors.SingleThreadedExecutor(context=context)
+            executor.add_node(late)
+
+            def names():
+                return {ns.rstrip("/") + "/" + n
+                        for n, ns in late.get_node_names_and_namespaces()}
+            while not set(expected) <= names() and time.monotonic() < self.deadline:
+                executor.spin_once(timeout_sec=0.05)
+            if not set(expected) <= names():
+                self.results["problems"].append(
+                    f"the graph lacks {sorted(set(expected) - names())}")
+            # Topics show up after their nodes; give discovery a moment to settle.
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+            self.read_graph(late)
+            late.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
+
+    def read_graph(self, node: Node) -> None:
+        self.results["nodes"] = sorted(
+            [ns, n] for n, ns in node.get_node_names_and_namespaces())
+        self.results["topics"] = {t: sorted(types) for t, types in
+                                  node.get_topic_names_and_types()}
+        endpoints = {}
+        for topic in self.results["topics"]:
+            for kind, infos in (("publishers", node.get_publishers_info_by_topic(topic)),
+                                ("subscriptions", node.get_subscriptions_info_by_topic(topic))):
+                for info in infos:
+                    endpoints.setdefault(topic, {}).setdefault(kind, []).append({
+                        "node": info.node_namespace.rstrip("/") + "/" + info.node_name,
+                        "type": info.topic_type,
+                        "type_hash": str(info.topic_type_hash),
+                    })
+        self.results["endpoints"] = endpoints
+
+    def parameters(self) -> None:
+        found = {}
+        for node in self.plan.get("param_nodes", []):
+            listed = self.call(ListParameters, f"{node}/list_parameters", ListParameters.Request())
+            if listed is None:
+                continue
+            names = sorted(listed.result.names)
+            got = self.call(GetParameters, f"{node}/get_parameters",
+                            GetParameters.Request(names=names))
+            described = self.call(DescribeParameters, f"{node}/describe_parameters",
+                                  DescribeParameters.Request(names=names))
+            found[node] = {
+                "names": names,
+                "values": dict(zip(names, [from_value(v) for v in got.values])) if got else None,
+                "read_only": {d.name: d.read_only for d in described.descriptors}
+                if described else None,
+                "types": {d.name: d.type for d in described.descriptors} if described else None,
+            }
+        self.results["parameters"] = found
+        if self.plan.get("probe_sets"):
+            self.probe(found)
+        sets = []
+        for node, name, kind, value in self.plan.get("param_sets", []):
+            request = SetParameters.Request(parameters=[
+                Parameter(name=name, value=to_value(kind, value))])
+            reply = self.call(SetParameters, f"{node}/set_parameters", request)
+            after = self.call(GetParameters, f"{node}/get_parameters",
+                              GetParameters.Request(names=[name]))
+            sets.append({
+                "node": node, "name": name, "value": value,
+                "successful": reply.results[0].successful if reply else None,
+                "reason": reply.results[0].reason if reply else None,
+                "after": from_value(after.values[0]) if after else None,
+            })
+        self.results["sets"] = sets
+
+    def set_one(self, node: str, name: str, kind: str, value):
+        request = SetParameters.Request(parameters=[
+            Parameter(name=name, value=to_value(kind, value))])
+        reply = self.call(SetParameters, f"{node}/set_parameters", request)
+        return reply.results[0] if reply else None
+
+    def probe(self, found: dict) -> None:
+        """Sets every scalar parameter to another value of its type, and back if that was
+        accepted, so that what is refused, and why, can be held against read_only."""
+        probes = []
+        for node, p in found.items():
+            for name, value in (p["values"] or {}).items():
+                if isinstance(value, bool):
+                    kind, other = "bool", not value
+                elif isinstance(value, int):
+                    kind, other = "int", value + 1
+                elif isinstance(value, float):
+                    kind, other = "double", value + 0.5
+                elif isinstance(value, str):
+                    kind, other = "string", value + "x"
+                else:
+                    continue
+                result = self.set_one(node, name, kind, other)
+                probe = {"node": node, "name": name, "value": other,
+                         "successful": result.successful if result else None,
+                         "reason": result.reason if result else None}
+                if result is not None and result.successful:
+                    back = self.set_one(node, name, kind, value)
+                    probe["restored"] = bool(back and back.successful)
+                probes.append(probe)
+        self.results["probes"] = probes
+
+    # -- the modes -------------------------------------------------------------------
+    def team(self) -> int:
+        k = int(self.plan["agent_id"])
+        episodes = int(self.plan["episodes"])
+        r = self.results
+        r.update(states=[], choices=[], rotations=[], diagnostics=[], decisions=[],
+                 rosout=[], sent=[])
+        seen_done = [0]
+
+        def on_state(s):
+            r["states"].append(plain(s))
+            if s.done:
+                seen_done[0] += 1
+
+        def on_state_as_agent(s):
+            if s.done:
+                return
+            c = bmsg.PushChoice(agent_id=k, episode=s.episode, step=s.step,
+                                region=1 + (3 * s.episode + s.step) % 6)
+            self.choices.publish(c)
+            r["sent"].append(plain(c))
+
+        # As a user writes it: a depth of 10 and otherwise rclpy's default QoS (reliable,
+        # volatile, keep last).
+        self.node.create_subscription(bmsg.BoxState, "/box_world/state", on_state, 10)
+        self.node.create_subscription(bmsg.PushChoice, "/team/push_choice",
+                                      lambda m: r["choices"].append(plain(m)), reliable(1000))
+        self.node.create_subscription(bmsg.RotationEvent, "/box_world/rotation",
+                                      lambda m: r["rotations"].append(plain(m)), reliable(1000))
+        self.node.create_subscription(bmsg.LockstepStatus, "/box_world/diagnostics",
+                                      lambda m: r["diagnostics"].append(plain(m)), reliable(100))
+        self.node.create_subscription(bmsg.AgentDecision, "/team/agent_0/decision",
+                                      lambda m: r["decisions"].append(plain(m)), reliable(1000))
+        self.node.create_subscription(
+            Log, "/rosout",
+            lambda m: r["rosout"].append({"name": m.name, "msg": m.msg, "level": m.level}),
+            reliable(1000))
+        say("ready")
+        self.graph()
+        self.parameters()
+        # The agent's own state reader first, then its choice publisher, as boxpush's agents
+        # do (docs/lockstep.md): once the world sees the publisher it counts on the reader.
+        self.node.create_subscription(bmsg.BoxState, "/box_world/state", on_state_as_agent,
+                                      reliable(100))
+        self.choices = self.node.create_publisher(bmsg.PushChoice, "/team/push_choice",
+                                                  reliable(64))
+        say("joined")
+        ok = self.spin_until(lambda: seen_done[0] >= episodes, f"{episodes} episodes")
+        # The last rotation event and log lines may still be on their way.
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        return 0 if ok and not r["problems"] else 4
+
+    def reset(self) -> int:
+        states = []
+        self.node.create_subscription(bmsg.BoxState, "/box_world/state",
+                                      lambda s: states.append((s.episode, s.step)), reliable(100))
+        say("ready")
+        seed = int(self.plan["reset_seed"])
+        reply = self.call(ResetWorld, "/box_world/reset", ResetWorld.Request(seed=seed))
+        if reply is None:
+            return 4
+        self.results["reply"] = {"accepted": reply.accepted, "episode": reply.episode}
+        self.results["states_before"] = len(states)
+        ok = self.spin_until(lambda: (reply.episode, 0) in states,
+                             f"state ({reply.episode}, 0)")
+        self.results["first_state_of_the_episode_seen"] = ok
+        return 0 if ok else 4
+
+    def publish(self) -> int:
+        messages = self.plan["messages"]
+        publishers = {}
+        for m in messages:
+            if m["topic"] not in publishers:
+                # keep-all: nothing is overwritten before every reader has it.
+                qos = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.VOLATILE)
+                publishers[m["topic"]] = self.node.create_publisher(
+                    getattr(bmsg, m["kind"]), m["topic"], qos)
+        say("ready")
+        for topic, n in self.plan.get("expect_readers", {}).items():
+            if not self.spin_until(lambda: publishers[topic].get_subscription_count() >= n,
+                                   f"{n} readers of {topic}"):
+                return 4
+        # Matching is mutual: let the readers' side see our writers too.
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        reports = []
+        if self.plan.get("wait_reports"):
+            self.node.create_subscription(bmsg.EntropyReport, "/analyst/entropy_report",
+                                          lambda m: reports.append(time.monotonic()),
+                                          reliable(10, transient=True))
+        for m in messages:
+            msg = build(getattr(bmsg, m["kind"]), m["value"])
+            while True:
+                try:
+                    publishers[m["topic"]].publish(msg)
+                    break
+                except Exception as err:  # noqa: BLE001 - rclpy's RCLError lives in its C module
+                    if type(err).__name__ != "RCLError":
+                        raise
+                    # Fast DDS refuses a keep-all sample while its history is full of
+                    # unacknowledged ones (a busy reader): wait for the readers, then retry.
+                    if time.monotonic() > self.deadline:
+                        self.results["problems"].append("publishing timed out")
+                        return 4
+                    rclpy.spin_once(self.node, timeout_sec=0.01)
+        self.results["published"] = len(messages)
+        say(f"published {len(messages)}")
+        left = max(1.0, self.deadline - time.monotonic())
+        acked = all(p.wait_for_all_acked(Duration(seconds=left))
+                    for p in publishers.values())
+        self.results["acked"] = acked
+        say("acked" if acked else "not acked")
+        wanted = int(self.plan.get("wait_reports", 0))
+        if wanted:
+            # The analyst is idle again once a report has come after everything was acked.
+            acked_at = time.monotonic()
+            if not self.spin_until(
+                    lambda: len(reports) >= wanted and reports[-1] > acked_at,
+                    f"{wanted} entropy reports, one after the acks"):
+                return 4
+            self.results["reports"] = len(reports)
+            say(f"reports {len(reports)}")
+        return 0 if acked else 4
+
+
+def main() -> int:
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    with open(sys.argv[1]) as f:
+        plan = json.load(f)
+    rclpy.init(domain_id=int(plan["domain_id"]))
+    peer = Peer(plan)
+    status = 4
+    try:
+        status = {"team": peer.team, "reset": peer.reset, "publish": peer.publish}[plan["mode"]]()
+    finally:
+        peer.write()
+        say(f"done ({status}); problems: {peer.results['problems']}")
+        peer.node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
