@@ -129,6 +129,21 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     // through (its reset service, in the same participant, does), with ros2-client's own
     // services as with ours; docs/jazzy.md. `boxpush param` reaches them.
     let param_nodes = ["/team/agent_0", "/team/agent_1", "/analyst"];
+    let mut run = launch(
+        d,
+        &weights,
+        TEAM_DOMAIN,
+        EPISODES,
+        &["--manual-agent", "2", "--record"],
+    );
+    // The peer joins once the world is up (it waits for the whole team, agent 2 too, up to
+    // lockstep.startup_timeout_s): an rclpy node that is up before boxpush's nodes start
+    // may never list some of them (docs/jazzy.md).
+    let start = Instant::now();
+    while !node_log(d, "world").contains("box_world is up") {
+        assert!(start.elapsed() < WAIT, "no world\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let (mut peer, out) = start_peer(
         d,
         "peer",
@@ -138,13 +153,6 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
                "param_sets": [["/team/agent_0", "publish_decisions", "bool", true],
                               ["/team/agent_0", "use_sim_time", "bool", true],
                               ["/analyst", "use_sim_time", "bool", false]]}),
-    );
-    let mut run = launch(
-        d,
-        &weights,
-        TEAM_DOMAIN,
-        EPISODES,
-        &["--manual-agent", "2", "--record"],
     );
     let status = peer.wait(Duration::from_secs(180));
     assert!(
@@ -157,10 +165,7 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     assert!(status.success(), "{status}\n{}", run.logs());
     let found = read_json(&out);
     assert_eq!(found["problems"], json!([]), "{}", peer.logs());
-    println!(
-        "nodes an rclpy node up before the node set lists: {}; services asked again: {}",
-        found["early_nodes"], found["retried"]
-    );
+    println!("services asked again: {}", found["retried"]);
 
     // The graph: every boxpush node with its namespace, and our topics with one type each.
     let nodes: BTreeSet<(String, String)> =
@@ -172,7 +177,6 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         ("/team", "agent_0"),
         ("/team", "agent_1"),
         ("/", "jazzy_peer"),
-        ("/", "jazzy_graph"),
     ] {
         assert!(
             nodes.contains(&(namespace.to_owned(), name.to_owned())),
@@ -411,9 +415,10 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         k += 1;
         let r = &steps[row];
         row += 1;
+        let bits = |key: &str| f64::from_bits(int(s, &format!("{key}_bits")));
         assert_eq!(
             (r.box_x_m, r.box_y_m, r.heading_deg),
-            (float(s, "x_m"), float(s, "y_m"), float(s, "heading_deg")),
+            (bits("x_m"), bits("y_m"), bits("heading_deg")),
             "{s} and {r:?}"
         );
     }

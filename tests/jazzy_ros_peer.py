@@ -30,6 +30,7 @@ Prints "ready" once its subscriptions exist. Exits 0 when it did all of it, 4 on
 """
 
 import json
+import struct
 import sys
 import time
 
@@ -164,42 +165,21 @@ class Peer:
 
     # -- the graph and the parameters ------------------------------------------------
     def graph(self) -> None:
-        """The graph as a ROS 2 tool started after the node set sees it. rclpy's graph
-        comes from the ros_discovery_info samples each participant publishes; a participant
-        that was already up when a boxpush node started can miss that node's sample for
-        good (docs/jazzy.md), so this node, up from the start, only waits for the services
-        of the nodes whose parameters it reads (endpoint discovery, which does not have that
-        problem), and a second node in a new context, started then, reads the graph."""
-        expected = sorted(self.plan["expect_nodes"])
-        for node in self.plan.get("param_nodes", []):
-            client = self.node.create_client(ListParameters, f"{node}/list_parameters")
-            self.spin_until(client.service_is_ready, f"the services of {node}")
-            self.node.destroy_client(client)
-        self.results["early_nodes"] = sorted(
-            ns.rstrip("/") + "/" + n for n, ns in self.node.get_node_names_and_namespaces())
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=int(self.plan["domain_id"]))
-        try:
-            late = Node("jazzy_graph", context=context)
-            executor = rclpy.executors.SingleThreadedExecutor(context=context)
-            executor.add_node(late)
+        """The graph, once it lists every expected node. rclpy's graph comes from the
+        ros_discovery_info sample each participant publishes when its nodes change; an
+        rclpy node that is already up when a boxpush node starts can miss that sample for
+        good (docs/jazzy.md), so the test starts this one after the node set."""
+        expected = set(self.plan["expect_nodes"])
 
-            def names():
-                return {ns.rstrip("/") + "/" + n
-                        for n, ns in late.get_node_names_and_namespaces()}
-            while not set(expected) <= names() and time.monotonic() < self.deadline:
-                executor.spin_once(timeout_sec=0.05)
-            if not set(expected) <= names():
-                self.results["problems"].append(
-                    f"the graph lacks {sorted(set(expected) - names())}")
-            # Topics show up after their nodes; give discovery a moment to settle.
-            end = time.monotonic() + 1.0
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
-            self.read_graph(late)
-            late.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=context)
+        def names():
+            return {ns.rstrip("/") + "/" + n for n, ns in
+                    self.node.get_node_names_and_namespaces()}
+        self.spin_until(lambda: expected <= names(), f"the nodes {sorted(expected)}")
+        # Topics show up after their nodes; give discovery a moment to settle.
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        self.read_graph(self.node)
 
     def read_graph(self, node: Node) -> None:
         self.results["nodes"] = sorted(
@@ -296,7 +276,11 @@ class Peer:
         seen_done = [0]
 
         def on_state(s):
-            r["states"].append(plain(s))
+            state = plain(s)
+            # The pose's exact bits too: JSON readers need not round decimals correctly.
+            for field in ("x_m", "y_m", "heading_deg"):
+                state[field + "_bits"] = struct.unpack("<Q", struct.pack("<d", state[field]))[0]
+            r["states"].append(state)
             if s.done:
                 seen_done[0] += 1
 
@@ -319,10 +303,12 @@ class Peer:
                                       lambda m: r["diagnostics"].append(plain(m)), reliable(100))
         self.node.create_subscription(bmsg.AgentDecision, "/team/agent_0/decision",
                                       lambda m: r["decisions"].append(plain(m)), reliable(1000))
+        # Transient-local, as rcl's rosout publishers are: the nodes' start-up lines came
+        # before this node.
         self.node.create_subscription(
             Log, "/rosout",
             lambda m: r["rosout"].append({"name": m.name, "msg": m.msg, "level": m.level}),
-            reliable(1000))
+            reliable(1000, transient=True))
         say("ready")
         self.graph()
         self.parameters()
