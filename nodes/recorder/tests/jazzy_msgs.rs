@@ -36,12 +36,16 @@ fn jazzy_python() -> PathBuf {
     python
 }
 
+/// Decodes rclpy's bytes of one case and holds them against ours, given the positions of
+/// the alignment padding in them.
+type CheckBack = Box<dyn Fn(&Path, &[usize])>;
+
 /// One sample value, written as CDR and JSON; checked back once the script has run.
 struct Case {
     name: String,
     ros_type: String,
     our_hash: String,
-    check_back: Box<dyn Fn(&Path, &[usize])>,
+    check_back: CheckBack,
 }
 
 fn case<T: RosMessage + PartialEq + Debug + 'static>(dir: &Path, label: &str, msg: T) -> Case {
@@ -197,7 +201,7 @@ fn cases(d: &Path) -> Vec<Case> {
             "",
             EntropyRow {
                 team_size: 10,
-                total_entropy_bits: 3.321_928_094_887_362,
+                total_entropy_bits: std::f64::consts::LOG2_10,
                 effective_entropy_bits: 0.0,
                 monte_carlo_effective_entropy_bits: -0.0,
                 monte_carlo_standard_error_bits: 1e-9,
