@@ -43,7 +43,7 @@ if [ "$jazzy_want" != "$jazzy_have" ]; then
   # they were built on; point them at this venv's Python and numpy.
   jazzy_pyinc="$("$JAZZY_VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
   jazzy_npinc="$("$JAZZY_VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
-  grep -rl /opt/python/cp311-cp311/ --include='*.cmake' "$JAZZY_VENV/share" | xargs -r sed -i \
+  { grep -rl /opt/python/cp311-cp311/ --include='*.cmake' "$JAZZY_VENV/share" || true; } | xargs -r sed -i \
     "s#/opt/python/cp311-cp311/include/python3.11#$jazzy_pyinc#g; s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$jazzy_npinc#g"
   echo "$jazzy_want" >"$JAZZY_STAMP"
 fi

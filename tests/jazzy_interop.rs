@@ -534,7 +534,7 @@ fn what_rclpy_publishes_is_what_the_recorder_records_and_the_analyst_counts() {
         d,
         "peer",
         json!({"mode": "publish", "domain_id": PUBLISH_DOMAIN, "timeout_s": 60,
-               "messages": messages,
+               "messages": messages, "pace_every": 50, "pace_s": 0.02,
                "expect_readers": {STATE_TOPIC: 2, ROTATION_TOPIC: 2}}),
     );
     let status = peer.wait(Duration::from_secs(90));
@@ -657,7 +657,7 @@ fn the_analyst_stops_promptly_on_sigint_after_a_long_stream_from_rclpy() {
         d,
         "peer",
         json!({"mode": "publish", "domain_id": STOP_DOMAIN, "timeout_s": 400,
-               "messages": messages, "wait_reports": 2,
+               "messages": messages, "wait_reports": 2, "pace_every": 50, "pace_s": 0.02,
                "expect_readers": {STATE_TOPIC: 1, ROTATION_TOPIC: 1}}),
     );
     let status = peer.wait(Duration::from_secs(450));

@@ -22,8 +22,10 @@ mode "team", beside `boxpush launch --manual-agent K` (it stands in for agent K)
 mode "reset", beside a running team: waits for /box_world/reset, calls it with
   "reset_seed", then waits for the state (episode, 0) of the episode the reply names.
 mode "publish": "messages": [{"topic", "kind", "value"}] with kind a boxpush_msgs message
-  type; "expect_readers": {topic: n}. Waits for n subscriptions on each topic, publishes
-  everything (reliable, keep-all), then waits until every reader acknowledged it.
+  type; "expect_readers": {topic: n}; optional "pace_every": k and "pace_s": t (a pause
+  of t seconds after each k messages) and "wait_reports": n. Waits for n subscriptions
+  on each topic, publishes everything (reliable, keep-all), then waits until every reader
+  acknowledged it, and with "wait_reports" until n entropy reports came, one after that.
 
 Prints "ready" once its subscriptions exist. Exits 0 when it did all of it, 4 on timeout
 (the results are written either way).
@@ -367,7 +369,16 @@ class Peer:
             self.node.create_subscription(bmsg.EntropyReport, "/analyst/entropy_report",
                                           lambda m: reports.append(time.monotonic()),
                                           reliable(10, transient=True))
-        for m in messages:
+        pace_every = int(self.plan.get("pace_every", 0))
+        for i, m in enumerate(messages):
+            if pace_every and i and i % pace_every == 0:
+                # Reliable keep-last readers (the analyst keeps 100 states) drop the oldest
+                # unread samples when a writer outruns them: go at a pace a reader can
+                # keep, as the world's lockstep does. (Waiting for acknowledgements
+                # instead costs a heartbeat period, seconds, each time.)
+                end = time.monotonic() + float(self.plan.get("pace_s", 0.02))
+                while time.monotonic() < end:
+                    rclpy.spin_once(self.node, timeout_sec=0.005)
             msg = build(getattr(bmsg, m["kind"]), m["value"])
             while True:
                 try:
