@@ -8,7 +8,8 @@
 //!   `use_sim_time: true` refused; `/rosout` with rcl's logger names; the rclpy node as
 //!   agent 2 (its choices recorded, applied and counted present); a subscriber with a depth
 //!   of 10 receiving every state of the run;
-//! - `/box_world/reset` called from rclpy;
+//! - the world's parameters (through `config/fastdds_loopback.xml`) and
+//!   `/box_world/reset` called from rclpy;
 //! - rclpy publishing into `boxpush record` and `boxpush analyst`: what is sent is what is
 //!   recorded and counted.
 //!
@@ -48,7 +49,13 @@ fn jazzy_python() -> PathBuf {
 }
 
 /// Starts the peer on `plan` (written to DIR/<name>.plan.json); waits for its "ready".
-fn start_peer(dir: &Path, name: &str, plan: Value) -> (Running, PathBuf) {
+/// With `fast_dds_profile`, its Fast DDS reads that XML profile.
+fn start_peer(
+    dir: &Path,
+    name: &str,
+    plan: Value,
+    fast_dds_profile: Option<&Path>,
+) -> (Running, PathBuf) {
     let out = dir.join(format!("{name}.json"));
     let mut plan = plan;
     plan["out"] = json!(out);
@@ -59,9 +66,71 @@ fn start_peer(dir: &Path, name: &str, plan: Value) -> (Running, PathBuf) {
         .arg(root().join("tests/jazzy_ros_peer.py"))
         .arg(&plan_path)
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    if let Some(profile) = fast_dds_profile {
+        // The LOCALHOST range makes rmw_fastrtps set its own transports over the profile's.
+        command
+            .env("FASTRTPS_DEFAULT_PROFILES_FILE", profile)
+            .env_remove("ROS_AUTOMATIC_DISCOVERY_RANGE");
+    }
     let mut peer = Running::spawn(name, command, dir);
     peer.wait_for_line(Duration::from_secs(60), |l| l == "ready");
     (peer, out)
+}
+
+/// Every parameter the peer listed on `nodes` is readable and described, `read_only`
+/// exactly where the peer's probe set was refused as read-only, and every accepted probe
+/// was set back.
+fn assert_parameters_described_as_they_behave(found: &Value, nodes: &[&str]) {
+    let probes = found["probes"].as_array().expect("probes");
+    for node in nodes {
+        let p = &found["parameters"][node];
+        let names: Vec<String> = serde_json::from_value(p["names"].clone()).expect("names");
+        assert!(
+            names.contains(&"use_sim_time".to_owned()),
+            "{node}: {names:?}"
+        );
+        let read_only: BTreeMap<String, bool> =
+            serde_json::from_value(p["read_only"].clone()).expect("read_only");
+        assert_eq!(
+            read_only.keys().collect::<Vec<_>>(),
+            names.iter().collect::<Vec<_>>(),
+            "{node}: every listed parameter described"
+        );
+        for name in &names {
+            let value = &p["values"][name];
+            assert!(!value.is_null(), "{node} {name}: no value");
+            let Some(probe) = probes
+                .iter()
+                .find(|x| x["node"] == json!(node) && x["name"] == json!(name))
+            else {
+                assert!(changed(value).is_none(), "{node} {name} not probed");
+                continue;
+            };
+            let refused_as_read_only = probe["successful"] == json!(false)
+                && probe["reason"]
+                    .as_str()
+                    .is_some_and(|r| r.contains("read-only"));
+            assert_eq!(
+                read_only[name], refused_as_read_only,
+                "{node} {name}: read_only {} but the set gave {probe}",
+                read_only[name]
+            );
+            if probe["successful"] == json!(true) {
+                assert_eq!(probe["restored"], json!(true), "{probe}");
+            }
+        }
+    }
+}
+
+/// The parameters of `node` the peer found described as read-only, sorted.
+fn read_only_names(found: &Value, node: &str) -> Vec<String> {
+    let described: BTreeMap<String, bool> =
+        serde_json::from_value(found["parameters"][node]["read_only"].clone()).expect("read_only");
+    described
+        .into_iter()
+        .filter(|(_, read_only)| *read_only)
+        .map(|(name, _)| name)
+        .collect()
 }
 
 fn read_json(path: &Path) -> Value {
@@ -125,9 +194,9 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         "/team/agent_0",
         "/team/agent_1",
     ];
-    // Not /box_world: its parameter services take rclpy's requests and never get a reply
-    // through (its reset service, in the same participant, does), with ros2-client's own
-    // services as with ours; docs/jazzy.md. `boxpush param` reaches them.
+    // Not /box_world: on Fast DDS's default transports its larger replies are lost
+    // (RustDDS's DATA_FRAG; docs/jazzy.md). The reset test reads them, through the shipped
+    // loopback profile.
     let param_nodes = ["/team/agent_0", "/team/agent_1", "/analyst"];
     let mut run = launch(
         d,
@@ -153,6 +222,7 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
                "param_sets": [["/team/agent_0", "publish_decisions", "bool", true],
                               ["/team/agent_0", "use_sim_time", "bool", true],
                               ["/analyst", "use_sim_time", "bool", false]]}),
+        None,
     );
     let status = peer.wait(Duration::from_secs(180));
     assert!(
@@ -239,47 +309,7 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         );
     }
 
-    // Parameters: every one listed is readable and described, read_only exactly where a
-    // set is refused as read-only.
-    let probes = found["probes"].as_array().expect("probes");
-    for node in param_nodes {
-        let p = &found["parameters"][node];
-        let names: Vec<String> = serde_json::from_value(p["names"].clone()).expect("names");
-        assert!(
-            names.contains(&"use_sim_time".to_owned()),
-            "{node}: {names:?}"
-        );
-        let read_only: BTreeMap<String, bool> =
-            serde_json::from_value(p["read_only"].clone()).expect("read_only");
-        assert_eq!(
-            read_only.keys().collect::<Vec<_>>(),
-            names.iter().collect::<Vec<_>>(),
-            "{node}: every listed parameter described"
-        );
-        for name in &names {
-            let value = &p["values"][name];
-            assert!(!value.is_null(), "{node} {name}: no value");
-            let Some(probe) = probes
-                .iter()
-                .find(|x| x["node"] == json!(node) && x["name"] == json!(name))
-            else {
-                assert!(changed(value).is_none(), "{node} {name} not probed");
-                continue;
-            };
-            let refused_as_read_only = probe["successful"] == json!(false)
-                && probe["reason"]
-                    .as_str()
-                    .is_some_and(|r| r.contains("read-only"));
-            assert_eq!(
-                read_only[name], refused_as_read_only,
-                "{node} {name}: read_only {} but the set gave {probe}",
-                read_only[name]
-            );
-            if probe["successful"] == json!(true) {
-                assert_eq!(probe["restored"], json!(true), "{probe}");
-            }
-        }
-    }
+    assert_parameters_described_as_they_behave(&found, &param_nodes);
     for (node, read_only) in [
         (
             "/team/agent_0",
@@ -291,15 +321,7 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         ),
         ("/analyst", vec!["episodes_per_report"]),
     ] {
-        let got: BTreeMap<String, bool> =
-            serde_json::from_value(found["parameters"][node]["read_only"].clone())
-                .expect("read_only");
-        let got: Vec<&str> = got
-            .iter()
-            .filter(|(_, &ro)| ro)
-            .map(|(n, _)| n.as_str())
-            .collect();
-        assert_eq!(got, read_only, "{node}");
+        assert_eq!(read_only_names(&found, node), read_only, "{node}");
     }
     let agent_0 = &found["parameters"]["/team/agent_0"]["values"];
     assert_eq!(
@@ -427,17 +449,55 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
 }
 
 #[test]
-fn rclpy_calls_the_reset_service_and_the_world_starts_that_episode() {
+fn rclpy_reads_and_sets_the_worlds_parameters_and_calls_its_reset_service() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let d = tmp.path();
-    let weights = greedy_weights(d, 3);
-    let mut run = launch(d, &weights, RESET_DOMAIN, 0, &["--no-analyst"]);
+    // The authors' world (config/strong.yaml), whose 45 parameters make the large replies;
+    // a team that trains, so no weights are needed.
+    let mut command = Command::new(exe());
+    command
+        .args(["launch", "--config"])
+        .arg(root().join("config/strong.yaml"))
+        .args([
+            "--mode",
+            "train",
+            "--team",
+            "3",
+            "--episodes",
+            "0",
+            "--seed",
+            "11",
+        ])
+        .args([
+            "--no-analyst",
+            "--domain-id",
+            &RESET_DOMAIN.to_string(),
+            "--out",
+        ])
+        .arg(d.join("launch"))
+        // The nodes' default log filter: the test reads the world's rosout lines.
+        .env_remove("RUST_LOG");
+    let mut run = Running::spawn("launch", command, d);
+    // As in the team test: an rclpy node up before the node set may miss some of it.
+    let start = Instant::now();
+    while !node_log(d, "world").contains("box_world is up") {
+        assert!(start.elapsed() < WAIT, "no world\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // The world's list, get and describe replies (45 parameters) are over a datagram on a
+    // 1,400-1,500 byte MTU; RustDDS 0.15.1 then sends DATA_FRAG with a stray byte, which
+    // Fast DDS drops. The shipped loopback profile is the documented way round it for a
+    // peer on the same host (docs/jazzy.md, config/fastdds_loopback.xml).
+    let profile = root().join("config/fastdds_loopback.xml");
     let (mut peer, out) = start_peer(
         d,
         "peer",
-        json!({"mode": "reset", "domain_id": RESET_DOMAIN, "timeout_s": 60, "reset_seed": 7}),
+        json!({"mode": "reset", "domain_id": RESET_DOMAIN, "timeout_s": 120, "reset_seed": 7,
+               "param_nodes": ["/box_world"], "probe_sets": true,
+               "param_sets": [["/box_world", "lockstep.choice_timeout_ms", "int", 4321]]}),
+        Some(&profile),
     );
-    let status = peer.wait(Duration::from_secs(90));
+    let status = peer.wait(Duration::from_secs(150));
     assert!(
         status.success(),
         "{status}\n{}\n{}",
@@ -445,6 +505,24 @@ fn rclpy_calls_the_reset_service_and_the_world_starts_that_episode() {
         run.logs()
     );
     let found = read_json(&out);
+    assert_eq!(found["problems"], json!([]), "{}", peer.logs());
+    println!("services asked again: {}", found["retried"]);
+    assert_parameters_described_as_they_behave(&found, &["/box_world"]);
+    assert_eq!(
+        read_only_names(&found, "/box_world"),
+        ["episodes", "seed", "team_size"]
+    );
+    let world = &found["parameters"]["/box_world"];
+    let names = world["names"].as_array().expect("names");
+    assert!(names.len() > 40, "the whole world config: {names:?}");
+    assert_eq!(world["values"]["model"], json!("authors"), "{world}");
+    assert_eq!(world["values"]["team_size"], json!(3), "{world}");
+    let set = &found["sets"][0];
+    assert_eq!(
+        (&set["successful"], &set["after"]),
+        (&json!(true), &json!(4321)),
+        "{set}"
+    );
     assert_eq!(found["reply"]["accepted"], json!(true), "{found}");
     let episode = int(&found["reply"], "episode");
     assert_eq!(found["first_state_of_the_episode_seen"], json!(true));
@@ -536,6 +614,7 @@ fn what_rclpy_publishes_is_what_the_recorder_records_and_the_analyst_counts() {
         json!({"mode": "publish", "domain_id": PUBLISH_DOMAIN, "timeout_s": 60,
                "messages": messages, "pace_every": 50, "pace_s": 0.02,
                "expect_readers": {STATE_TOPIC: 2, ROTATION_TOPIC: 2}}),
+        None,
     );
     let status = peer.wait(Duration::from_secs(90));
     assert!(
@@ -659,6 +738,7 @@ fn the_analyst_stops_promptly_on_sigint_after_a_long_stream_from_rclpy() {
         json!({"mode": "publish", "domain_id": STOP_DOMAIN, "timeout_s": 400,
                "messages": messages, "wait_reports": 2, "pace_every": 50, "pace_s": 0.02,
                "expect_readers": {STATE_TOPIC: 1, ROTATION_TOPIC: 1}}),
+        None,
     );
     let status = peer.wait(Duration::from_secs(450));
     assert!(

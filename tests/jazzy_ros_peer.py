@@ -19,8 +19,10 @@ mode "team", beside `boxpush launch --manual-agent K` (it stands in for agent K)
   Meanwhile it records: every state on a subscription with rclpy's default QoS; every
   choice on /team/push_choice; every rotation event; diagnostics; decisions of
   /team/agent_0; and /rosout.
-mode "reset", beside a running team: waits for /box_world/reset, calls it with
-  "reset_seed", then waits for the state (episode, 0) of the episode the reply names.
+mode "reset", beside a running team: optionally "param_nodes" and "probe_sets" as in
+  "team" (listed, read, described and probed first), then waits for /box_world/reset,
+  calls it with "reset_seed", and waits for the state (episode, 0) of the episode the
+  reply names.
 mode "publish": "messages": [{"topic", "kind", "value"}] with kind a boxpush_msgs message
   type; "expect_readers": {topic: n}; optional "pace_every": k and "pace_s": t (a pause
   of t seconds after each k messages) and "wait_reports": n. Waits for n subscriptions
@@ -333,6 +335,8 @@ class Peer:
         self.node.create_subscription(bmsg.BoxState, "/box_world/state",
                                       lambda s: states.append((s.episode, s.step)), reliable(100))
         say("ready")
+        if self.plan.get("param_nodes"):
+            self.parameters()
         seed = int(self.plan["reset_seed"])
         reply = self.call(ResetWorld, "/box_world/reset", ResetWorld.Request(seed=seed))
         if reply is None:
