@@ -22,6 +22,7 @@
 
 mod cdr;
 mod messages;
+mod ros_std;
 mod schema;
 mod topics;
 
@@ -30,9 +31,13 @@ pub use messages::{
     AgentDecision, BoxState, EntropyReport, EntropyRow, LockstepStatus, PushChoice, ResetWorld,
     ResetWorldRequest, ResetWorldResponse, RotationEvent, STATE_LEN,
 };
+pub use ros_std::{
+    ColorRGBA, CompressedImage, Duration, Header, Image, Marker, MarkerArray, MeshFile, Point,
+    Pose, Quaternion, TFMessage, Time, Transform, TransformStamped, UVCoordinate, Vector3,
+};
 pub use schema::{RosMessage, RosService, SchemaDependency, PACKAGE_NAME, SCHEMA_DELIMITER};
 pub use topics::{
-    agent_decision_topic, agent_namespace, agent_node_name, DIAGNOSTICS_TOPIC,
-    ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, RESET_SERVICE, ROTATION_TOPIC, STATE_TOPIC,
-    TEAM_NAMESPACE,
+    agent_decision_topic, agent_namespace, agent_node_name, ACTION_MAP_IMAGE_TOPIC, BOX_FRAME,
+    DIAGNOSTICS_TOPIC, ENTROPY_IMAGE_TOPIC, ENTROPY_REPORT_TOPIC, MARKERS_TOPIC, PUSH_CHOICE_TOPIC,
+    RESET_SERVICE, ROTATION_TOPIC, STATE_TOPIC, TEAM_NAMESPACE, TF_TOPIC, WORLD_FRAME,
 };

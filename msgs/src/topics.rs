@@ -31,6 +31,38 @@ pub const ENTROPY_REPORT_TOPIC: &str = "/analyst/entropy_report";
 /// keep-last 10.
 pub const DIAGNOSTICS_TOPIC: &str = "/box_world/diagnostics";
 
+/// [`crate::MarkerArray`], published by box_world for RViz and Foxglove (unless its
+/// `publish_markers` parameter is false), in frame [`WORLD_FRAME`], metres: the scenery
+/// (walls, obstacle, finish line, goal, learning region) once by one writer, and the moving
+/// parts (box, agents at their regions, the box's trace) after every step by another. QoS:
+/// reliable, transient-local, keep-last 1, so a late joiner gets the scenery and the latest
+/// moving parts.
+pub const MARKERS_TOPIC: &str = "/box_world/markers";
+
+/// [`crate::TFMessage`], published by box_world with the markers: [`WORLD_FRAME`] →
+/// [`BOX_FRAME`] after every step. QoS: as ROS 2's tf2 broadcasters (reliable, volatile,
+/// keep-last 100).
+pub const TF_TOPIC: &str = "/tf";
+
+/// The fixed frame of the markers and of `/tf`'s parent: the field, x along the corridor, y
+/// across it, z up, metres (the authors' pixels times `metres_per_px`; their y axis points
+/// down the screen, so y here is the room's height minus theirs).
+pub const WORLD_FRAME: &str = "world";
+
+/// The box's frame: origin at its centre, x along its heading.
+pub const BOX_FRAME: &str = "box";
+
+/// [`crate::Image`] (rgb8), published by the analyst at every report (unless its
+/// `publish_images` parameter is false): its action maps, one panel per rotation magnitude
+/// side by side, as in its `action_map_*.png` files. QoS: reliable, transient-local,
+/// keep-last 1.
+pub const ACTION_MAP_IMAGE_TOPIC: &str = "/analyst/action_maps";
+
+/// [`crate::Image`] (rgb8), published by the analyst at every report with the action maps:
+/// effective entropy against team size, as in its `effective_entropy.png`. QoS: as
+/// [`ACTION_MAP_IMAGE_TOPIC`].
+pub const ENTROPY_IMAGE_TOPIC: &str = "/analyst/effective_entropy";
+
 /// The namespace of the agent nodes: agent `i` is the node `/team/agent_<i>`.
 pub const TEAM_NAMESPACE: &str = "/team";
 
@@ -69,6 +101,10 @@ mod tests {
             ENTROPY_REPORT_TOPIC,
             RESET_SERVICE,
             DIAGNOSTICS_TOPIC,
+            MARKERS_TOPIC,
+            TF_TOPIC,
+            ACTION_MAP_IMAGE_TOPIC,
+            ENTROPY_IMAGE_TOPIC,
             TEAM_NAMESPACE,
             &agent_namespace(3),
             &agent_decision_topic(12),

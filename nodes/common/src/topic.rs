@@ -1,11 +1,15 @@
 //! The boxpush topics as ros2-client publishers and subscriptions, with the QoS of each
 //! topic's intent (see `boxpush_msgs::topics`): every topic is reliable and volatile, with a
-//! keep-last depth deep enough that a subscriber a few steps behind loses nothing; only the
-//! entropy report is transient-local, so late joiners get the latest one.
+//! keep-last depth deep enough that a subscriber a few steps behind loses nothing; the entropy
+//! report, the markers and the analyst's images are transient-local, so late joiners get the
+//! latest one.
 
 use std::time::Duration;
 
-use boxpush_msgs::{RosMessage, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC};
+use boxpush_msgs::{
+    RosMessage, ACTION_MAP_IMAGE_TOPIC, ENTROPY_IMAGE_TOPIC, ENTROPY_REPORT_TOPIC, MARKERS_TOPIC,
+    PUSH_CHOICE_TOPIC, ROTATION_TOPIC,
+};
 use ros2_client::ros2::WriteError;
 use ros2_client::{
     qos::{Durability, History, Liveliness, Reliability, WhenFull},
@@ -17,14 +21,23 @@ use crate::NodeError;
 
 /// History depth for `topic`, from its intent: the team's choices arrive together (at
 /// most 20 agents in any config, so 64 leaves room), rotation events must all reach the
-/// analyst (1000), the entropy report keeps only the latest, the rest 100.
+/// analyst (1000), the latched topics keep only the latest, the rest 100.
 pub fn depth(topic: &str) -> usize {
     match topic {
         PUSH_CHOICE_TOPIC => 64,
         ROTATION_TOPIC => 1000,
-        ENTROPY_REPORT_TOPIC => 1,
+        _ if latched(topic) => 1,
         _ => 100,
     }
+}
+
+/// The topics whose latest sample a late joiner gets (transient-local): the entropy report,
+/// the markers and the analyst's images.
+pub fn latched(topic: &str) -> bool {
+    matches!(
+        topic,
+        ENTROPY_REPORT_TOPIC | MARKERS_TOPIC | ACTION_MAP_IMAGE_TOPIC | ENTROPY_IMAGE_TOPIC
+    )
 }
 
 /// The QoS of every boxpush publisher and subscription on `topic`.
@@ -33,7 +46,7 @@ pub fn qos(topic: &str) -> QosProfile {
         reliability: Reliability::Reliable {
             when_full: WhenFull::DEFAULT,
         },
-        durability: if topic == ENTROPY_REPORT_TOPIC {
+        durability: if latched(topic) {
             Durability::TransientLocal
         } else {
             Durability::Volatile
