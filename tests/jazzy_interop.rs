@@ -446,6 +446,85 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     }
     assert_eq!(row, steps.len(), "every step of the log has its state");
     assert_eq!(episode, u64::from(EPISODES), "every episode's final state");
+
+    assert_markers_follow_the_states(&found, &weights.join("config.yaml"), 3);
+}
+
+/// The markers the peer saw: the scenery once, as the world's config draws it, and moving
+/// parts whose box stands at the states' poses, in their order, with every agent at a
+/// place of its own in a colour of its own, and a trace one point longer each step.
+fn assert_markers_follow_the_states(found: &Value, config: &Path, team: usize) {
+    let config = boxpush_config::TaskConfig::load(config).expect("the run's config");
+    let scenery = config.world().scenery();
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    let vec3 = |v: &Value| -> Vec<f64> { serde_json::from_value(v.clone()).expect("numbers") };
+
+    let seen = found["scenery"]
+        .as_array()
+        .expect("the scenery arrived (transient-local)");
+    let namespaces: Vec<&str> = seen.iter().map(|m| m["ns"].as_str().expect("ns")).collect();
+    assert_eq!(
+        namespaces[..4],
+        ["walls", "obstacle", "finish", "goal"],
+        "{namespaces:?}"
+    );
+    assert!(namespaces[4..].iter().all(|n| *n == "learning_region"));
+    assert!(namespaces.len() > 4, "the learning region is drawn");
+    assert!(seen.iter().all(|m| m["frame_id"] == json!("world")));
+    let obstacle = &seen[1];
+    let (position, scale) = (vec3(&obstacle["position"]), vec3(&obstacle["scale"]));
+    assert!(
+        close(position[0], scenery.disc_centre_m.0) && close(position[1], scenery.disc_centre_m.1)
+    );
+    assert!(close(scale[0], 2.0 * scenery.disc_radius_m), "{obstacle}");
+
+    let states = found["states"].as_array().expect("states");
+    let moving = found["moving"].as_array().expect("moving parts");
+    assert!(
+        moving.len() * 2 >= states.len(),
+        "{} moving-parts arrays for {} states",
+        moving.len(),
+        states.len()
+    );
+    let mut next = 0;
+    for array in moving {
+        let array = array.as_array().expect("markers");
+        let body = array
+            .iter()
+            .find(|m| m["ns"] == json!("box"))
+            .expect("the box");
+        let at = vec3(&body["position"]);
+        let k = next
+            + states[next..]
+                .iter()
+                .position(|s| close(float(s, "x_m"), at[0]) && close(float(s, "y_m"), at[1]))
+                .unwrap_or_else(|| panic!("a box at {at:?} that no later state has"));
+        next = k + 1;
+        let state = &states[k];
+        let yaw = float(state, "heading_deg").to_radians() / 2.0;
+        let q = vec3(&body["orientation"]);
+        assert!(
+            close(q[2], yaw.sin()) && close(q[3], yaw.cos()),
+            "{body} at {state}"
+        );
+        let trace = array
+            .iter()
+            .find(|m| m["ns"] == json!("trace"))
+            .expect("trace");
+        assert_eq!(
+            trace["points"].as_u64(),
+            Some(int(state, "step") + 1),
+            "{state}"
+        );
+        let agents: Vec<&Value> = array
+            .iter()
+            .filter(|m| m["ns"] == json!("agents"))
+            .collect();
+        assert_eq!(agents.len(), team);
+        let places: BTreeSet<String> = agents.iter().map(|a| a["position"].to_string()).collect();
+        let colours: BTreeSet<String> = agents.iter().map(|a| a["color"].to_string()).collect();
+        assert_eq!((places.len(), colours.len()), (team, team), "{agents:?}");
+    }
 }
 
 #[test]
@@ -775,4 +854,71 @@ fn the_analyst_stops_promptly_on_sigint_after_a_long_stream_from_rclpy() {
         "the analyst took {took:?} to stop\n{}",
         analyst.logs()
     );
+    assert_images_are_the_reports_pictures(&read_json(&out)["images"], &d.join("analyst"));
+}
+
+/// A PNG's width and height, from its IHDR chunk.
+fn png_size(path: &Path) -> (u64, u64) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&bytes[1..4], b"PNG", "{}", path.display());
+    let be = |at: usize| {
+        u64::from(u32::from_be_bytes([
+            bytes[at],
+            bytes[at + 1],
+            bytes[at + 2],
+            bytes[at + 3],
+        ]))
+    };
+    (be(16), be(20))
+}
+
+/// The last images rclpy got are rgb8 pictures the size of the analysis' own PNGs: the
+/// action maps side by side, and the effective-entropy curve.
+fn assert_images_are_the_reports_pictures(images: &Value, analysis_dir: &Path) {
+    for topic in ["/analyst/action_maps", "/analyst/effective_entropy"] {
+        let i = &images[topic];
+        assert_eq!(
+            (&i["encoding"], &i["is_bigendian"], &i["frame_id"]),
+            (&json!("rgb8"), &json!(0), &json!("analyst")),
+            "{topic}: {i}"
+        );
+        assert_eq!(int(i, "step"), 3 * int(i, "width"), "{topic}: {i}");
+        assert_eq!(
+            int(i, "data_len"),
+            int(i, "step") * int(i, "height"),
+            "{topic}: {i}"
+        );
+        assert!(
+            int(i, "distinct_colours_sampled") > 3,
+            "a picture, not a blank: {i}"
+        );
+    }
+    let mut maps: Vec<PathBuf> = std::fs::read_dir(analysis_dir)
+        .expect("the analysis")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("action_map_") && n.ends_with("u.png"))
+        })
+        .collect();
+    maps.sort();
+    assert!(
+        !maps.is_empty(),
+        "no action maps in {}",
+        analysis_dir.display()
+    );
+    let sizes: Vec<(u64, u64)> = maps.iter().map(|p| png_size(p)).collect();
+    let i = &images["/analyst/action_maps"];
+    assert_eq!(
+        (int(i, "width"), int(i, "height")),
+        (
+            sizes.iter().map(|s| s.0).sum(),
+            sizes.iter().map(|s| s.1).max().unwrap_or(0)
+        ),
+        "one panel per magnitude, side by side: {sizes:?}"
+    );
+    let curve = png_size(&analysis_dir.join("effective_entropy.png"));
+    let i = &images["/analyst/effective_entropy"];
+    assert_eq!((int(i, "width"), int(i, "height")), curve);
 }

@@ -18,7 +18,9 @@ mode "team", beside `boxpush launch --manual-agent K` (it stands in for agent K)
   1 + (3 * episode + step) % 6 for (episode, step), until it has seen E episodes end.
   Meanwhile it records: every state on a subscription with rclpy's default QoS; every
   choice on /team/push_choice; every rotation event; diagnostics; decisions of
-  /team/agent_0; and /rosout.
+  /team/agent_0; /rosout; and /box_world/markers (transient-local, as a viewer asks): the
+  first scenery array whole, and of each moving-parts array the box's pose, the agents'
+  positions and colours and the trace's length.
 mode "reset", beside a running team: optionally "param_nodes" and "probe_sets" as in
   "team" (listed, read, described and probed first), then waits for /box_world/reset,
   calls it with "reset_seed", and waits for the state (episode, 0) of the episode the
@@ -27,7 +29,9 @@ mode "publish": "messages": [{"topic", "kind", "value"}] with kind a boxpush_msg
   type; "expect_readers": {topic: n}; optional "pace_every": k and "pace_s": t (a pause
   of t seconds after each k messages) and "wait_reports": n. Waits for n subscriptions
   on each topic, publishes everything (reliable, keep-all), then waits until every reader
-  acknowledged it, and with "wait_reports" until n entropy reports came, one after that.
+  acknowledged it, and with "wait_reports" until n entropy reports came, one after that;
+  meanwhile it keeps the last image on /analyst/action_maps and /analyst/effective_entropy
+  (size, encoding, step, data length, distinct colours).
 
 Prints "ready" once its subscriptions exist. Exits 0 when it did all of it, 4 on timeout
 (the results are written either way).
@@ -48,6 +52,8 @@ try:
                                     SetParameters)
     from boxpush_msgs import msg as bmsg
     from boxpush_msgs.srv import ResetWorld
+    from sensor_msgs.msg import Image
+    from visualization_msgs.msg import MarkerArray
 except ImportError as err:  # pragma: no cover - environment problem
     sys.exit(f"rclpy or boxpush_msgs is not importable from {sys.executable} ({err}); "
              "run scripts/jazzy-env.sh")
@@ -119,6 +125,25 @@ def from_value(pv: ParameterValue):
         ParameterType.PARAMETER_DOUBLE_ARRAY: lambda: list(pv.double_array_value),
         ParameterType.PARAMETER_STRING_ARRAY: lambda: list(pv.string_array_value),
     }.get(t, lambda: f"type {t}")() if t != ParameterType.PARAMETER_NOT_SET else None
+
+
+def marker_summary(m) -> dict:
+    return {"ns": m.ns, "id": m.id, "type": m.type, "action": m.action,
+            "frame_id": m.header.frame_id,
+            "position": [m.pose.position.x, m.pose.position.y, m.pose.position.z],
+            "orientation": [m.pose.orientation.x, m.pose.orientation.y,
+                            m.pose.orientation.z, m.pose.orientation.w],
+            "scale": [m.scale.x, m.scale.y, m.scale.z],
+            "color": [m.color.r, m.color.g, m.color.b, m.color.a],
+            "points": len(m.points)}
+
+
+def image_summary(i) -> dict:
+    data = bytes(i.data)
+    pixels = {data[k:k + 3] for k in range(0, min(len(data), 3 * 200_000), 3 * 97)}
+    return {"width": i.width, "height": i.height, "encoding": i.encoding, "step": i.step,
+            "is_bigendian": i.is_bigendian, "data_len": len(data),
+            "frame_id": i.header.frame_id, "distinct_colours_sampled": len(pixels)}
 
 
 class Peer:
@@ -276,7 +301,7 @@ class Peer:
         episodes = int(self.plan["episodes"])
         r = self.results
         r.update(states=[], choices=[], rotations=[], diagnostics=[], decisions=[],
-                 rosout=[], sent=[])
+                 rosout=[], sent=[], scenery=None, moving=[])
         seen_done = [0]
 
         def on_state(s):
@@ -307,6 +332,17 @@ class Peer:
                                       lambda m: r["diagnostics"].append(plain(m)), reliable(100))
         self.node.create_subscription(bmsg.AgentDecision, "/team/agent_0/decision",
                                       lambda m: r["decisions"].append(plain(m)), reliable(1000))
+        def on_markers(m):
+            namespaces = {x.ns for x in m.markers}
+            if "walls" in namespaces:
+                if r["scenery"] is None:
+                    r["scenery"] = [marker_summary(x) for x in m.markers]
+            else:
+                r["moving"].append([marker_summary(x) for x in m.markers])
+
+        # As a viewer subscribes to latched markers: the scenery was sent before we came.
+        self.node.create_subscription(MarkerArray, "/box_world/markers", on_markers,
+                                      reliable(10, transient=True))
         # Transient-local, as rcl's rosout publishers are: the nodes' start-up lines came
         # before this node.
         self.node.create_subscription(
@@ -369,6 +405,11 @@ class Peer:
         while time.monotonic() < end:
             rclpy.spin_once(self.node, timeout_sec=0.05)
         reports = []
+        images = self.results.setdefault("images", {})
+        for topic in ("/analyst/action_maps", "/analyst/effective_entropy"):
+            self.node.create_subscription(
+                Image, topic, lambda i, t=topic: images.__setitem__(t, image_summary(i)),
+                reliable(1, transient=True))
         if self.plan.get("wait_reports"):
             self.node.create_subscription(bmsg.EntropyReport, "/analyst/entropy_report",
                                           lambda m: reports.append(time.monotonic()),

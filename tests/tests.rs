@@ -18,11 +18,13 @@
 //! - `faults_files`: a generated corpus of 200+ corrupt and truncated bags, weights and
 //!   configs, each refused with a clear error naming the file, no panic and no output.
 //! - `field_cli`: the field drawing.
+//! - `foxglove_layout`: the shipped Foxglove layout reads only our topics and fields.
 //! - `jazzy_interop`: real ROS 2 Jazzy (rclpy 7.1.6 on Fast DDS, msgs/ built by the Jazzy
 //!   toolchain) beside `boxpush launch`, `record` and `analyst`: graph, parameters
 //!   (read_only where a set is refused), rosout names, an rclpy agent in the team, a
-//!   depth-10 subscriber that gets every state, the reset service, what rclpy publishes
-//!   recorded and counted. ROS domains 140 to 159.
+//!   depth-10 subscriber that gets every state, the world's markers following the states,
+//!   the analyst's images, the reset service and the world's parameters, what rclpy
+//!   publishes recorded and counted. ROS domains 140 to 159.
 //! - `launch_cli`: the ROS 2 node set as processes (`boxpush launch`, `agent`,
 //!   `param`): bit-identical to the evaluator, Ctrl-C, a crashed agent, hostile
 //!   choices from Cyclone DDS, an agent started by hand, the live analyst against
@@ -64,6 +66,7 @@ mod eval_cli;
 mod faults;
 mod faults_files;
 mod field_cli;
+mod foxglove_layout;
 mod jazzy_interop;
 mod launch_cli;
 mod launch_scripts;

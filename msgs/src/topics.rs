@@ -45,8 +45,8 @@ pub const MARKERS_TOPIC: &str = "/box_world/markers";
 pub const TF_TOPIC: &str = "/tf";
 
 /// The fixed frame of the markers and of `/tf`'s parent: the field, x along the corridor, y
-/// across it, z up, metres (the authors' pixels times `metres_per_px`; their y axis points
-/// down the screen, so y here is the room's height minus theirs).
+/// across it, z up, metres: the world's own coordinates, as in [`crate::BoxState`] (the
+/// authors' pixels times `metres_per_px`).
 pub const WORLD_FRAME: &str = "world";
 
 /// The box's frame: origin at its centre, x along its heading.

@@ -64,6 +64,14 @@ pub struct LaunchArgs {
     /// Leave out the analyst node.
     #[arg(long)]
     no_analyst: bool,
+    /// Start the world without its RViz/Foxglove markers and /tf (its `publish_markers`
+    /// parameter).
+    #[arg(long)]
+    no_markers: bool,
+    /// Start the analyst without its action-map and entropy images (its `publish_images`
+    /// parameter).
+    #[arg(long)]
+    no_images: bool,
     /// Episodes between two of the analyst's reports.
     #[arg(long, default_value_t = 10)]
     episodes_per_report: u64,
@@ -285,7 +293,7 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
                 nodes.push(spawn("recorder", &v, &logs)?);
             }
             if !args.no_analyst {
-                let v = vec![
+                let mut v = vec![
                     "analyst".to_owned(),
                     "--config".to_owned(),
                     config_arg.clone(),
@@ -296,6 +304,9 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
                     "--out-dir".to_owned(),
                     out.join("analyst").display().to_string(),
                 ];
+                if args.no_images {
+                    v.push("--no-images".to_owned());
+                }
                 nodes.push(spawn("analyst", &v, &logs)?);
             }
             for id in 0..team {
@@ -325,6 +336,9 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
                 "--step-log".to_owned(),
                 out.join("steps.csv").display().to_string(),
             ]));
+            if args.no_markers {
+                v.push("--no-markers".to_owned());
+            }
             nodes.push(spawn("world", &v, &logs)?);
             Ok(())
         })();

@@ -153,6 +153,24 @@ pub struct WorldArgs {
     /// before the first step, as the team is waited for (set by `boxpush launch`).
     #[arg(long, default_value_t = 0, hide = true)]
     observers: usize,
+    /// Start with the RViz/Foxglove markers on /box_world/markers and /tf off (the
+    /// `publish_markers` parameter turns them on and off while the node runs).
+    #[arg(long)]
+    no_markers: bool,
+}
+
+/// The analyst's learning region as outlines for the world's markers: one polygon per
+/// shape, metres. A region the analyst would refuse is drawn as nothing (the analyst says
+/// what is wrong with it).
+fn learning_region_outlines(config: &boxpush_config::TaskConfig) -> Vec<Vec<(f64, f64)>> {
+    let scenery = config.world().scenery();
+    boxpush_analyst::LearningRegion::new(
+        &config.action_map().learning_region,
+        scenery.width_m,
+        scenery.height_m,
+    )
+    .map(|region| region.outlines().map(|(_, c)| c.to_vec()).collect())
+    .unwrap_or_default()
 }
 
 pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
@@ -167,6 +185,8 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         episodes: (args.episodes > 0).then_some(args.episodes),
         domain_id,
         observers: args.observers,
+        publish_markers: !args.no_markers,
+        learning_region_m: learning_region_outlines(&config),
     };
     let mut log = String::new();
     log.push_str(STEP_LOG_HEADER);
@@ -413,6 +433,11 @@ pub struct AnalystArgs {
     /// Stop when the process that started this one goes away (set by `boxpush launch`).
     #[arg(long, hide = true)]
     exit_with_parent: bool,
+    /// Start without the action-map and effective-entropy images on /analyst/action_maps
+    /// and /analyst/effective_entropy (the `publish_images` parameter turns them on and off
+    /// while the node runs).
+    #[arg(long)]
+    no_images: bool,
 }
 
 pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
@@ -445,6 +470,8 @@ pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
         episodes_per_report: args.episodes_per_report,
         entropy: config.entropy().clone(),
         domain_id: resolve_domain(args.domain_id)?,
+        field: Some(super::analyze::field_drawing(&config)),
+        publish_images: !args.no_images,
     };
     let summary = runtime(2)?.block_on(async {
         let signals = ShutdownSignals::install()?;

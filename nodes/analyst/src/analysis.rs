@@ -754,7 +754,7 @@ pub fn write_undetermined_analysis(
 }
 
 /// The action maps and the counts CSV.
-fn write_maps_and_counts(
+pub(crate) fn write_maps_and_counts(
     dir: &Path,
     counts: &MagnitudeCounts,
     threshold: &ThresholdDecision,

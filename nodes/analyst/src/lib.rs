@@ -29,6 +29,7 @@ pub mod action_map;
 pub mod analysis;
 pub mod bootstrap;
 pub mod entropy;
+pub mod images;
 pub mod node;
 pub mod params;
 pub mod plot;

@@ -11,17 +11,30 @@
 //! successful run, or fewer runs than the threshold rule needs:
 //! [`crate::analysis::min_runs_for_threshold`]), it says why on rosout once and publishes
 //! nothing.
+//!
+//! With each report it publishes the action maps and the effective-entropy curve as images
+//! (`/analyst/action_maps`, `/analyst/effective_entropy`; [`crate::images`]) while its
+//! `publish_images` parameter is true (the default) and it was given the field to draw on
+//! (not with the final report at the stop, which must be quick).
 
 use std::future::Future;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use boxpush_msgs::{
-    BoxState, EntropyReport, RotationEvent, ENTROPY_REPORT_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    BoxState, EntropyReport, Image, RotationEvent, Time, ACTION_MAP_IMAGE_TOPIC,
+    ENTROPY_IMAGE_TOPIC, ENTROPY_REPORT_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
 };
 use boxpush_node::ros2_client::ParameterValue;
 use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
 use futures::StreamExt;
 
+use crate::images::{report_images, ReportImages};
+use crate::plot::FieldDrawing;
 use crate::{analyse_reusing, ActionMaps, AnalysisReport, EntropyParams};
+
+/// The parameter that turns the images on and off.
+pub const PUBLISH_IMAGES: &str = "publish_images";
 
 /// The node's name (no namespace: `/analyst`).
 pub const NODE_NAME: &str = "analyst";
@@ -35,6 +48,46 @@ pub struct AnalystNodeOptions {
     pub entropy: EntropyParams,
     /// The DDS domain.
     pub domain_id: u16,
+    /// The field the action-map images are drawn on (the world's scenery); `None`: no
+    /// images.
+    pub field: Option<FieldDrawing>,
+    /// The `publish_images` parameter's first value.
+    pub publish_images: bool,
+}
+
+/// One analysis and, when asked for, its images.
+type Analysed = Result<(AnalysisReport, Option<ReportImages>), String>;
+
+/// Analyses `maps` (reusing `previous`'s table where it can) and draws the images when
+/// `field` is given, on a blocking thread.
+fn analyse_in_background(
+    maps: ActionMaps,
+    entropy: EntropyParams,
+    previous: Option<AnalysisReport>,
+    field: Option<FieldDrawing>,
+) -> tokio::task::JoinHandle<Analysed> {
+    tokio::task::spawn_blocking(move || {
+        let report =
+            analyse_reusing(&maps, &entropy, previous.as_ref()).map_err(|err| err.to_string())?;
+        let images = match field {
+            Some(field) => match report_images(&report, &maps, &field, stamp_now()) {
+                Ok(images) => Some(images),
+                Err(err) => {
+                    tracing::warn!("no images with this report: {err}");
+                    None
+                }
+            },
+            None => None,
+        };
+        Ok((report, images))
+    })
+}
+
+fn stamp_now() -> Time {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    Time::from_nanos(u64::try_from(nanos).unwrap_or(u64::MAX))
 }
 
 /// What a run of the node did.
@@ -68,14 +121,26 @@ pub async fn run<F: Future<Output = ()>>(
     let batch = options.episodes_per_report.max(1);
     let declared = ParameterValue::Integer(i64::try_from(batch).unwrap_or(i64::MAX));
     let allowed = declared.clone();
+    let images_on = Arc::new(AtomicBool::new(options.publish_images));
+    let set_images = Arc::clone(&images_on);
     let mut ros = RosNode::start(
         options.domain_id,
         "/",
         NODE_NAME,
         NodeParameters::new()
             .declare_parameter("episodes_per_report", declared)
+            .declare_parameter(
+                PUBLISH_IMAGES,
+                ParameterValue::Boolean(options.publish_images),
+            )
             .read_only(&["episodes_per_report"])
             .parameter_validator(Box::new(move |name, value| {
+                if name == PUBLISH_IMAGES {
+                    return match value {
+                        ParameterValue::Boolean(_) => Ok(()),
+                        _ => Err(format!("{PUBLISH_IMAGES} takes true or false")),
+                    };
+                }
                 // The declared value passes once, at creation.
                 if *value == allowed {
                     return Ok(());
@@ -83,6 +148,12 @@ pub async fn run<F: Future<Output = ()>>(
                 Err(format!(
                     "{name} is read-only: restart the analyst to change it"
                 ))
+            }))
+            .parameter_set_action(Box::new(move |name, value| {
+                if let (PUBLISH_IMAGES, ParameterValue::Boolean(on)) = (name, value) {
+                    set_images.store(*on, Ordering::Relaxed);
+                }
+                Ok(())
             })),
     )?;
     let log = ros.logger();
@@ -90,6 +161,14 @@ pub async fn run<F: Future<Output = ()>>(
     let rotations = topic::subscription::<RotationEvent>(node, ROTATION_TOPIC)?;
     let states = topic::subscription::<BoxState>(node, STATE_TOPIC)?;
     let reports = topic::publisher::<EntropyReport>(node, ENTROPY_REPORT_TOPIC)?;
+    let map_images = topic::publisher::<Image>(node, ACTION_MAP_IMAGE_TOPIC)?;
+    let entropy_images = topic::publisher::<Image>(node, ENTROPY_IMAGE_TOPIC)?;
+    let field_if_on = || {
+        options
+            .field
+            .clone()
+            .filter(|_| images_on.load(Ordering::Relaxed))
+    };
     ros_log!(
         log,
         Info,
@@ -100,7 +179,7 @@ pub async fn run<F: Future<Output = ()>>(
     let mut rotation_stream = Box::pin(rotations.async_stream());
     let mut state_stream = Box::pin(states.async_stream());
     let mut next_report_at = batch;
-    let mut pending: Option<tokio::task::JoinHandle<Result<AnalysisReport, String>>> = None;
+    let mut pending: Option<tokio::task::JoinHandle<Analysed>> = None;
     let (mut published, mut refused, mut said_why) = (0u64, 0u64, false);
     // The last analysis done: the next one reuses its entropy table if the threshold holds.
     let mut last: Option<AnalysisReport> = None;
@@ -126,7 +205,10 @@ pub async fn run<F: Future<Output = ()>>(
             done = async { pending.as_mut().expect("guarded").await }, if pending.is_some() => {
                 pending = None;
                 match done {
-                    Ok(Ok(report)) => {
+                    Ok(Ok((report, images))) => {
+                        if let Some(images) = images {
+                            publish_images(&map_images, &entropy_images, images).await?;
+                        }
                         let message = report.message.clone();
                         if topic::publish(&reports, ENTROPY_REPORT_TOPIC, message).await? {
                             published += 1;
@@ -152,13 +234,12 @@ pub async fn run<F: Future<Output = ()>>(
         }
         if pending.is_none() && maps.episodes_ended() >= next_report_at {
             next_report_at = (maps.episodes_ended() / batch + 1) * batch;
-            let snapshot = maps.clone();
-            let entropy = entropy.clone();
-            let previous = last.clone();
-            pending = Some(tokio::task::spawn_blocking(move || {
-                analyse_reusing(&snapshot, &entropy, previous.as_ref())
-                    .map_err(|err| err.to_string())
-            }));
+            pending = Some(analyse_in_background(
+                maps.clone(),
+                entropy.clone(),
+                last.clone(),
+                field_if_on(),
+            ));
         }
     }
     // What the readers already hold arrived before the stop.
@@ -174,23 +255,29 @@ pub async fn run<F: Future<Output = ()>>(
     // waited for it on exit after the final analysis): let it finish, so that the final
     // analysis can reuse its entropy table instead of computing a second one.
     if let Some(task) = pending.take() {
-        if let Ok(Ok(report)) = task.await {
+        if let Ok(Ok((report, _))) = task.await {
             last = Some(report);
         }
     }
-    let final_maps = maps.clone();
-    let report = tokio::task::spawn_blocking(move || {
-        analyse_reusing(&final_maps, &entropy, last.as_ref()).map_err(|err| err.to_string())
-    })
-    .await
-    .unwrap_or_else(|err| Err(format!("the analysis task failed: {err}")));
-    if let Ok(report) = &report {
-        if topic::publish(&reports, ENTROPY_REPORT_TOPIC, report.message.clone()).await? {
-            published += 1;
+    // No images with the final report: drawing them would hold up the stop (seconds in a
+    // debug build), and the last report's images are already out.
+    let analysed = analyse_in_background(maps.clone(), entropy, last, None)
+        .await
+        .unwrap_or_else(|err| Err(format!("the analysis task failed: {err}")));
+    let report = match analysed {
+        Ok((report, images)) => {
+            if let Some(images) = images {
+                publish_images(&map_images, &entropy_images, images).await?;
+            }
+            if topic::publish(&reports, ENTROPY_REPORT_TOPIC, report.message.clone()).await? {
+                published += 1;
+            }
+            Ok(report)
         }
-    }
+        Err(why) => Err(why),
+    };
     drop((rotation_stream, state_stream));
-    drop((rotations, states, reports, log));
+    drop((rotations, states, reports, map_images, entropy_images, log));
     ros.shutdown().await;
     Ok(AnalystRunSummary {
         maps,
@@ -198,4 +285,29 @@ pub async fn run<F: Future<Output = ()>>(
         reports_published: published,
         refused_events: refused,
     })
+}
+
+/// The images before the report they go with, so a viewer that reacts to the report finds
+/// them.
+async fn publish_images(
+    map_images: &boxpush_node::ros2_client::Publisher<Image>,
+    entropy_images: &boxpush_node::ros2_client::Publisher<Image>,
+    images: ReportImages,
+) -> Result<(), NodeError> {
+    for (publisher, topic_name, image) in [
+        (map_images, ACTION_MAP_IMAGE_TOPIC, images.action_maps),
+        (
+            entropy_images,
+            ENTROPY_IMAGE_TOPIC,
+            images.effective_entropy,
+        ),
+    ] {
+        if !topic::publish(publisher, topic_name, image).await? {
+            tracing::warn!(
+                topic = topic_name,
+                "DDS did not take an image in time; dropped it"
+            );
+        }
+    }
+    Ok(())
 }

@@ -20,7 +20,7 @@
 //! The one exception is the box_world ROS 2 node, [`node`], which runs the
 //! same [`BoxWorld`] in lockstep with the agents over DDS; [`lockstep`] is
 //! its protocol (which choices count), kept free of DDS so it is unit-tested
-//! on its own.
+//! on its own, as [`markers`] is what it shows RViz and Foxglove.
 //!
 //! Which numbers come from the paper and which are reconstructions is
 //! documented on each item (and in the project's `docs/`).
@@ -29,6 +29,7 @@ pub mod authors;
 pub mod error;
 pub mod geometry;
 pub mod lockstep;
+pub mod markers;
 pub mod node;
 pub mod params;
 pub mod region;

@@ -8,24 +8,33 @@
 //! choices go to `/box_world/diagnostics` ([`LockstepStatus`]) and to rosout. The service
 //! `/box_world/reset` reseeds the world and starts a new episode.
 //!
+//! For RViz and Foxglove ([`crate::markers`]) it publishes `/box_world/markers` (the
+//! scenery once, transient-local; the box, the agents at their regions and the box's trace
+//! after every state) and `/tf` (`world` → `box`), unless `publish_markers` is false. They
+//! are sent without waiting, so a slow viewer loses markers, never a lockstep step, and
+//! the moving parts and `/tf` only while someone subscribes (checked every
+//! [`WATCH_CHECK_STEPS`] steps).
+//!
 //! Parameters: every leaf of the config's `box_world` section (`push.unit_rotation_deg`,
 //! `lockstep.choice_timeout_ms`, ...), declared with the config's values; `ros2 param set`
 //! is checked by the same rules as the file ([`BoxWorld::new`]) and takes effect at the next
 //! episode (the world is rebuilt and its random stream replayed to where it was, so a change
 //! alters nothing but the parameter). `team_size`, `seed` and `episodes` are declared too,
-//! read-only.
+//! read-only, and `publish_markers`, which takes effect at once.
 //!
 //! The world is the same [`BoxWorld`] the in-process trainer and evaluator run, created with
 //! the same seed and reset once per episode, so with the same agents the node gives the same
 //! trajectories as `boxpush eval`.
 
 use std::future::Future;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use boxpush_msgs::{
-    BoxState, LockstepStatus, PushChoice, ResetWorldRequest, ResetWorldResponse, RotationEvent,
-    DIAGNOSTICS_TOPIC, PUSH_CHOICE_TOPIC, RESET_SERVICE, ROTATION_TOPIC, STATE_TOPIC,
+    BoxState, LockstepStatus, MarkerArray, PushChoice, ResetWorldRequest, ResetWorldResponse,
+    RotationEvent, TFMessage, Time, DIAGNOSTICS_TOPIC, MARKERS_TOPIC, PUSH_CHOICE_TOPIC,
+    RESET_SERVICE, ROTATION_TOPIC, STATE_TOPIC, TF_TOPIC,
 };
 use boxpush_node::params::{declare, with_parameter};
 use boxpush_node::ros2_client::{
@@ -36,7 +45,8 @@ use futures::StreamExt;
 use serde::{Deserialize, Serialize};
 
 use crate::lockstep::{Lockstep, Verdict};
-use crate::{BoxWorld, Observation, StepOutcome, WorldError, WorldParams};
+use crate::markers::{box_transform, moving_markers, scenery_markers, trace_width_m};
+use crate::{BoxWorld, Observation, Region, StepOutcome, WorldError, WorldParams};
 
 /// The node's name (no namespace: `/box_world`).
 pub const NODE_NAME: &str = "box_world";
@@ -64,6 +74,11 @@ pub struct WorldNodeOptions {
     /// at start-up with the team: nodes start in milliseconds, so without this the world
     /// could publish its first states before they have matched its writers.
     pub observers: usize,
+    /// Publish the markers and `/tf` (the `publish_markers` parameter's first value).
+    pub publish_markers: bool,
+    /// The analyst's learning region, drawn with the scenery: one outline per shape,
+    /// metres (empty: none drawn).
+    pub learning_region_m: Vec<Vec<(f64, f64)>>,
 }
 
 /// Why the node stopped.
@@ -126,10 +141,14 @@ impl Message for ResetResponse {}
 /// The parameters `ros2 param set` may not change while the node runs.
 const READ_ONLY: [&str; 3] = ["team_size", "seed", "episodes"];
 
+/// The parameter that turns the markers and `/tf` on and off.
+pub const PUBLISH_MARKERS: &str = "publish_markers";
+
 /// The world's parameters as the node holds them: what is running and what `ros2 param
 /// set` asked for.
 struct LiveParams {
     pending: Mutex<WorldParams>,
+    publish_markers: AtomicBool,
 }
 
 fn node_options(
@@ -141,7 +160,11 @@ fn node_options(
         .read_only(&READ_ONLY)
         .declare_parameter("team_size", as_int(options.team_size as u64))
         .declare_parameter("seed", as_int(options.seed))
-        .declare_parameter("episodes", as_int(options.episodes.unwrap_or(0)));
+        .declare_parameter("episodes", as_int(options.episodes.unwrap_or(0)))
+        .declare_parameter(
+            PUBLISH_MARKERS,
+            ParameterValue::Boolean(options.publish_markers),
+        );
     node_options = declare(node_options, "", &options.params).map_err(|reason| {
         NodeError::dds(
             "declaring the world's parameters",
@@ -173,6 +196,12 @@ fn node_options(
                     ))
                 };
             }
+            if name == PUBLISH_MARKERS {
+                return match value {
+                    ParameterValue::Boolean(_) => Ok(()),
+                    _ => Err(format!("{PUBLISH_MARKERS} takes true or false")),
+                };
+            }
             let pending = check.pending.lock().map_err(|_| "poisoned".to_owned())?;
             let candidate = with_parameter(&*pending, name, value)?;
             BoxWorld::new(candidate, team_size, seed)
@@ -181,6 +210,10 @@ fn node_options(
         }))
         .parameter_set_action(Box::new(move |name, value| {
             if READ_ONLY.contains(&name) {
+                return Ok(());
+            }
+            if let (PUBLISH_MARKERS, ParameterValue::Boolean(on)) = (name, value) {
+                apply.publish_markers.store(*on, Ordering::Relaxed);
                 return Ok(());
             }
             let mut pending = apply.pending.lock().map_err(|_| "poisoned".to_owned())?;
@@ -222,6 +255,113 @@ async fn send<T: Serialize>(
         );
     }
     Ok(())
+}
+
+/// The markers' and `/tf`'s publishers, and what they need between steps.
+struct Visuals {
+    scenery: Publisher<MarkerArray>,
+    moving: Publisher<MarkerArray>,
+    tf: Publisher<TFMessage>,
+    learning_region_m: Vec<Vec<(f64, f64)>>,
+    /// The box's extents and the trace's width, from the parameters the scenery was drawn
+    /// with.
+    box_size_m: (f64, f64),
+    trace_width_m: f64,
+    /// The box centre at every state of this episode.
+    trace_m: Vec<(f64, f64)>,
+    /// Whether anyone subscribes to the markers, and to `/tf`, as of the last look.
+    markers_watched: bool,
+    tf_watched: bool,
+    /// Samples DDS would not take at once (a slow viewer), dropped.
+    dropped: u64,
+}
+
+/// Steps between two looks at who subscribes to the markers and `/tf`: the look lists
+/// every discovered reader, and a viewer that joins waits at most this long for its first
+/// moving parts (the scenery it gets at once, transient-local).
+const WATCH_CHECK_STEPS: u32 = 25;
+
+/// Now, for the markers' headers: viewers show them against the wall clock.
+fn stamp_now() -> Time {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    Time::from_nanos(u64::try_from(nanos).unwrap_or(u64::MAX))
+}
+
+impl Visuals {
+    fn new(
+        node: &mut boxpush_node::ros2_client::Node,
+        options: &WorldNodeOptions,
+    ) -> Result<Self, NodeError> {
+        Ok(Self {
+            scenery: topic::publisher::<MarkerArray>(node, MARKERS_TOPIC)?,
+            moving: topic::publisher::<MarkerArray>(node, MARKERS_TOPIC)?,
+            tf: topic::publisher::<TFMessage>(node, TF_TOPIC)?,
+            learning_region_m: options.learning_region_m.clone(),
+            box_size_m: options.params.box_size_m(),
+            trace_width_m: trace_width_m(options.params.scenery().width_m),
+            trace_m: Vec::new(),
+            markers_watched: false,
+            tf_watched: false,
+            dropped: 0,
+        })
+    }
+
+    /// Looks at who subscribes: moving parts and transforms nobody reads are not built.
+    fn look_for_viewers(&mut self, node: &boxpush_node::ros2_client::Node) {
+        self.markers_watched = node.subscription_count(MARKERS_TOPIC) > 0;
+        self.tf_watched = node.subscription_count(TF_TOPIC) > 0;
+    }
+
+    /// Once, and again when the parameters change: a transient-local writer of its own
+    /// keeps it for late joiners while the moving parts replace each other.
+    fn publish_scenery(&mut self, params: &WorldParams) {
+        let scenery = params.scenery();
+        self.box_size_m = params.box_size_m();
+        self.trace_width_m = trace_width_m(scenery.width_m);
+        let markers = scenery_markers(&scenery, &self.learning_region_m, stamp_now());
+        self.offer(|v| v.scenery.publish(markers).is_ok());
+    }
+
+    /// After every state: the box, the agents and the trace, and `/tf`, each if someone
+    /// reads it. Starts a new trace at step 0.
+    fn publish_moving(&mut self, world: &BoxWorld, step: u32, absent: &[u32]) {
+        let pose = world.pose();
+        if step == 0 {
+            self.trace_m.clear();
+        }
+        self.trace_m.push((pose.x_m, pose.y_m));
+        let stamp = stamp_now();
+        if self.markers_watched {
+            let regions: Vec<Option<Region>> = world
+                .regions()
+                .iter()
+                .enumerate()
+                .map(|(id, r)| (!absent.contains(&(id as u32))).then_some(*r))
+                .collect();
+            let markers = moving_markers(
+                &pose,
+                self.box_size_m,
+                &regions,
+                &self.trace_m,
+                self.trace_width_m,
+                stamp,
+            );
+            self.offer(|v| v.moving.publish(markers).is_ok());
+        }
+        if self.tf_watched {
+            let tf = box_transform(&pose, stamp);
+            self.offer(|v| v.tf.publish(tf).is_ok());
+        }
+    }
+
+    /// One try: these are for people watching, and the lockstep must not wait on them.
+    fn offer(&mut self, publish: impl FnOnce(&Self) -> bool) {
+        if !publish(self) {
+            self.dropped += 1;
+        }
+    }
 }
 
 /// History depth of the world's reader of `/team/push_choice`: far deeper than the topic's
@@ -276,6 +416,7 @@ pub async fn run<F: Future<Output = ()>>(
     let team_size = options.team_size;
     let live = Arc::new(LiveParams {
         pending: Mutex::new(options.params.clone()),
+        publish_markers: AtomicBool::new(options.publish_markers),
     });
     let mut world = BoxWorld::new(options.params.clone(), team_size, options.seed)?;
     let mut running_params = options.params.clone();
@@ -291,6 +432,9 @@ pub async fn run<F: Future<Output = ()>>(
     let rotation_pub = topic::publisher::<RotationEvent>(node, ROTATION_TOPIC)?;
     let diagnostics_pub = topic::publisher::<LockstepStatus>(node, DIAGNOSTICS_TOPIC)?;
     let choices = choice_subscription(node)?;
+    let mut visuals = Visuals::new(node, &options)?;
+    let markers_on = || live.publish_markers.load(Ordering::Relaxed);
+    let mut scenery_sent = false;
     let service_qos = boxpush_node::ros2_client::QosProfile::publisher_default()
         .history(boxpush_node::ros2_client::qos::History::KeepLast { depth: 10 });
     let service_name = Name::parse(RESET_SERVICE)
@@ -310,6 +454,10 @@ pub async fn run<F: Future<Output = ()>>(
         options.domain_id
     );
 
+    if markers_on() {
+        visuals.publish_scenery(&options.params);
+        scenery_sent = true;
+    }
     let mut stop = std::pin::pin!(stop);
     let mut choice_stream = Box::pin(choices.async_stream());
     let mut reset_stream = Box::pin(reset_server.receive_request_stream());
@@ -340,7 +488,7 @@ pub async fn run<F: Future<Output = ()>>(
         tokio::select! {
             () = &mut stop => {
                 drop((choice_stream, reset_stream));
-                drop((state_pub, rotation_pub, diagnostics_pub, choices, reset_server, log));
+                drop((state_pub, rotation_pub, diagnostics_pub, choices, reset_server, log, visuals));
                 ros.shutdown().await;
                 return Ok(WorldRunSummary {
                     episodes: 0,
@@ -391,6 +539,7 @@ pub async fn run<F: Future<Output = ()>>(
             }
             world = rebuilt;
             running_params = pending;
+            scenery_sent = false;
             ros_log!(
                 log,
                 Info,
@@ -407,6 +556,14 @@ pub async fn run<F: Future<Output = ()>>(
             state_message(episode, step, &observation, &world, None),
         )
         .await?;
+        if markers_on() {
+            if !scenery_sent {
+                visuals.publish_scenery(&running_params);
+                scenery_sent = true;
+            }
+            visuals.look_for_viewers(ros.node());
+            visuals.publish_moving(&world, step, &[]);
+        }
         loop {
             lockstep.begin(episode, step);
             let deadline = tokio::time::sleep(timeout);
@@ -485,6 +642,12 @@ pub async fn run<F: Future<Output = ()>>(
             )
             .await?;
             send(&rotation_pub, ROTATION_TOPIC, event).await?;
+            if markers_on() {
+                if step % WATCH_CHECK_STEPS == 0 {
+                    visuals.look_for_viewers(ros.node());
+                }
+                visuals.publish_moving(&world, step, &absent);
+            }
             for id in 0..team_size {
                 let now_absent = absent.contains(&(id as u32));
                 if now_absent != absence.absent[id] {
@@ -526,7 +689,9 @@ pub async fn run<F: Future<Output = ()>>(
     ros_log!(
         log,
         Info,
-        "box_world: undecodable choice samples dropped: {undecodable_choices}"
+        "box_world: undecodable choice samples dropped: {undecodable_choices}; marker and tf \
+         samples DDS would not take at once, dropped: {}",
+        visuals.dropped
     );
     // The last diagnostics and the final state must reach the readers before we leave.
     tokio::time::sleep(Duration::from_millis(100)).await;
@@ -540,6 +705,7 @@ pub async fn run<F: Future<Output = ()>>(
         choices,
         reset_server,
         log,
+        visuals,
     ));
     ros.shutdown().await;
     let stop = result?;

@@ -189,6 +189,21 @@ impl WorldParams {
         self.model == WorldModel::Reconstruction
     }
 
+    /// The box's extents in its own frame, metres: along its x axis (the short side,
+    /// the heading's axis) and along its y axis (the long side).
+    pub fn box_size_m(&self) -> (f64, f64) {
+        match self.model {
+            WorldModel::Reconstruction => (self.box_.width_m, self.box_.length_m),
+            WorldModel::Authors => {
+                let m = self.authors.metres_per_px;
+                (
+                    self.authors.box_.depth_px * m,
+                    self.authors.box_.width_px * m,
+                )
+            }
+        }
+    }
+
     /// What a picture of the field shows, metres.
     pub fn scenery(&self) -> Scenery {
         match self.model {

@@ -20,8 +20,9 @@ use crate::cli::{load_config, resolve_config, Failure};
 
 /// Lockstep steps per second with N agent processes, greedy, against the bare ros2-client
 /// exchange of the same shape (one process publishes a state, N processes answer, the next
-/// state waits for all N), measured in alternating repeats in one run. Prints every repeat,
-/// the medians and the ratio real / bare. Build with --release (scripts/bench-lockstep
+/// state waits for all N), and the lockstep with the world's markers and /tf against
+/// without them, measured in rotating repeats in one run. Prints every repeat, the medians
+/// and the ratios real / bare and markers on / off. Build with --release (scripts/bench-lockstep
 /// does).
 #[derive(Debug, Args)]
 pub struct LockstepBenchArgs {
@@ -437,11 +438,12 @@ fn real_once(
     args: &LockstepBenchArgs,
     weights: &Path,
     episodes: u64,
+    markers: bool,
     dir: &Path,
 ) -> anyhow::Result<(f64, String)> {
     let log = dir.with_extension("log");
     let s = |v: &str| v.to_owned();
-    let argv = [
+    let mut argv = vec![
         s("launch"),
         s("--weights"),
         weights.display().to_string(),
@@ -457,6 +459,9 @@ fn real_once(
         s("--out"),
         dir.display().to_string(),
     ];
+    if !markers {
+        argv.push(s("--no-markers"));
+    }
     let mut launch = spawn(&argv, &log)?;
     wait(&mut launch, "boxpush launch", &log)?;
     let world_log = dir.join("logs").join("world.log");
@@ -542,36 +547,47 @@ pub fn run(args: LockstepBenchArgs) -> Result<(), Failure> {
          against the bare ros2-client exchange ({} steps), {} alternating repeats",
         args.agents, episodes, args.steps, args.repeats
     );
-    let (mut bare, mut real) = (Vec::new(), Vec::new());
+    // Three arms, in a rotating order so that none always runs first: the bare exchange,
+    // the lockstep with the world's markers and /tf (the default), and without them.
+    let (mut bare, mut real, mut plain) = (Vec::new(), Vec::new(), Vec::new());
     for repeat in 0..args.repeats {
-        let order = if repeat % 2 == 0 {
-            [true, false]
-        } else {
-            [false, true]
-        };
-        for is_bare in order {
-            if is_bare {
-                let rate = bare_once(&args, &out.join(format!("bare_{repeat}")))?;
-                println!("repeat {repeat}: bare exchange {rate:.1} steps/s");
-                bare.push(rate);
-            } else {
-                let (rate, summary) = real_once(
-                    &args,
-                    &weights,
-                    episodes,
-                    &out.join(format!("real_{repeat}")),
-                )?;
-                println!("repeat {repeat}: lockstep {rate:.1} steps/s ({summary})");
-                real.push(rate);
+        for arm in 0..3 {
+            match (arm + repeat) % 3 {
+                0 => {
+                    let rate = bare_once(&args, &out.join(format!("bare_{repeat}")))?;
+                    println!("repeat {repeat}: bare exchange {rate:.1} steps/s");
+                    bare.push(rate);
+                }
+                which => {
+                    let markers = which == 1;
+                    let label = if markers { "markers" } else { "no_markers" };
+                    let (rate, summary) = real_once(
+                        &args,
+                        &weights,
+                        episodes,
+                        markers,
+                        &out.join(format!("real_{label}_{repeat}")),
+                    )?;
+                    println!(
+                        "repeat {repeat}: lockstep ({}) {rate:.1} steps/s ({summary})",
+                        if markers { "markers on" } else { "markers off" }
+                    );
+                    if markers { &mut real } else { &mut plain }.push(rate);
+                }
             }
         }
     }
-    let (bare_median, real_median) = (median(&bare), median(&real));
+    let (bare_median, real_median, plain_median) = (median(&bare), median(&real), median(&plain));
     println!(
         "median: lockstep {real_median:.1} steps/s, bare exchange {bare_median:.1} steps/s, \
          ratio lockstep/bare {:.3} over {} repeats",
         real_median / bare_median,
         args.repeats
+    );
+    println!(
+        "median: lockstep with markers {real_median:.1} steps/s, without {plain_median:.1} \
+         steps/s, ratio markers on/off {:.3}",
+        real_median / plain_median
     );
     drop(tmp);
     Ok(())
