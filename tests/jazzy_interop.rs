@@ -815,7 +815,8 @@ fn the_analyst_stops_promptly_on_sigint_after_a_long_stream_from_rclpy() {
         d,
         "peer",
         json!({"mode": "publish", "domain_id": STOP_DOMAIN, "timeout_s": 400,
-               "messages": messages, "wait_reports": 2, "pace_every": 50, "pace_s": 0.02,
+               "messages": messages, "wait_reports": 2, "wait_images": true,
+               "pace_every": 50, "pace_s": 0.02,
                "expect_readers": {STATE_TOPIC: 1, ROTATION_TOPIC: 1}}),
         None,
     );

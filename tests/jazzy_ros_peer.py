@@ -31,7 +31,8 @@ mode "publish": "messages": [{"topic", "kind", "value"}] with kind a boxpush_msg
   on each topic, publishes everything (reliable, keep-all), then waits until every reader
   acknowledged it, and with "wait_reports" until n entropy reports came, one after that;
   meanwhile it keeps the last image on /analyst/action_maps and /analyst/effective_entropy
-  (size, encoding, step, data length, distinct colours).
+  (size, encoding, step, data length, distinct colours, stamp), and with "wait_images"
+  waits for the images of that last report.
 
 Prints "ready" once its subscriptions exist. Exits 0 when it did all of it, 4 on timeout
 (the results are written either way).
@@ -143,7 +144,8 @@ def image_summary(i) -> dict:
     pixels = {data[k:k + 3] for k in range(0, min(len(data), 3 * 200_000), 3 * 97)}
     return {"width": i.width, "height": i.height, "encoding": i.encoding, "step": i.step,
             "is_bigendian": i.is_bigendian, "data_len": len(data),
-            "frame_id": i.header.frame_id, "distinct_colours_sampled": len(pixels)}
+            "frame_id": i.header.frame_id, "distinct_colours_sampled": len(pixels),
+            "stamp": i.header.stamp.sec + 1e-9 * i.header.stamp.nanosec}
 
 
 class Peer:
@@ -455,6 +457,16 @@ class Peer:
                 return 4
             self.results["reports"] = len(reports)
             say(f"reports {len(reports)}")
+            if self.plan.get("wait_images"):
+                # The images of that last report: drawn after it is sent, stamped when
+                # the drawing began (the wall clock), so not before the report arrived
+                # by more than the trip.
+                after = time.time() - (time.monotonic() - reports[-1]) - 1.0
+                if not self.spin_until(
+                        lambda: all(images.get(t, {}).get("stamp", 0) >= after for t in
+                                    ("/analyst/action_maps", "/analyst/effective_entropy")),
+                        "the last report's images"):
+                    return 4
         return 0 if acked else 4
 
 

@@ -44,6 +44,9 @@
 //! - `record_cli`: `boxpush record` recording what Eclipse Cyclone DDS (from
 //!   Python) publishes; SIGINT, SIGTERM, SIGKILL and recovery, the bag read
 //!   back with our reader and Python rosbags. Uses ROS domains 61 to 65.
+//! - `render`: `boxpush render`: one GIF frame per step, frame 0's box at the
+//!   start pose by pixel, a bag's regions, the run's config found beside the
+//!   input, bad input refused naming the file.
 //! - `ros_interop`: a Python Eclipse Cyclone DDS peer decodes `/box_world/state`
 //!   and finds every node of a launched team in `ros_discovery_info`, as
 //!   `ros2 node list` would. ROS domain 70.
@@ -74,6 +77,7 @@ mod netns;
 mod node_procs;
 mod predict_cli;
 mod record_cli;
+mod render;
 mod ros_interop;
 mod sweep_cli;
 mod train_cli;

@@ -106,7 +106,7 @@ fn bag_name(bag: &Path) -> String {
 
 /// A bag error as a CLI failure: a bad, foreign or damaged bag is the
 /// user's input (exit status 2).
-fn bag_failure(err: BagError) -> Failure {
+pub(super) fn bag_failure(err: BagError) -> Failure {
     if err.is_bad_input() {
         Failure::bad_input(err)
     } else {
@@ -327,7 +327,7 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
 /// first rewritten from its readable chunks by `boxpush bag recover`'s
 /// library into a temporary bag, which is then analysed; the note says what
 /// was lost.
-fn open_bag(
+pub(super) fn open_bag(
     bag: &Path,
     options: ReadOptions,
     partial: bool,
@@ -432,7 +432,7 @@ fn reserve_for_bag(maps: &mut ActionMaps, reader: &BagReader) {
 
 /// Where a message is, for errors: file, topic, log time and its place in
 /// the bag.
-fn locate(message: &BagMessage, index: u64) -> String {
+pub(super) fn locate(message: &BagMessage, index: u64) -> String {
     format!(
         "{}: topic {}: message {index} (log time {} ns)",
         message.file.display(),

@@ -23,6 +23,7 @@ pub enum BenchCommand {
     World(WorldBenchArgs),
     Update(UpdateBenchArgs),
     Lockstep(LockstepBenchArgs),
+    Render(RenderBenchArgs),
     /// One side of the bare exchange that `bench lockstep` measures against.
     #[command(hide = true)]
     Exchange(ExchangeArgs),
@@ -96,11 +97,39 @@ pub struct UpdateBenchArgs {
     no_floor: bool,
 }
 
+/// Seconds `boxpush render` takes to animate `--steps` steps: a random team's
+/// episodes in the config's world (as many as the steps need, each agent's
+/// region drawn uniformly every step, the regions' counts drawn as from a
+/// bag), rendered to a GIF in a temporary folder, `--width` px wide. Prints
+/// every repeat and the median. Build with --release (scripts/boxpush does).
+#[derive(Debug, Args)]
+pub struct RenderBenchArgs {
+    /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Team size.
+    #[arg(long, default_value_t = 5)]
+    team: usize,
+    /// Steps (frames) per render.
+    #[arg(long, default_value_t = 150)]
+    steps: usize,
+    /// Frame width, pixels (`boxpush render --width`).
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+    /// Repeats; the median is reported.
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// Seed of the world and of the random regions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
 pub fn run(command: BenchCommand) -> Result<(), Failure> {
     match command {
         BenchCommand::World(args) => world(args),
         BenchCommand::Update(args) => update(args),
         BenchCommand::Lockstep(args) => lockstep::run(args),
+        BenchCommand::Render(args) => render(args),
         BenchCommand::Exchange(args) => lockstep::exchange(args),
     }
 }
@@ -398,6 +427,90 @@ fn world(args: WorldBenchArgs) -> Result<(), Failure> {
     println!(
         "median: {:.2} M steps/s over {} repeats",
         median / 1e6,
+        args.repeats
+    );
+    Ok(())
+}
+
+fn render(args: RenderBenchArgs) -> Result<(), Failure> {
+    use boxpush_analyst::{render_gif, BoxShape, RenderOptions, RenderStep};
+
+    let config_path = resolve_config(args.config);
+    let config = load_config(&config_path)?;
+    if args.repeats == 0 || args.steps == 0 || args.team == 0 {
+        return Err(Failure::bad_input(anyhow::anyhow!(
+            "--team, --steps and --repeats must be at least 1"
+        )));
+    }
+    let params = config.world().clone();
+    let unit_deg = params.unit_rotation_deg();
+    let mut world = BoxWorld::new(params, args.team, args.seed).map_err(Failure::bad_input)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
+    let mut regions = vec![Region::R1; args.team];
+    let mut steps = Vec::with_capacity(args.steps);
+    let mut episode = 0;
+    world.reset();
+    while steps.len() < args.steps {
+        random_regions(&mut rng, &mut regions);
+        let pose = world.pose();
+        let step = world.step_index();
+        let outcome = world.step(&regions).context("stepping the world")?;
+        let mut counts = [0u32; 6];
+        for r in &regions {
+            counts[usize::from(r.index() - 1)] += 1;
+        }
+        steps.push(RenderStep {
+            episode,
+            step,
+            centre_m: (pose.x_m, pose.y_m),
+            heading_deg: pose.heading_deg,
+            rotation_deg: f64::from(outcome.rotation_units) * unit_deg,
+            collided: outcome.collided,
+            agents_per_region: Some(counts),
+        });
+        if outcome.done {
+            episode += 1;
+            world.reset();
+        }
+    }
+    let (box_x, box_y) = config.world().box_size_m();
+    let options = RenderOptions {
+        width_px: args.width,
+        fps: 10,
+        box_shape: BoxShape {
+            half_x_m: box_x / 2.0,
+            half_y_m: box_y / 2.0,
+        },
+    };
+    let field = super::analyze::field_drawing(&config);
+    let dir = tempfile::tempdir().context("creating a temporary folder")?;
+    let out = dir.path().join("bench.gif");
+    println!(
+        "render: {} steps of {} random-team episode(s) of {} agents on the field of {}, {} px \
+         wide, 1 thread",
+        args.steps,
+        steps.last().map_or(0, |s| s.episode + 1),
+        args.team,
+        config_path.display(),
+        args.width
+    );
+    let mut secs = Vec::with_capacity(args.repeats);
+    for repeat in 0..args.repeats {
+        let started = Instant::now();
+        render_gif(&out, &field, &steps, &options, &mut |_| {}).context("rendering")?;
+        let s = started.elapsed().as_secs_f64();
+        let bytes = std::fs::metadata(&out).map_or(0, |m| m.len());
+        println!(
+            "repeat {repeat}: {s:.2} s ({:.1} ms per frame, {:.0} kB)",
+            1000.0 * s / args.steps as f64,
+            bytes as f64 / 1000.0
+        );
+        secs.push(s);
+    }
+    println!(
+        "median: {:.2} s for {} steps over {} repeats",
+        median(&mut secs),
+        args.steps,
         args.repeats
     );
     Ok(())

@@ -13,6 +13,7 @@ mod nodes;
 mod param;
 mod predict;
 mod record;
+mod render;
 mod sweep;
 mod train;
 
@@ -43,6 +44,7 @@ enum Command {
     Baseline(eval::BaselineArgs),
     Record(record::RecordArgs),
     Analyze(analyze::AnalyzeArgs),
+    Render(render::RenderArgs),
     World(nodes::WorldArgs),
     Agent(nodes::AgentArgs),
     Analyst(nodes::AnalystArgs),
@@ -146,6 +148,7 @@ pub fn run() -> Result<(), Failure> {
         Command::Baseline(args) => eval::run_baseline(args),
         Command::Record(args) => record::run(args),
         Command::Analyze(args) => analyze::run(args),
+        Command::Render(args) => render::run(args),
         Command::World(args) => nodes::run_world(args),
         Command::Agent(args) => nodes::run_agent(args),
         Command::Analyst(args) => nodes::run_analyst(args),

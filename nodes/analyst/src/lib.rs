@@ -24,6 +24,7 @@
 //! - [`sweep_plot`]: the brute-force sweep's score-against-team-size figure.
 //! - [`plot`]: Figs. 3(a), 3(b) and 7, a drawing of the task field, action
 //!   maps on it (Figs. 5, 6, 9), and a training run's learning curve.
+//! - [`render`]: recorded episodes animated on that field as a GIF.
 
 pub mod action_map;
 pub mod analysis;
@@ -33,6 +34,7 @@ pub mod images;
 pub mod node;
 pub mod params;
 pub mod plot;
+pub mod render;
 pub mod report;
 pub mod sweep_plot;
 
@@ -57,4 +59,5 @@ pub use plot::{
     plot_rotation_distributions, plot_total_entropy, FieldDrawing, LabelledPolygon,
     LEARNING_CURVE_WINDOW,
 };
+pub use render::{render_gif, BoxShape, FrameLayout, RenderOptions, RenderStep};
 pub use report::{write_bytes_atomically, write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};

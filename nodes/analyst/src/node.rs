@@ -14,8 +14,9 @@
 //!
 //! With each report it publishes the action maps and the effective-entropy curve as images
 //! (`/analyst/action_maps`, `/analyst/effective_entropy`; [`crate::images`]) while its
-//! `publish_images` parameter is true (the default) and it was given the field to draw on
-//! (not with the final report at the stop, which must be quick).
+//! `publish_images` parameter is true (the default), it was given the field to draw on, and
+//! someone subscribes to them; they are drawn on a thread of their own, one report's at a
+//! time, and never with the final report at the stop, which must be quick.
 
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -55,32 +56,48 @@ pub struct AnalystNodeOptions {
     pub publish_images: bool,
 }
 
-/// One analysis and, when asked for, its images.
-type Analysed = Result<(AnalysisReport, Option<ReportImages>), String>;
-
-/// Analyses `maps` (reusing `previous`'s table where it can) and draws the images when
-/// `field` is given, on a blocking thread.
+/// Analyses `maps` on a blocking thread, reusing `previous`'s table where it can.
 fn analyse_in_background(
     maps: ActionMaps,
     entropy: EntropyParams,
     previous: Option<AnalysisReport>,
-    field: Option<FieldDrawing>,
-) -> tokio::task::JoinHandle<Analysed> {
+) -> tokio::task::JoinHandle<Result<AnalysisReport, String>> {
     tokio::task::spawn_blocking(move || {
-        let report =
-            analyse_reusing(&maps, &entropy, previous.as_ref()).map_err(|err| err.to_string())?;
-        let images = match field {
-            Some(field) => match report_images(&report, &maps, &field, stamp_now()) {
-                Ok(images) => Some(images),
-                Err(err) => {
-                    tracing::warn!("no images with this report: {err}");
-                    None
-                }
-            },
-            None => None,
-        };
-        Ok((report, images))
+        analyse_reusing(&maps, &entropy, previous.as_ref()).map_err(|err| err.to_string())
     })
+}
+
+/// Draws a report's images on a thread of their own and sends them to `done`. Not a
+/// runtime task: a stop must never wait for pictures (the runtime waits for its blocking
+/// tasks when it shuts down, and drawing takes seconds in a debug build).
+fn draw_in_background(
+    report: AnalysisReport,
+    maps: ActionMaps,
+    field: FieldDrawing,
+    mut done: futures::channel::mpsc::Sender<ReportImages>,
+    busy: Arc<AtomicBool>,
+) {
+    busy.store(true, Ordering::Relaxed);
+    let spawned = std::thread::Builder::new()
+        .name("analyst-images".into())
+        .spawn({
+            let busy = Arc::clone(&busy);
+            move || {
+                match report_images(&report, &maps, &field, stamp_now()) {
+                    Ok(images) => {
+                        // Room for one, and one drawing at a time; a node that stopped
+                        // meanwhile wants none.
+                        let _ = done.try_send(images);
+                    }
+                    Err(err) => tracing::warn!("no images with this report: {err}"),
+                }
+                busy.store(false, Ordering::Relaxed);
+            }
+        });
+    if let Err(err) = spawned {
+        tracing::warn!("no images with this report: cannot start a thread: {err}");
+        busy.store(false, Ordering::Relaxed);
+    }
 }
 
 fn stamp_now() -> Time {
@@ -163,12 +180,8 @@ pub async fn run<F: Future<Output = ()>>(
     let reports = topic::publisher::<EntropyReport>(node, ENTROPY_REPORT_TOPIC)?;
     let map_images = topic::publisher::<Image>(node, ACTION_MAP_IMAGE_TOPIC)?;
     let entropy_images = topic::publisher::<Image>(node, ENTROPY_IMAGE_TOPIC)?;
-    let field_if_on = || {
-        options
-            .field
-            .clone()
-            .filter(|_| images_on.load(Ordering::Relaxed))
-    };
+    let (images_done, mut images_ready) = futures::channel::mpsc::channel::<ReportImages>(1);
+    let drawing = Arc::new(AtomicBool::new(false));
     ros_log!(
         log,
         Info,
@@ -179,7 +192,7 @@ pub async fn run<F: Future<Output = ()>>(
     let mut rotation_stream = Box::pin(rotations.async_stream());
     let mut state_stream = Box::pin(states.async_stream());
     let mut next_report_at = batch;
-    let mut pending: Option<tokio::task::JoinHandle<Analysed>> = None;
+    let mut pending: Option<tokio::task::JoinHandle<Result<AnalysisReport, String>>> = None;
     let (mut published, mut refused, mut said_why) = (0u64, 0u64, false);
     // The last analysis done: the next one reuses its entropy table if the threshold holds.
     let mut last: Option<AnalysisReport> = None;
@@ -202,12 +215,30 @@ pub async fn run<F: Future<Output = ()>>(
                 Some(Err(err)) => tracing::debug!("an undecodable state: {err}"),
                 None => break,
             },
+            images = images_ready.next() => {
+                if let Some(images) = images {
+                    publish_images(&map_images, &entropy_images, images).await?;
+                }
+            },
             done = async { pending.as_mut().expect("guarded").await }, if pending.is_some() => {
                 pending = None;
                 match done {
-                    Ok(Ok((report, images))) => {
-                        if let Some(images) = images {
-                            publish_images(&map_images, &entropy_images, images).await?;
+                    Ok(Ok(report)) => {
+                        // Pictures only for someone who looks, one drawing at a time.
+                        let watched = ros.node().subscription_count(ACTION_MAP_IMAGE_TOPIC) > 0
+                            || ros.node().subscription_count(ENTROPY_IMAGE_TOPIC) > 0;
+                        if let Some(field) = options.field.as_ref().filter(|_| {
+                            watched
+                                && images_on.load(Ordering::Relaxed)
+                                && !drawing.load(Ordering::Relaxed)
+                        }) {
+                            draw_in_background(
+                                report.clone(),
+                                maps.clone(),
+                                field.clone(),
+                                images_done.clone(),
+                                Arc::clone(&drawing),
+                            );
                         }
                         let message = report.message.clone();
                         if topic::publish(&reports, ENTROPY_REPORT_TOPIC, message).await? {
@@ -238,7 +269,6 @@ pub async fn run<F: Future<Output = ()>>(
                 maps.clone(),
                 entropy.clone(),
                 last.clone(),
-                field_if_on(),
             ));
         }
     }
@@ -255,27 +285,20 @@ pub async fn run<F: Future<Output = ()>>(
     // waited for it on exit after the final analysis): let it finish, so that the final
     // analysis can reuse its entropy table instead of computing a second one.
     if let Some(task) = pending.take() {
-        if let Ok(Ok((report, _))) = task.await {
+        if let Ok(Ok(report)) = task.await {
             last = Some(report);
         }
     }
-    // No images with the final report: drawing them would hold up the stop (seconds in a
-    // debug build), and the last report's images are already out.
-    let analysed = analyse_in_background(maps.clone(), entropy, last, None)
+    // No images with the final report: drawing them would hold up the stop, and the last
+    // report's images are already out.
+    let report = analyse_in_background(maps.clone(), entropy, last)
         .await
         .unwrap_or_else(|err| Err(format!("the analysis task failed: {err}")));
-    let report = match analysed {
-        Ok((report, images)) => {
-            if let Some(images) = images {
-                publish_images(&map_images, &entropy_images, images).await?;
-            }
-            if topic::publish(&reports, ENTROPY_REPORT_TOPIC, report.message.clone()).await? {
-                published += 1;
-            }
-            Ok(report)
+    if let Ok(report) = &report {
+        if topic::publish(&reports, ENTROPY_REPORT_TOPIC, report.message.clone()).await? {
+            published += 1;
         }
-        Err(why) => Err(why),
-    };
+    }
     drop((rotation_stream, state_stream));
     drop((rotations, states, reports, map_images, entropy_images, log));
     ros.shutdown().await;

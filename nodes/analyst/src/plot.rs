@@ -25,17 +25,17 @@ const CHART_SIZE_PX: (u32, u32) = (1024, 640);
 const FIELD_MAX_EXTENT_PX: f64 = 1100.0;
 /// Margins of the field drawing, pixels: outer margin, axis label areas and
 /// the title strip.
-const FIELD_MARGIN_PX: u32 = 15;
-const FIELD_Y_LABEL_PX: u32 = 50;
-const FIELD_X_LABEL_PX: u32 = 40;
-const FIELD_TITLE_PX: u32 = 36;
+pub(crate) const FIELD_MARGIN_PX: u32 = 15;
+pub(crate) const FIELD_Y_LABEL_PX: u32 = 50;
+pub(crate) const FIELD_X_LABEL_PX: u32 = 40;
+pub(crate) const FIELD_TITLE_PX: u32 = 36;
 /// z-score of a two-sided 95 % interval, for the Monte Carlo error bars.
 const Z_95: f64 = 1.96;
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 /// Plotters' errors are generic over the backend; as text they can travel in
 /// `OutputError` without making it generic too.
-fn plot_failure<E: std::fmt::Display>(e: E) -> WriteFailure {
+pub(crate) fn plot_failure<E: std::fmt::Display>(e: E) -> WriteFailure {
     WriteFailure::Plot(e.to_string())
 }
 
@@ -499,7 +499,7 @@ impl FieldDrawing {
     }
 
     /// Why the drawing cannot be drawn, if it cannot.
-    fn problem(&self) -> Option<String> {
+    pub(crate) fn problem(&self) -> Option<String> {
         if !(self.width_m.is_finite() && self.width_m > 0.0) {
             return Some(format!("field width must be > 0 m, got {} m", self.width_m));
         }
@@ -632,7 +632,7 @@ pub fn plot_action_map(
 }
 
 /// The chart the field is drawn on, in field metres, for further series.
-type FieldChart<'a, 'b> =
+pub(crate) type FieldChart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 fn draw_field_body<'a, 'b>(
@@ -640,13 +640,29 @@ fn draw_field_body<'a, 'b>(
     field: &FieldDrawing,
     px_per_m: f64,
 ) -> Result<FieldChart<'a, 'b>, WriteFailure> {
-    let (w, h) = (field.width_m, field.height_m);
-    let mut chart = ChartBuilder::on(area)
+    let mut chart = field_chart(area, (field.width_m, field.height_m))?;
+    draw_field_mesh(&mut chart)?;
+    draw_scenery(&mut chart, field, px_per_m, true)?;
+    Ok(chart)
+}
+
+/// The field's chart on `area`, with nothing drawn yet: the same margins,
+/// label areas and metre ranges every field drawing uses, so a chart built
+/// again on a copy of a drawn background maps metres to the same pixels.
+pub(crate) fn field_chart<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    (width_m, height_m): (f64, f64),
+) -> Result<FieldChart<'a, 'b>, WriteFailure> {
+    ChartBuilder::on(area)
         .margin(FIELD_MARGIN_PX)
         .x_label_area_size(FIELD_X_LABEL_PX)
         .y_label_area_size(FIELD_Y_LABEL_PX)
-        .build_cartesian_2d(0.0..w, 0.0..h)
-        .map_err(plot_failure)?;
+        .build_cartesian_2d(0.0..width_m, 0.0..height_m)
+        .map_err(plot_failure)
+}
+
+/// The grid and the metre axes.
+pub(crate) fn draw_field_mesh(chart: &mut FieldChart<'_, '_>) -> Result<(), WriteFailure> {
     chart
         .configure_mesh()
         .light_line_style(RGBColor(238, 238, 238))
@@ -656,7 +672,19 @@ fn draw_field_body<'a, 'b>(
         .x_desc("x (m)")
         .y_desc("y (m)")
         .draw()
-        .map_err(plot_failure)?;
+        .map_err(plot_failure)
+}
+
+/// Everything of the field but the grid: walls, gaps, disc, finish line,
+/// goal, the box at `field.box_corners_m` when `with_box` (an animation
+/// draws the box at each step's pose instead), and the extra polygons.
+pub(crate) fn draw_scenery(
+    chart: &mut FieldChart<'_, '_>,
+    field: &FieldDrawing,
+    px_per_m: f64,
+    with_box: bool,
+) -> Result<(), WriteFailure> {
+    let (w, h) = (field.width_m, field.height_m);
     let label_font = TextStyle::from((FONT, 15).into_font());
     let centred = Pos::new(HPos::Center, VPos::Center);
     let left_centred = Pos::new(HPos::Left, VPos::Center);
@@ -759,20 +787,9 @@ fn draw_field_body<'a, 'b>(
         )])
         .map_err(plot_failure)?;
 
-    // The box.
-    let corners = field.box_corners_m.to_vec();
-    chart
-        .draw_series([Polygon::new(
-            corners.clone(),
-            RGBColor(181, 134, 84).mix(0.8).filled(),
-        )])
-        .map_err(plot_failure)?;
-    chart
-        .draw_series([PathElement::new(
-            closed(&corners),
-            RGBColor(90, 60, 30).stroke_width(2),
-        )])
-        .map_err(plot_failure)?;
+    if with_box {
+        draw_box(chart, &field.box_corners_m, BOX_RGB.mix(0.8).filled())?;
+    }
 
     // Extra polygons, each in its own colour, labelled at the centroid.
     for (i, polygon) in field.extra_polygons.iter().enumerate() {
@@ -798,11 +815,35 @@ fn draw_field_body<'a, 'b>(
             )])
             .map_err(plot_failure)?;
     }
-    Ok(chart)
+    Ok(())
+}
+
+/// The box's colour; drawings fill it with some of the background showing.
+const BOX_RGB: RGBColor = RGBColor(181, 134, 84);
+/// The box's outline colour.
+pub(crate) const BOX_EDGE_RGB: RGBColor = RGBColor(90, 60, 30);
+
+/// The box: `corners` filled with `fill` and outlined.
+pub(crate) fn draw_box(
+    chart: &mut FieldChart<'_, '_>,
+    corners: &[(f64, f64); 4],
+    fill: ShapeStyle,
+) -> Result<(), WriteFailure> {
+    let corners = corners.to_vec();
+    chart
+        .draw_series([Polygon::new(corners.clone(), fill)])
+        .map_err(plot_failure)?;
+    chart
+        .draw_series([PathElement::new(
+            closed(&corners),
+            BOX_EDGE_RGB.stroke_width(2),
+        )])
+        .map_err(plot_failure)?;
+    Ok(())
 }
 
 /// The corners with the first repeated at the end, for drawing an outline.
-fn closed(corners: &[(f64, f64)]) -> Vec<(f64, f64)> {
+pub(crate) fn closed(corners: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let mut path = corners.to_vec();
     if let Some(&first) = corners.first() {
         path.push(first);

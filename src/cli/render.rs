@@ -1,0 +1,626 @@
+//! `boxpush render`: recorded episodes animated as a GIF. This module reads
+//! the recording (a bag or a step log), picks the episodes and hands the
+//! steps to the analyst's renderer (`boxpush_analyst::render`), which draws
+//! them on the same field as `boxpush field`.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{anyhow, Context};
+use boxpush_analyst::{render_gif, BoxShape, RenderOptions, RenderStep};
+use boxpush_box_world::WorldModel;
+use boxpush_config::TaskConfig;
+use boxpush_msgs::{from_cdr, PushChoice, RotationEvent, PUSH_CHOICE_TOPIC, ROTATION_TOPIC};
+use boxpush_recorder::{ProjectType, ReadOptions};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::eval::STEP_LOG_HEADER;
+use super::{load_config, resolve_config, Failure};
+
+/// Animates recorded episodes as a GIF: one frame per step, showing the
+/// field and obstacle, the box at the step's pose, the push regions the
+/// agents chose, the trace of the box centre so far in the episode (a dot
+/// per step, coloured by the sign of the step's rotation) and the episode,
+/// step and rotation as text. The last frame of each episode stays a
+/// second.
+///
+/// The input is a bag (a directory, .mcap or .db3 file, as `boxpush record`
+/// or `boxpush launch --record` write them) or a step log (the CSV of `boxpush
+/// eval --step-log` and of launch's runs/launch/<run>/steps.csv). A bag's
+/// /box_world/rotation events give the steps and its /team/push_choice
+/// messages the regions, each with the number of agents that chose it; a
+/// step log has no choices, so from one the regions are not drawn. A
+/// damaged bag is refused (`boxpush bag recover` rescues what it can).
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The bag directory, .mcap or .db3 file, or step-log CSV.
+    input: PathBuf,
+    /// The GIF to write.
+    #[arg(long, default_value = "runs/render.gif")]
+    out: PathBuf,
+    /// Task config the run used, for the field and the box [default:
+    /// config.yaml in the input's folder or the folder above it (a `boxpush
+    /// train` run folder has one), else config/strong.yaml].
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Episodes to render, in the order given: `N`, `A..B` (B left out),
+    /// `A..=B`, comma lists of them, or `all` [default: the first episode
+    /// recorded].
+    #[arg(long, value_parser = parse_episodes)]
+    episodes: Option<EpisodeList>,
+    /// Frames (steps) per second, 1 to 50.
+    #[arg(long, default_value_t = 10)]
+    fps: u32,
+    /// Frame width in pixels (200 to 4096); the height follows the field,
+    /// one metre being as many pixels along x as along y.
+    #[arg(long, default_value_t = 640)]
+    width: u32,
+}
+
+/// Which episodes `--episodes` names.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpisodeList {
+    /// Every episode recorded, in recorded order.
+    All,
+    /// These, in this order.
+    These(Vec<u32>),
+}
+
+fn parse_episodes(text: &str) -> Result<EpisodeList, String> {
+    if text.trim() == "all" {
+        return Ok(EpisodeList::All);
+    }
+    let number = |s: &str| {
+        s.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("`{}` is not an episode (a whole number >= 0)", s.trim()))
+    };
+    let mut episodes = Vec::new();
+    for part in text.split(',').map(str::trim) {
+        if let Some((a, b)) = part.split_once("..=") {
+            episodes.extend(number(a)?..=number(b)?);
+        } else if let Some((a, b)) = part.split_once("..") {
+            episodes.extend(number(a)?..number(b)?);
+        } else {
+            episodes.push(number(part)?);
+        }
+    }
+    if episodes.is_empty() {
+        return Err(format!("`{text}` names no episode"));
+    }
+    let mut sorted = episodes.clone();
+    sorted.sort_unstable();
+    if let Some(pair) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        return Err(format!("episode {} is given twice", pair[0]));
+    }
+    Ok(EpisodeList::These(episodes))
+}
+
+/// Frames from which a render shows a progress bar (on a terminal).
+const PROGRESS_FROM_FRAMES: usize = 100;
+
+/// One episode of the recording, its steps in step order.
+#[derive(Debug)]
+struct Episode {
+    number: u32,
+    steps: Vec<RenderStep>,
+}
+
+/// What the input held.
+#[derive(Debug)]
+struct Recording {
+    /// In the order the recording first mentions them.
+    episodes: Vec<Episode>,
+    /// Whether the steps carry the agents' regions.
+    has_regions: bool,
+    /// Things worth saying that did not stop the render.
+    notes: Vec<String>,
+}
+
+/// Steps keyed by (episode, step), kept in the order episodes first appear.
+#[derive(Default)]
+struct Collect {
+    order: Vec<u32>,
+    by_episode: HashMap<u32, BTreeMap<u32, RenderStep>>,
+}
+
+impl Collect {
+    /// Adds a step; false if the episode already has one with its number.
+    fn add(&mut self, step: RenderStep) -> bool {
+        let steps = self.by_episode.entry(step.episode).or_insert_with(|| {
+            self.order.push(step.episode);
+            BTreeMap::new()
+        });
+        if steps.contains_key(&step.step) {
+            return false;
+        }
+        steps.insert(step.step, step);
+        true
+    }
+
+    fn into_episodes(mut self) -> Vec<Episode> {
+        self.order
+            .iter()
+            .map(|&number| Episode {
+                number,
+                steps: self
+                    .by_episode
+                    .remove(&number)
+                    .unwrap_or_default()
+                    .into_values()
+                    .collect(),
+            })
+            .collect()
+    }
+}
+
+/// Whether `path` is read as a step log (else as a bag): by its extension,
+/// else by whether it starts with the step log's header.
+fn is_step_log(path: &Path) -> bool {
+    if path.is_dir() {
+        return false;
+    }
+    match path.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("csv") => true,
+        Some(e)
+            if ["mcap", "db3", "yaml"]
+                .iter()
+                .any(|b| e.eq_ignore_ascii_case(b)) =>
+        {
+            false
+        }
+        _ => {
+            use std::io::Read as _;
+            let mut start = vec![0u8; STEP_LOG_HEADER.len()];
+            std::fs::File::open(path)
+                .and_then(|mut f| f.read_exact(&mut start))
+                .is_ok_and(|()| start == STEP_LOG_HEADER.as_bytes())
+        }
+    }
+}
+
+fn read_step_log(path: &Path) -> Result<Recording, Failure> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("reading the step log {}", path.display()))
+        .map_err(Failure::bad_input)?;
+    let bad = |line: usize, what: String| {
+        Failure::bad_input(anyhow!("{}: line {line}: {what}", path.display()))
+    };
+    let text = std::str::from_utf8(&bytes).map_err(|e| {
+        Failure::bad_input(anyhow!(
+            "{}: not a step log: not UTF-8 text ({e})",
+            path.display()
+        ))
+    })?;
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
+    match lines.next() {
+        Some((_, header)) if header.trim_end() == STEP_LOG_HEADER => {}
+        Some((_, header)) => {
+            let shown: String = header.chars().take(80).collect();
+            return Err(bad(
+                1,
+                format!("`{shown}` is not the step log's header `{STEP_LOG_HEADER}`"),
+            ));
+        }
+        None => return Err(bad(1, "the file is empty, not a step log".to_owned())),
+    }
+    let columns: Vec<&str> = STEP_LOG_HEADER.split(',').collect();
+    let mut collect = Collect::default();
+    for (line, row) in lines {
+        let row = row.trim_end();
+        if row.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = row.split(',').collect();
+        if fields.len() != columns.len() {
+            return Err(bad(
+                line,
+                format!("{} fields, the header has {}", fields.len(), columns.len()),
+            ));
+        }
+        let whole = |i: usize| {
+            fields[i].trim().parse::<u32>().map_err(|_| {
+                bad(
+                    line,
+                    format!("{} `{}` is not a whole number", columns[i], fields[i]),
+                )
+            })
+        };
+        let number = |i: usize| {
+            fields[i]
+                .trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    bad(
+                        line,
+                        format!("{} `{}` is not a finite number", columns[i], fields[i]),
+                    )
+                })
+        };
+        let collided = match fields[6].trim() {
+            "0" => false,
+            "1" => true,
+            other => return Err(bad(line, format!("collided `{other}` is neither 0 nor 1"))),
+        };
+        let step = RenderStep {
+            episode: whole(0)?,
+            step: whole(1)?,
+            centre_m: (number(2)?, number(3)?),
+            heading_deg: number(4)?,
+            rotation_deg: number(5)?,
+            collided,
+            agents_per_region: None,
+        };
+        let (episode, number) = (step.episode, step.step);
+        if !collect.add(step) {
+            return Err(bad(
+                line,
+                format!("run {episode} step {number} appears a second time"),
+            ));
+        }
+    }
+    let episodes = collect.into_episodes();
+    if episodes.is_empty() {
+        return Err(Failure::bad_input(anyhow!(
+            "{}: the step log has a header but no steps",
+            path.display()
+        )));
+    }
+    Ok(Recording {
+        episodes,
+        has_regions: false,
+        notes: Vec::new(),
+    })
+}
+
+fn read_bag(path: &Path) -> Result<Recording, Failure> {
+    // The same opening as `boxpush analyze` (without --partial).
+    let (reader, _recovered, _note) =
+        super::analyze::open_bag(path, ReadOptions::default(), false)?;
+    let info = reader.info();
+    let has = |topic: &str, kind: ProjectType| {
+        info.topics
+            .iter()
+            .any(|t| t.name == topic && t.project_type == Some(kind))
+    };
+    if !has(ROTATION_TOPIC, ProjectType::RotationEvent) {
+        let names: Vec<&str> = info.topics.iter().map(|t| t.name.as_str()).collect();
+        return Err(Failure::bad_input(anyhow!(
+            "{}: no {ROTATION_TOPIC} topic of type {} to render (found {}); record the world's \
+             rotation events",
+            info.path.display(),
+            ProjectType::RotationEvent.type_name(),
+            if names.is_empty() {
+                "no topics".to_owned()
+            } else {
+                names.join(", ")
+            }
+        )));
+    }
+    let has_regions = has(PUSH_CHOICE_TOPIC, ProjectType::PushChoice);
+
+    let mut collect = Collect::default();
+    // The region each agent chose per (episode, step); an agent's first
+    // choice is the one the world takes, later ones it drops.
+    let mut choices: HashMap<(u32, u32, u32), u8> = HashMap::new();
+    let (mut repeated, mut invalid) = (0u64, 0u64);
+    for (index, item) in reader.messages().enumerate() {
+        let message = item.map_err(super::analyze::bag_failure)?;
+        let decode_failure = |err: boxpush_msgs::MsgError| {
+            Failure::bad_input(anyhow!(
+                "{}: does not decode: {err}",
+                super::analyze::locate(&message, index as u64)
+            ))
+        };
+        match message.project_type {
+            Some(ProjectType::RotationEvent) if &*message.topic == ROTATION_TOPIC => {
+                let event: RotationEvent = from_cdr(&message.data).map_err(decode_failure)?;
+                let added = collect.add(RenderStep {
+                    episode: event.episode,
+                    step: event.step,
+                    centre_m: (event.box_x_m, event.box_y_m),
+                    heading_deg: event.heading_deg,
+                    rotation_deg: event.rotation_deg,
+                    collided: event.collided,
+                    agents_per_region: None,
+                });
+                repeated += u64::from(!added);
+            }
+            Some(ProjectType::PushChoice) if &*message.topic == PUSH_CHOICE_TOPIC => {
+                let choice: PushChoice = from_cdr(&message.data).map_err(decode_failure)?;
+                if choice.region_is_valid() {
+                    choices
+                        .entry((choice.episode, choice.step, choice.agent_id))
+                        .or_insert(choice.region);
+                } else {
+                    invalid += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut episodes = collect.into_episodes();
+    if episodes.is_empty() {
+        return Err(Failure::bad_input(anyhow!(
+            "{}: the {ROTATION_TOPIC} topic has no messages: nothing to render",
+            info.path.display()
+        )));
+    }
+    if has_regions {
+        let mut counts: HashMap<(u32, u32), [u32; 6]> = HashMap::new();
+        for (&(episode, step, _), &region) in &choices {
+            counts.entry((episode, step)).or_default()[usize::from(region - 1)] += 1;
+        }
+        for step in episodes.iter_mut().flat_map(|e| e.steps.iter_mut()) {
+            step.agents_per_region = Some(
+                counts
+                    .get(&(step.episode, step.step))
+                    .copied()
+                    .unwrap_or_default(),
+            );
+        }
+    }
+    let mut notes = Vec::new();
+    if !has_regions {
+        notes.push(format!(
+            "the bag has no {PUSH_CHOICE_TOPIC} topic, so no regions are drawn"
+        ));
+    }
+    if repeated > 0 {
+        notes.push(format!(
+            "{repeated} repeated rotation events (same episode and step) drawn once"
+        ));
+    }
+    if invalid > 0 {
+        notes.push(format!(
+            "{invalid} push choices with a region outside 1..=6 left out"
+        ));
+    }
+    Ok(Recording {
+        episodes,
+        has_regions,
+        notes,
+    })
+}
+
+/// The run's config.yaml in `input`'s folder (the bag directory itself, or
+/// the file's folder) or the folder above it.
+fn config_beside(input: &Path) -> Option<PathBuf> {
+    let folder = if input.is_dir() {
+        input
+    } else {
+        input.parent()?
+    };
+    [Some(folder), folder.parent()]
+        .into_iter()
+        .flatten()
+        .map(|dir| dir.join("config.yaml"))
+        .find(|candidate| candidate.is_file())
+}
+
+/// The box's start pose (centre, heading) in the config's world, metres.
+fn start_pose(config: &TaskConfig) -> ((f64, f64), f64) {
+    let world = config.world();
+    match world.model {
+        WorldModel::Reconstruction => {
+            let b = &world.box_;
+            ((b.start_x_m, b.start_y_m), b.start_heading_deg)
+        }
+        WorldModel::Authors => {
+            let b = &world.authors.box_;
+            let m = world.authors.metres_per_px;
+            ((b.start_x_px * m, b.start_y_px * m), b.start_heading_deg)
+        }
+    }
+}
+
+pub fn run(args: RenderArgs) -> Result<(), Failure> {
+    let input = &args.input;
+    if !input.exists() {
+        return Err(Failure::bad_input(anyhow!(
+            "{} does not exist (give a bag directory, .mcap or .db3 file, or a step-log CSV)",
+            input.display()
+        )));
+    }
+    let config_path = args
+        .config
+        .clone()
+        .or_else(|| config_beside(input))
+        .unwrap_or_else(|| resolve_config(None));
+    let config = load_config(&config_path)?;
+    // Before reading the input, so a bad request costs no read of a big bag.
+    if !boxpush_analyst::render::FPS_RANGE.contains(&args.fps) {
+        return Err(Failure::bad_input(anyhow!(
+            "--fps {}: must be 1 to 50 (a GIF's delays are hundredths of a second)",
+            args.fps
+        )));
+    }
+    let widths = boxpush_analyst::render::MIN_WIDTH_PX..=boxpush_analyst::render::MAX_WIDTH_PX;
+    if !widths.contains(&args.width) {
+        return Err(Failure::bad_input(anyhow!(
+            "--width {}: must be {} to {} pixels",
+            args.width,
+            widths.start(),
+            widths.end()
+        )));
+    }
+
+    let started = Instant::now();
+    let recording = if is_step_log(input) {
+        read_step_log(input)?
+    } else {
+        read_bag(input)?
+    };
+    let chosen: Vec<&Episode> = match &args.episodes {
+        None => recording.episodes.iter().take(1).collect(),
+        Some(EpisodeList::All) => recording.episodes.iter().collect(),
+        Some(EpisodeList::These(numbers)) => {
+            let mut chosen = Vec::with_capacity(numbers.len());
+            for &n in numbers {
+                let Some(episode) = recording.episodes.iter().find(|e| e.number == n) else {
+                    return Err(Failure::bad_input(anyhow!(
+                        "{}: no episode {n}; it has {}",
+                        input.display(),
+                        describe_episodes(&recording.episodes)
+                    )));
+                };
+                chosen.push(episode);
+            }
+            chosen
+        }
+    };
+    let steps: Vec<RenderStep> = chosen
+        .iter()
+        .flat_map(|e| e.steps.iter().cloned())
+        .collect();
+
+    let world = config.world();
+    let (field_w, field_h) = world.field_size_m();
+    if let Some(s) = steps.iter().find(|s| {
+        let (x, y) = s.centre_m;
+        !((0.0..=field_w).contains(&x) && (0.0..=field_h).contains(&y))
+    }) {
+        return Err(Failure::bad_input(anyhow!(
+            "{}: episode {} step {} has the box centre at ({}, {}) m, outside the {field_w} x \
+             {field_h} m field of {}: is that the config the run used? (--config)",
+            input.display(),
+            s.episode,
+            s.step,
+            s.centre_m.0,
+            s.centre_m.1,
+            config_path.display()
+        )));
+    }
+    // Every episode starts from the same pose in both worlds, so a first step
+    // elsewhere means another config (the picture would still be drawn).
+    let (start_centre, start_heading) = start_pose(&config);
+    if let Some(s) = steps.iter().find(|s| {
+        s.step == 0
+            && ((s.centre_m.0 - start_centre.0).abs() > 1e-6
+                || (s.centre_m.1 - start_centre.1).abs() > 1e-6
+                || (s.heading_deg - start_heading).abs() > 1e-6)
+    }) {
+        eprintln!(
+            "boxpush: warning: episode {} starts at ({}, {}) m heading {} deg, not at the start \
+             pose of {} (({}, {}) m heading {} deg): is that the config the run used?",
+            s.episode,
+            s.centre_m.0,
+            s.centre_m.1,
+            s.heading_deg,
+            config_path.display(),
+            start_centre.0,
+            start_centre.1,
+            start_heading
+        );
+    }
+
+    let (box_x, box_y) = world.box_size_m();
+    let options = RenderOptions {
+        width_px: args.width,
+        fps: args.fps,
+        box_shape: BoxShape {
+            half_x_m: box_x / 2.0,
+            half_y_m: box_y / 2.0,
+        },
+    };
+    let field = super::analyze::field_drawing(&config);
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let numbers: Vec<u32> = chosen.iter().map(|e| e.number).collect();
+    println!(
+        "rendering {} steps of {} from {} ({}) on the field of {}",
+        steps.len(),
+        episode_words(&numbers),
+        input.display(),
+        if recording.has_regions {
+            "regions from the push choices"
+        } else if is_step_log(input) {
+            "a step log: no regions"
+        } else {
+            "no regions"
+        },
+        config_path.display()
+    );
+    let bar = if steps.len() >= PROGRESS_FROM_FRAMES {
+        ProgressBar::new(steps.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{wide_bar}] {pos}/{len} frames, eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    render_gif(&args.out, &field, &steps, &options, &mut |done| {
+        bar.set_position(done as u64)
+    })
+    .context("rendering the episodes")?;
+    bar.finish_and_clear();
+    let bytes = std::fs::metadata(&args.out).map_or(0, |m| m.len());
+    let layout = boxpush_analyst::FrameLayout::new(field_w, field_h, args.width)
+        .map_err(|e| anyhow!("{e}"))?;
+    let (w, h) = layout.size_px();
+    println!(
+        "wrote {}: {} frames, {w} x {h} px at {} fps, {:.0} kB, in {:.2} s",
+        args.out.display(),
+        steps.len(),
+        args.fps,
+        bytes as f64 / 1000.0,
+        started.elapsed().as_secs_f64()
+    );
+    for note in &recording.notes {
+        println!("note: {note}");
+    }
+    Ok(())
+}
+
+/// "episode 3" or "episodes 0, 1, 4".
+fn episode_words(numbers: &[u32]) -> String {
+    let list: Vec<String> = numbers.iter().map(u32::to_string).collect();
+    match list.len() {
+        1 => format!("episode {}", list[0]),
+        _ => format!("episodes {}", list.join(", ")),
+    }
+}
+
+/// The recording's episodes for an error: "episodes 0..=19" when they run
+/// on without a gap, else the first few.
+fn describe_episodes(episodes: &[Episode]) -> String {
+    let mut numbers: Vec<u32> = episodes.iter().map(|e| e.number).collect();
+    numbers.sort_unstable();
+    let (Some(&first), Some(&last)) = (numbers.first(), numbers.last()) else {
+        return "no episodes".to_owned();
+    };
+    if numbers.len() == 1 {
+        return format!("only episode {first}");
+    }
+    if u64::from(last - first) + 1 == numbers.len() as u64 {
+        return format!("episodes {first}..={last}");
+    }
+    let shown: Vec<String> = numbers.iter().take(10).map(u32::to_string).collect();
+    let more = if numbers.len() > 10 { ", ..." } else { "" };
+    format!("episodes {}{more}", shown.join(", "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn episode_lists_parse_like_seed_lists() {
+        assert_eq!(parse_episodes("all"), Ok(EpisodeList::All));
+        assert_eq!(
+            parse_episodes("3, 0..2,7..=8"),
+            Ok(EpisodeList::These(vec![3, 0, 1, 7, 8]))
+        );
+        assert!(parse_episodes("1,1").is_err_and(|e| e.contains("twice")));
+        assert!(parse_episodes("x").is_err_and(|e| e.contains("`x`")));
+        assert!(parse_episodes("4..4").is_err_and(|e| e.contains("no episode")));
+    }
+}
