@@ -2,7 +2,8 @@
 //! threshold, the optimum, the entropy rows) against values this test
 //! computes on its own from the messages it wrote, for bags written by
 //! boxpush_recorder and by Python rosbags (MCAP and sqlite3); a changed
-//! world or learning region changes the counts; bad input gets exit status
+//! world or learning region changes the counts; the visualization topics
+//! `boxpush record` also records change nothing; bad input gets exit status
 //! 2 naming the file and the topic or offset, and partial results only with
 //! --partial.
 
@@ -440,6 +441,63 @@ fn counts_threshold_and_optimum_match_an_independent_count() {
     );
     assert!(output.status.success(), "stderr: {}", text(&output.stderr));
     assert!(tmp.path().join("runs/analyze/run/report.json").exists());
+}
+
+/// A bag laid out as `boxpush record` lays it out (every recorded topic
+/// declared, the visualization topics too) with a marker array, a transform
+/// and an image after each rotation event: `analyze` passes over them and
+/// reports the numbers of the bare run.
+#[test]
+fn the_recorded_visualization_topics_change_nothing() {
+    use boxpush_msgs::{
+        Image, Marker, MarkerArray, TFMessage, TransformStamped, ACTION_MAP_IMAGE_TOPIC,
+        MARKERS_TOPIC, TF_TOPIC,
+    };
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let messages = synthetic_run();
+    let want = expected(&messages, true, in_default_region, 20);
+    let bag = tmp.path().join("run");
+    let mut writer = BagWriter::create(&bag, WriterOptions::default()).expect("create bag");
+    boxpush_recorder::node::add_recorded_topics(&mut writer).expect("topics");
+    for (i, m) in messages.iter().enumerate() {
+        let t = T0 + i as u64 * 1000;
+        match m {
+            Msg::Rotation(e) => {
+                writer.write(ROTATION_TOPIC, t, e).expect("write");
+                let markers = MarkerArray {
+                    markers: vec![Marker {
+                        id: e.step as i32,
+                        text: "θ".to_owned(),
+                        ..Marker::default()
+                    }],
+                };
+                writer.write(MARKERS_TOPIC, t + 1, &markers).expect("write");
+                let tf = TFMessage {
+                    transforms: vec![TransformStamped::default()],
+                };
+                writer.write(TF_TOPIC, t + 1, &tf).expect("write");
+                let image = Image {
+                    height: 1,
+                    width: 2,
+                    encoding: Image::RGB8.to_owned(),
+                    step: 6,
+                    data: vec![7; 6],
+                    ..Image::default()
+                };
+                writer
+                    .write(ACTION_MAP_IMAGE_TOPIC, t + 2, &image)
+                    .expect("write");
+            }
+            Msg::State(s) => writer.write(STATE_TOPIC, t, s).expect("write"),
+        }
+    }
+    writer.finish().expect("finish");
+    let cfg = config_with(tmp.path(), "quick.yaml", &[]);
+    let out = tmp.path().join("out");
+    let output = analyze(tmp.path(), &bag, &cfg, &out, &[]);
+    let stdout = text(&output.stdout);
+    assert!(output.status.success(), "stderr: {}", text(&output.stderr));
+    check_outputs(&out, &want, &stdout);
 }
 
 #[test]

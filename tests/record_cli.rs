@@ -16,8 +16,9 @@ use std::process::Command;
 use std::time::Duration;
 
 use boxpush_msgs::{
-    to_cdr, BoxState, PushChoice, RosMessage, DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC,
-    PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    to_cdr, BoxState, PushChoice, RosMessage, ACTION_MAP_IMAGE_TOPIC, DIAGNOSTICS_TOPIC,
+    ENTROPY_IMAGE_TOPIC, ENTROPY_REPORT_TOPIC, MARKERS_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC,
+    STATE_TOPIC, TF_TOPIC,
 };
 use boxpush_recorder::node::recorded_topics;
 use boxpush_recorder::{BagError, BagMessage, BagMetadata, BagReader, BoxpushMessage};
@@ -245,7 +246,11 @@ fn record_and_stop(domain: u16, signal: &str) -> (tempfile::TempDir, PathBuf) {
             PUSH_CHOICE_TOPIC,
             ROTATION_TOPIC,
             ENTROPY_REPORT_TOPIC,
-            DIAGNOSTICS_TOPIC
+            DIAGNOSTICS_TOPIC,
+            MARKERS_TOPIC,
+            TF_TOPIC,
+            ACTION_MAP_IMAGE_TOPIC,
+            ENTROPY_IMAGE_TOPIC,
         ]
     );
     (tmp, bag)
@@ -423,7 +428,7 @@ fn duration_stops_on_its_own_and_domain_comes_from_the_environment() {
             .map(String::as_str),
         Some("64")
     );
-    assert_eq!(metadata.topics.len(), 5);
+    assert_eq!(metadata.topics.len(), recorded_topics().len());
 
     // A ROS_DOMAIN_ID that is no domain id is refused before anything is written.
     let output = Command::new(env!("CARGO_BIN_EXE_boxpush"))

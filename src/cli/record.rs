@@ -17,8 +17,12 @@ use super::Failure;
 /// Record every boxpush topic into a rosbag2 bag until Ctrl-C (SIGINT) or SIGTERM.
 ///
 /// Subscribes to /box_world/state, /team/push_choice, /box_world/rotation,
-/// /analyst/entropy_report and /box_world/diagnostics with reliable readers (best-effort publishers are
-/// not matched) and writes every message, with its receive time as log time
+/// /analyst/entropy_report and /box_world/diagnostics, and to the
+/// visualization topics /box_world/markers (visualization_msgs/MarkerArray),
+/// /tf (tf2_msgs/TFMessage), /analyst/action_maps and
+/// /analyst/effective_entropy (sensor_msgs/Image), with reliable readers
+/// (best-effort publishers are not matched; the latched topics are read
+/// transient-local) and writes every message, with its receive time as log time
 /// and the sender's DDS timestamp as publish time. The bag is flushed every
 /// second: if the recorder is killed, `boxpush bag recover` saves all but the
 /// last second. On SIGINT or SIGTERM the bag is finished and a summary printed.

@@ -8,18 +8,29 @@
 //!   [`BagWriter::finish`] writes the summary and the final metadata.yaml atomically.
 //! - [`BagReader`] opens a bag directory (MCAP or sqlite3 storage, e.g. bags written by
 //!   Python rosbags), a bare `.mcap` or `.db3` file, checks that it holds boxpush's topics
-//!   and types, and iterates messages in log-time order, decoded into `boxpush_msgs` types.
+//!   and types ([`ProjectType`]), and iterates messages in log-time order, decoded into
+//!   `boxpush_msgs` types ([`BoxpushMessage`]).
 //! - [`recover()`] rewrites the readable part of a bag whose writer was killed and reports what
 //!   was lost.
-//! - [`node`] is the recorder node itself (`boxpush record`): it subscribes to every boxpush
-//!   topic and writes what arrives through [`BagWriter`], flushing every second and
-//!   finishing the bag on SIGINT or SIGTERM.
+//! - [`node`] is the recorder node itself (`boxpush record`, `boxpush launch --record`): it
+//!   subscribes to every boxpush topic and writes what arrives through [`BagWriter`],
+//!   flushing every second and finishing the bag on SIGINT or SIGTERM. The topics
+//!   ([`node::recorded_topics`]): `/box_world/state`, `/team/push_choice`,
+//!   `/box_world/rotation`, `/analyst/entropy_report` and `/box_world/diagnostics`
+//!   (boxpush_msgs types), then the visualization topics in standard ROS 2 Jazzy types:
+//!   `/box_world/markers` (`visualization_msgs/msg/MarkerArray`, from the world's two
+//!   writers), `/tf` (`tf2_msgs/msg/TFMessage`), `/analyst/action_maps` and
+//!   `/analyst/effective_entropy` (`sensor_msgs/msg/Image`). Each topic's MCAP schema is its
+//!   type's full `ros2msg` text with every nested type (as rosbag2 writes it), so Foxglove,
+//!   rosbags and `ros2 bag` decode the bag without the packages installed; its RIHS01 hash
+//!   is Jazzy's (tests: `tests/jazzy_msgs.rs`, `tests/visualization.rs`).
 //!
 //! The [`node`] module is the only part of the crate that talks to DDS, and it only
 //! subscribes: nothing here ever publishes. The rest only moves bytes between files and
 //! message values. The crate never interprets what it reads (the analyst does the
-//! analysis), and never panics on any input file: damage of any kind is a [`BagError`]
-//! naming the file and, where it can, the byte offset or topic.
+//! analysis; offline analysis passes over the visualization topics), and never panics on any
+//! input file: damage of any kind is a [`BagError`] naming the file and, where it can, the
+//! byte offset or topic.
 
 #![deny(missing_docs)]
 

@@ -3,13 +3,23 @@
 //! [`BagWriter`]. This module is the only part of the crate that talks to DDS; it subscribes
 //! and never publishes.
 //!
+//! - **Topics** ([`recorded_topics`]): the world's state, the team's choices, the rotation
+//!   events, the analyst's entropy report and the world's lockstep diagnostics (boxpush_msgs
+//!   types), then the visualization topics in standard ROS 2 types: the world's markers
+//!   (`visualization_msgs/msg/MarkerArray`), `/tf` (`tf2_msgs/msg/TFMessage`) and the
+//!   analyst's two images (`sensor_msgs/msg/Image`). Every topic is in the bag from the
+//!   start, with its full `ros2msg` schema (nested types included) and its RIHS01 hash,
+//!   whether or not anything arrives on it.
 //! - **Domain:** the [`Context`] is built with the domain id given in [`RecorderOptions`]
 //!   (ros2-client's `Context::new()` would always use 0 and ignores `ROS_DOMAIN_ID`);
 //!   [`domain_id_from_env`] reads `ROS_DOMAIN_ID` the way rcl does (`boxpush_node`'s rule).
-//! - **QoS:** one reader per topic, with the QoS that [`subscription_qos`] builds field by
-//!   field from the intents in `boxpush_msgs::topics`. Every reader is reliable, and a
-//!   reliable reader does not match a best-effort writer: a foreign best-effort publisher on a
-//!   boxpush topic is not recorded (boxpush's own publishers are all reliable).
+//! - **QoS:** one reader per topic, with the QoS of boxpush's own publishers on it
+//!   (`boxpush_node::topic::qos`, from the intents in `boxpush_msgs::topics`) but a deeper
+//!   history ([`subscription_qos`]). Every reader is reliable, and a reliable reader does not
+//!   match a best-effort writer: a foreign best-effort publisher on a boxpush topic is not
+//!   recorded (boxpush's own publishers are all reliable). The latched topics (the entropy
+//!   report, the markers, the images) are read transient-local, so a recorder started late
+//!   still gets their latest samples (both of the markers' writers' latest).
 //! - **Times:** a message's log time is the wall clock (nanoseconds since the Unix epoch)
 //!   when the recorder takes it from its reader, nudged forward by a nanosecond when the
 //!   clock repeats or steps back, so that log-time order is exactly the order of arrival;
@@ -34,11 +44,13 @@ use std::path::PathBuf;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use boxpush_msgs::{
-    to_cdr, BoxState, EntropyReport, LockstepStatus, PushChoice, RosMessage, RotationEvent,
-    DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    to_cdr, BoxState, EntropyReport, Image, LockstepStatus, MarkerArray, PushChoice, RosMessage,
+    RotationEvent, TFMessage, ACTION_MAP_IMAGE_TOPIC, DIAGNOSTICS_TOPIC, ENTROPY_IMAGE_TOPIC,
+    ENTROPY_REPORT_TOPIC, MARKERS_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC, TF_TOPIC,
 };
+use boxpush_node::topic::latched;
 use futures::stream::{self, LocalBoxStream, Stream, StreamExt};
-use ros2_client::qos::{Durability, History, Liveliness, Reliability, WhenFull};
+use ros2_client::qos::History;
 use ros2_client::{
     Context, ContextOptions, MessageInfo, MessageTypeName, Name, Node, NodeName, NodeOptions,
     QosProfile as RosQos, ReadError, ReadResult, Subscription,
@@ -56,10 +68,14 @@ pub const NODE_NAMESPACE: &str = "/boxpush";
 pub const NODE_NAME: &str = "recorder";
 /// How often the bag is flushed by default: what a SIGKILL can lose at most.
 pub const DEFAULT_FLUSH_INTERVAL: Duration = Duration::from_secs(1);
-/// History depth of every recorder reader: at least each topic's intended depth (10, the
-/// team size of at most 20, 1000, 1), so the reader's cache never overwrites a sample while
-/// the recorder is busy flushing the bag.
+/// History depth of every recorder reader but the images': at least each topic's intended
+/// depth (10, the team size of at most 20, 1000, 1, 100), so the reader's cache never
+/// overwrites a sample while the recorder is busy flushing the bag.
 pub const READER_DEPTH: usize = 1000;
+/// History depth of the readers of the analyst's images: they come once per report (at
+/// least seconds apart) but can be hundreds of kilobytes each, so a few are plenty and a
+/// thousand would be a needless memory ceiling.
+pub const IMAGE_READER_DEPTH: usize = 10;
 /// The `custom_data` key of metadata.yaml under which the recorder notes its domain id.
 pub const DOMAIN_ID_KEY: &str = "boxpush.domain_id";
 
@@ -203,77 +219,92 @@ pub struct RecordedTopic {
     pub offered_qos: QosProfile,
 }
 
-/// Every topic the recorder subscribes to, in the order the bag lists them.
+/// Every topic the recorder subscribes to, in the order the bag lists them: boxpush_msgs'
+/// topics first (their channel ids and metadata entries as in bags of earlier builds), then
+/// the visualization topics.
 pub fn recorded_topics() -> Vec<RecordedTopic> {
-    let topic = |topic: &'static str, type_name: String, offered_qos: QosProfile| RecordedTopic {
+    let topic = |topic: &'static str, type_name: String, depth: u64| RecordedTopic {
         topic,
         type_name,
         subscription_qos: subscription_qos(topic),
-        offered_qos,
+        offered_qos: offered_qos(topic, depth),
     };
+    // The offered depths of the first five are the intents' numbers as earlier bags store
+    // them (the choices': the largest team the configs train, 20); the visualization topics'
+    // are those of boxpush's publishers on them (`boxpush_node::topic::depth`).
+    let depth = |topic: &str| boxpush_node::topic::depth(topic) as u64;
     vec![
+        topic(STATE_TOPIC, BoxState::ros_type_name(), 10),
+        topic(PUSH_CHOICE_TOPIC, PushChoice::ros_type_name(), 20),
+        topic(ROTATION_TOPIC, RotationEvent::ros_type_name(), 1000),
+        topic(ENTROPY_REPORT_TOPIC, EntropyReport::ros_type_name(), 1),
+        topic(DIAGNOSTICS_TOPIC, LockstepStatus::ros_type_name(), 100),
         topic(
-            STATE_TOPIC,
-            BoxState::ros_type_name(),
-            QosProfile::reliable_keep_last(10),
+            MARKERS_TOPIC,
+            MarkerArray::ros_type_name(),
+            depth(MARKERS_TOPIC),
         ),
-        // Depth: the largest team the configs train (20); the intent is "at least the team
-        // size".
+        topic(TF_TOPIC, TFMessage::ros_type_name(), depth(TF_TOPIC)),
         topic(
-            PUSH_CHOICE_TOPIC,
-            PushChoice::ros_type_name(),
-            QosProfile::reliable_keep_last(20),
-        ),
-        topic(
-            ROTATION_TOPIC,
-            RotationEvent::ros_type_name(),
-            QosProfile::reliable_keep_last(1000),
-        ),
-        topic(
-            ENTROPY_REPORT_TOPIC,
-            EntropyReport::ros_type_name(),
-            QosProfile::reliable_keep_last(1).transient_local(),
+            ACTION_MAP_IMAGE_TOPIC,
+            Image::ros_type_name(),
+            depth(ACTION_MAP_IMAGE_TOPIC),
         ),
         topic(
-            DIAGNOSTICS_TOPIC,
-            LockstepStatus::ros_type_name(),
-            QosProfile::reliable_keep_last(100),
+            ENTROPY_IMAGE_TOPIC,
+            Image::ros_type_name(),
+            depth(ENTROPY_IMAGE_TOPIC),
         ),
     ]
 }
 
-/// The QoS of the recorder's reader on `topic`, from the intents in `boxpush_msgs::topics`.
+/// Declares every topic of [`recorded_topics`] in `bag`, in its order, each with its type's
+/// full `ros2msg` schema text (nested types included), its RIHS01 hash and its offered QoS:
+/// what [`record`] does before the first sample arrives. Tests use it to write bags laid
+/// out as the recorder's.
+pub fn add_recorded_topics(bag: &mut BagWriter) -> Result<(), BagError> {
+    let plan = recorded_topics();
+    let qos = |i: usize| [plan[i].offered_qos.clone()];
+    bag.add_topic::<BoxState>(plan[0].topic, &qos(0))?;
+    bag.add_topic::<PushChoice>(plan[1].topic, &qos(1))?;
+    bag.add_topic::<RotationEvent>(plan[2].topic, &qos(2))?;
+    bag.add_topic::<EntropyReport>(plan[3].topic, &qos(3))?;
+    bag.add_topic::<LockstepStatus>(plan[4].topic, &qos(4))?;
+    bag.add_topic::<MarkerArray>(plan[5].topic, &qos(5))?;
+    bag.add_topic::<TFMessage>(plan[6].topic, &qos(6))?;
+    bag.add_topic::<Image>(plan[7].topic, &qos(7))?;
+    bag.add_topic::<Image>(plan[8].topic, &qos(8))
+}
+
+/// The profile stored as `topic`'s `offered_qos_profiles`: reliable keep-last `depth`,
+/// transient-local where the topic is latched, rmw's defaults elsewhere.
+fn offered_qos(topic: &str, depth: u64) -> QosProfile {
+    let profile = QosProfile::reliable_keep_last(depth);
+    if latched(topic) {
+        profile.transient_local()
+    } else {
+        profile
+    }
+}
+
+/// The QoS of the recorder's reader on `topic`: that of boxpush's own publishers and
+/// subscriptions on it (`boxpush_node::topic::qos`: reliable; transient-local for the
+/// latched topics, so a recorder started late still gets their latest samples, volatile
+/// elsewhere; infinite deadline, lifespan and lease, automatic liveliness, which match every
+/// writer), with a deeper history: keep-last [`READER_DEPTH`] ([`IMAGE_READER_DEPTH`] for the
+/// images), so nothing is overwritten in the reader's cache while the recorder flushes.
+///
+/// DDS does not match a reliable reader with a best-effort writer, so best-effort
+/// publishers (not boxpush's) go unrecorded rather than recorded with silent gaps; a
+/// volatile reader matches volatile and transient-local writers alike.
 pub fn subscription_qos(topic: &str) -> RosQos {
+    let depth = match topic {
+        ACTION_MAP_IMAGE_TOPIC | ENTROPY_IMAGE_TOPIC => IMAGE_READER_DEPTH,
+        _ => READER_DEPTH,
+    };
     RosQos {
-        // Reliable: every topic's intent is that every sample arrives. DDS does not match a
-        // reliable reader with a best-effort writer, so best-effort publishers (not boxpush's)
-        // go unrecorded rather than recorded with silent gaps. (`when_full` only acts on
-        // writers.)
-        reliability: Reliability::Reliable {
-            when_full: WhenFull::DEFAULT,
-        },
-        // Transient-local for the entropy report only, so a recorder started after the analyst
-        // still gets the latest report; volatile elsewhere (a volatile reader matches volatile
-        // and transient-local writers, while a transient-local one matches only the latter).
-        durability: if topic == ENTROPY_REPORT_TOPIC {
-            Durability::TransientLocal
-        } else {
-            Durability::Volatile
-        },
-        // Keep-last READER_DEPTH: at least every intent's depth, so nothing is overwritten in
-        // the reader's cache while the recorder flushes.
-        history: History::KeepLast {
-            depth: READER_DEPTH,
-        },
-        // Infinite deadline: the topics are event-driven, and an infinite requested deadline
-        // matches any offered one.
-        deadline: None,
-        // Infinite lifespan: no sample expires before the recorder takes it.
-        lifespan: None,
-        // Automatic liveliness with an infinite lease: the weakest request, matching every
-        // writer.
-        liveliness: Liveliness::Automatic,
-        liveliness_lease: None,
+        history: History::KeepLast { depth },
+        ..boxpush_node::topic::qos(topic)
     }
 }
 
@@ -495,6 +526,10 @@ struct Readers {
     rotation: Subscription<RotationEvent>,
     entropy_report: Subscription<EntropyReport>,
     diagnostics: Subscription<LockstepStatus>,
+    markers: Subscription<MarkerArray>,
+    tf: Subscription<TFMessage>,
+    action_maps: Subscription<Image>,
+    entropy_image: Subscription<Image>,
 }
 
 fn subscribe<T: RosMessage + 'static>(
@@ -530,17 +565,17 @@ where
         .custom_data
         .insert(DOMAIN_ID_KEY.to_owned(), options.domain_id.to_string());
     let mut bag = BagWriter::create(&options.bag_dir, writer_options)?;
-    bag.add_topic::<BoxState>(plan[0].topic, &[plan[0].offered_qos.clone()])?;
-    bag.add_topic::<PushChoice>(plan[1].topic, &[plan[1].offered_qos.clone()])?;
-    bag.add_topic::<RotationEvent>(plan[2].topic, &[plan[2].offered_qos.clone()])?;
-    bag.add_topic::<EntropyReport>(plan[3].topic, &[plan[3].offered_qos.clone()])?;
-    bag.add_topic::<LockstepStatus>(plan[4].topic, &[plan[4].offered_qos.clone()])?;
+    add_recorded_topics(&mut bag)?;
     let schemas = [
         BoxState::schema_text(),
         PushChoice::schema_text(),
         RotationEvent::schema_text(),
         EntropyReport::schema_text(),
         LockstepStatus::schema_text(),
+        MarkerArray::schema_text(),
+        TFMessage::schema_text(),
+        Image::schema_text(),
+        Image::schema_text(),
     ];
     let mut recording = Recording {
         bag,
@@ -609,6 +644,10 @@ where
             rotation: subscribe(&mut node, &plan[2])?,
             entropy_report: subscribe(&mut node, &plan[3])?,
             diagnostics: subscribe(&mut node, &plan[4])?,
+            markers: subscribe(&mut node, &plan[5])?,
+            tf: subscribe(&mut node, &plan[6])?,
+            action_maps: subscribe(&mut node, &plan[7])?,
+            entropy_image: subscribe(&mut node, &plan[8])?,
         })
     })() {
         Ok(readers) => readers,
@@ -664,6 +703,10 @@ where
         events(2, readers.rotation.async_stream()),
         events(3, readers.entropy_report.async_stream()),
         events(4, readers.diagnostics.async_stream()),
+        events(5, readers.markers.async_stream()),
+        events(6, readers.tf.async_stream()),
+        events(7, readers.action_maps.async_stream()),
+        events(8, readers.entropy_image.async_stream()),
     ]);
     let flush_every = options.flush_interval.max(Duration::from_millis(1));
     let mut flush =
@@ -701,7 +744,11 @@ fn drain_all(recording: &mut Recording, readers: &Readers) -> Result<(), BagErro
     recording.drain(1, &readers.push_choice)?;
     recording.drain(2, &readers.rotation)?;
     recording.drain(3, &readers.entropy_report)?;
-    recording.drain(4, &readers.diagnostics)
+    recording.drain(4, &readers.diagnostics)?;
+    recording.drain(5, &readers.markers)?;
+    recording.drain(6, &readers.tf)?;
+    recording.drain(7, &readers.action_maps)?;
+    recording.drain(8, &readers.entropy_image)
 }
 
 /// Drops the node (which tells the spinner to stop and withdraws the node from the ROS graph),
@@ -732,6 +779,7 @@ async fn leave_domain(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ros2_client::qos::{Durability, Liveliness, Reliability};
 
     #[test]
     fn log_times_strictly_increase() {
@@ -764,6 +812,9 @@ mod tests {
         check::<PushChoice>();
         check::<RotationEvent>();
         check::<EntropyReport>();
+        check::<MarkerArray>();
+        check::<TFMessage>();
+        check::<Image>();
     }
 
     #[test]
@@ -777,7 +828,11 @@ mod tests {
                 PUSH_CHOICE_TOPIC,
                 ROTATION_TOPIC,
                 ENTROPY_REPORT_TOPIC,
-                DIAGNOSTICS_TOPIC
+                DIAGNOSTICS_TOPIC,
+                MARKERS_TOPIC,
+                TF_TOPIC,
+                ACTION_MAP_IMAGE_TOPIC,
+                ENTROPY_IMAGE_TOPIC,
             ]
         );
         for topic in &topics {
@@ -788,11 +843,27 @@ mod tests {
             };
             assert!(depth as u64 >= topic.offered_qos.depth, "{}", topic.topic);
             assert_eq!(topic.offered_qos.reliability, "reliable");
-            let transient = topic.topic == ENTROPY_REPORT_TOPIC;
+            let transient = matches!(
+                topic.topic,
+                ENTROPY_REPORT_TOPIC | MARKERS_TOPIC | ACTION_MAP_IMAGE_TOPIC | ENTROPY_IMAGE_TOPIC
+            );
             assert_eq!(qos.durability == Durability::TransientLocal, transient);
+            // Everything but the depth is what boxpush's publishers offer.
+            assert_eq!(
+                RosQos {
+                    history: boxpush_node::topic::qos(topic.topic).history,
+                    ..qos.clone()
+                },
+                boxpush_node::topic::qos(topic.topic),
+                "{}",
+                topic.topic
+            );
             assert_eq!(topic.offered_qos.durability == "transient_local", transient);
             assert_eq!(qos.deadline, None);
             assert_eq!(qos.liveliness, Liveliness::Automatic);
+            if topic.type_name == Image::ros_type_name() {
+                assert_eq!(depth, IMAGE_READER_DEPTH, "{}", topic.topic);
+            }
             assert_eq!(
                 crate::ProjectType::of_topic(topic.topic).map(|t| t.type_name()),
                 Some(topic.type_name.clone())

@@ -1,15 +1,18 @@
-//! The project's message types as a closed set: which type names are boxpush's, which topic
-//! carries which type, and decoding a payload into the right Rust type.
+//! The project's message types as a closed set: which type names are boxpush's (its own
+//! boxpush_msgs types, and the standard Jazzy types it publishes for RViz and Foxglove),
+//! which topic carries which type, and decoding a payload into the right Rust type.
 
 use boxpush_msgs::{
-    from_cdr, BoxState, EntropyReport, EntropyRow, LockstepStatus, MsgError, PushChoice,
-    RosMessage, RotationEvent, DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC,
-    ROTATION_TOPIC, STATE_TOPIC,
+    from_cdr, BoxState, EntropyReport, EntropyRow, Image, LockstepStatus, MarkerArray, MsgError,
+    PushChoice, RosMessage, RotationEvent, TFMessage, ACTION_MAP_IMAGE_TOPIC, DIAGNOSTICS_TOPIC,
+    ENTROPY_IMAGE_TOPIC, ENTROPY_REPORT_TOPIC, MARKERS_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC,
+    STATE_TOPIC, TF_TOPIC,
 };
 
 use crate::type_hash::type_hash;
 
-/// One of boxpush_msgs' message types.
+/// One of the message types boxpush publishes: boxpush_msgs' own, and the standard ROS 2
+/// types of its visualization topics (markers, `/tf`, the analyst's images).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum ProjectType {
     /// `boxpush_msgs/msg/BoxState`.
@@ -24,17 +27,26 @@ pub enum ProjectType {
     EntropyReport,
     /// `boxpush_msgs/msg/LockstepStatus`.
     LockstepStatus,
+    /// `visualization_msgs/msg/MarkerArray` (the world's markers).
+    MarkerArray,
+    /// `tf2_msgs/msg/TFMessage` (the world's `/tf`).
+    TFMessage,
+    /// `sensor_msgs/msg/Image` (the analyst's action maps and entropy plot).
+    Image,
 }
 
 impl ProjectType {
     /// Every project message type.
-    pub const ALL: [ProjectType; 6] = [
+    pub const ALL: [ProjectType; 9] = [
         ProjectType::BoxState,
         ProjectType::PushChoice,
         ProjectType::RotationEvent,
         ProjectType::EntropyRow,
         ProjectType::EntropyReport,
         ProjectType::LockstepStatus,
+        ProjectType::MarkerArray,
+        ProjectType::TFMessage,
+        ProjectType::Image,
     ];
 
     /// The type with this ROS 2 name (`boxpush_msgs/msg/BoxState`), if it is one of ours.
@@ -51,6 +63,9 @@ impl ProjectType {
             ProjectType::EntropyRow => EntropyRow::ros_type_name(),
             ProjectType::EntropyReport => EntropyReport::ros_type_name(),
             ProjectType::LockstepStatus => LockstepStatus::ros_type_name(),
+            ProjectType::MarkerArray => MarkerArray::ros_type_name(),
+            ProjectType::TFMessage => TFMessage::ros_type_name(),
+            ProjectType::Image => Image::ros_type_name(),
         }
     }
 
@@ -63,6 +78,9 @@ impl ProjectType {
             ProjectType::EntropyRow => type_hash::<EntropyRow>(),
             ProjectType::EntropyReport => type_hash::<EntropyReport>(),
             ProjectType::LockstepStatus => type_hash::<LockstepStatus>(),
+            ProjectType::MarkerArray => type_hash::<MarkerArray>(),
+            ProjectType::TFMessage => type_hash::<TFMessage>(),
+            ProjectType::Image => type_hash::<Image>(),
         }
     }
 
@@ -74,18 +92,25 @@ impl ProjectType {
             ROTATION_TOPIC => Some(ProjectType::RotationEvent),
             ENTROPY_REPORT_TOPIC => Some(ProjectType::EntropyReport),
             DIAGNOSTICS_TOPIC => Some(ProjectType::LockstepStatus),
+            MARKERS_TOPIC => Some(ProjectType::MarkerArray),
+            TF_TOPIC => Some(ProjectType::TFMessage),
+            ACTION_MAP_IMAGE_TOPIC | ENTROPY_IMAGE_TOPIC => Some(ProjectType::Image),
             _ => None,
         }
     }
 
     /// The project's topics, for messages.
-    pub fn project_topics() -> [&'static str; 5] {
+    pub fn project_topics() -> [&'static str; 9] {
         [
             STATE_TOPIC,
             PUSH_CHOICE_TOPIC,
             ROTATION_TOPIC,
             ENTROPY_REPORT_TOPIC,
             DIAGNOSTICS_TOPIC,
+            MARKERS_TOPIC,
+            TF_TOPIC,
+            ACTION_MAP_IMAGE_TOPIC,
+            ENTROPY_IMAGE_TOPIC,
         ]
     }
 
@@ -98,6 +123,9 @@ impl ProjectType {
             ProjectType::EntropyRow => BoxpushMessage::EntropyRow(from_cdr(cdr)?),
             ProjectType::EntropyReport => BoxpushMessage::EntropyReport(from_cdr(cdr)?),
             ProjectType::LockstepStatus => BoxpushMessage::LockstepStatus(from_cdr(cdr)?),
+            ProjectType::MarkerArray => BoxpushMessage::MarkerArray(from_cdr(cdr)?),
+            ProjectType::TFMessage => BoxpushMessage::TFMessage(from_cdr(cdr)?),
+            ProjectType::Image => BoxpushMessage::Image(from_cdr(cdr)?),
         })
     }
 }
@@ -117,6 +145,12 @@ pub enum BoxpushMessage {
     EntropyReport(EntropyReport),
     /// box_world's lockstep diagnostics.
     LockstepStatus(LockstepStatus),
+    /// box_world's markers (scenery or moving parts).
+    MarkerArray(MarkerArray),
+    /// box_world's transform of the box frame.
+    TFMessage(TFMessage),
+    /// One of the analyst's images.
+    Image(Image),
 }
 
 impl BoxpushMessage {
@@ -129,6 +163,9 @@ impl BoxpushMessage {
             BoxpushMessage::EntropyRow(_) => ProjectType::EntropyRow,
             BoxpushMessage::EntropyReport(_) => ProjectType::EntropyReport,
             BoxpushMessage::LockstepStatus(_) => ProjectType::LockstepStatus,
+            BoxpushMessage::MarkerArray(_) => ProjectType::MarkerArray,
+            BoxpushMessage::TFMessage(_) => ProjectType::TFMessage,
+            BoxpushMessage::Image(_) => ProjectType::Image,
         }
     }
 }
@@ -148,6 +185,26 @@ mod tests {
             Some(ProjectType::BoxState)
         );
         assert_eq!(ProjectType::of_topic("/chatter"), None);
+        assert_eq!(
+            ProjectType::of_topic(MARKERS_TOPIC),
+            Some(ProjectType::MarkerArray)
+        );
+        assert_eq!(
+            ProjectType::of_topic(TF_TOPIC),
+            Some(ProjectType::TFMessage)
+        );
+        for topic in [ACTION_MAP_IMAGE_TOPIC, ENTROPY_IMAGE_TOPIC] {
+            assert_eq!(ProjectType::of_topic(topic), Some(ProjectType::Image));
+        }
+        assert_eq!(
+            ProjectType::from_type_name("visualization_msgs/msg/MarkerArray"),
+            Some(ProjectType::MarkerArray)
+        );
+        // A nested standard type is not a topic's type.
+        assert_eq!(
+            ProjectType::from_type_name("visualization_msgs/msg/Marker"),
+            None
+        );
         for topic in ProjectType::project_topics() {
             assert!(ProjectType::of_topic(topic).is_some());
         }

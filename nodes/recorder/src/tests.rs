@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use boxpush_msgs::{
     to_cdr, BoxState, EntropyReport, EntropyRow, LockstepStatus, PushChoice, RosMessage,
-    RotationEvent, DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, PUSH_CHOICE_TOPIC, ROTATION_TOPIC,
-    STATE_TOPIC,
+    RotationEvent, ACTION_MAP_IMAGE_TOPIC, DIAGNOSTICS_TOPIC, ENTROPY_REPORT_TOPIC, MARKERS_TOPIC,
+    PUSH_CHOICE_TOPIC, ROTATION_TOPIC, STATE_TOPIC, TF_TOPIC,
 };
 use serde_yaml_ng::Value;
 
@@ -131,6 +131,9 @@ fn topic_of(msg: &BoxpushMessage) -> &'static str {
         BoxpushMessage::EntropyReport(_) => ENTROPY_REPORT_TOPIC,
         BoxpushMessage::EntropyRow(_) => ROW_TOPIC,
         BoxpushMessage::LockstepStatus(_) => DIAGNOSTICS_TOPIC,
+        BoxpushMessage::MarkerArray(_) => MARKERS_TOPIC,
+        BoxpushMessage::TFMessage(_) => TF_TOPIC,
+        BoxpushMessage::Image(_) => ACTION_MAP_IMAGE_TOPIC,
     }
 }
 
@@ -143,6 +146,9 @@ fn write_one(bag: &mut BagWriter, t: u64, msg: &BoxpushMessage) {
         BoxpushMessage::EntropyReport(m) => bag.write(topic, t, m),
         BoxpushMessage::EntropyRow(m) => bag.write(topic, t, m),
         BoxpushMessage::LockstepStatus(m) => bag.write(topic, t, m),
+        BoxpushMessage::MarkerArray(m) => bag.write(topic, t, m),
+        BoxpushMessage::TFMessage(m) => bag.write(topic, t, m),
+        BoxpushMessage::Image(m) => bag.write(topic, t, m),
     }
     .unwrap();
 }
@@ -518,6 +524,9 @@ fn mcap_file_has_rosbag2s_records() {
             BoxpushMessage::EntropyReport(m) => to_cdr(m),
             BoxpushMessage::EntropyRow(m) => to_cdr(m),
             BoxpushMessage::LockstepStatus(m) => to_cdr(m),
+            BoxpushMessage::MarkerArray(m) => to_cdr(m),
+            BoxpushMessage::TFMessage(m) => to_cdr(m),
+            BoxpushMessage::Image(m) => to_cdr(m),
         })
         .map(|b| b.unwrap())
         .collect();

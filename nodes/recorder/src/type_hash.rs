@@ -2,11 +2,14 @@
 //! `type_description_hash` (metadata.yaml) and `topic_type_hash` (MCAP channel metadata).
 //!
 //! The hash is the SHA-256 of a JSON text describing the type's fields and, sorted by name,
-//! every type it nests (REP 2011; rosidl_generator_type_description). Comments, constants and
-//! default values are not part of it, so two texts that differ only there hash alike. The JSON
+//! every type it nests (REP 2011; rosidl_generator_type_description). Comments, constants
+//! (`int32 ARROW=0`, `string S = "x"`) and default values (`float64 w 1`) are not part of it:
+//! the type description has no constants, and the generator deletes each field's
+//! `default_value` before hashing. So two texts that differ only there hash alike. The JSON
 //! is written as Python's `json.dumps` writes it (`", "` and `": "` separators), because that
 //! is what the reference implementation hashes. `tests/python_readers.rs` checks the result
-//! against Python rosbags' `Typestore.hash_rihs01`.
+//! against Python rosbags' `Typestore.hash_rihs01`, and `tests/jazzy_msgs.rs` against the
+//! hashes the Jazzy generators wrote for boxpush_msgs and for the standard types.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -262,6 +265,56 @@ mod tests {
         assert_eq!(plain, commented);
         let renamed = rihs01_from_ros2msg_schema("p/msg/T", "uint8 c\nfloat64[3] b\n").unwrap();
         assert_ne!(plain, renamed);
+    }
+
+    #[test]
+    fn default_values_and_every_constant_form_leave_the_hash_alone() {
+        let plain =
+            rihs01_from_ros2msg_schema("p/msg/T", "float64 w\nstring s\nint32[] v\nuint8[3] a\n")
+                .unwrap();
+        let decorated = rihs01_from_ros2msg_schema(
+            "p/msg/T",
+            "int32 ARROW=0\nint32 SPACED = -3\nstring NAME=\"a=b # c\"\nstring OTHER = 'x'\n\
+             float64 w 1\nstring s \"a # b\"  # the comment\nint32[] v [1, 2, 3]\n\
+             uint8[3] a [0, 1, 2]\n",
+        )
+        .unwrap();
+        assert_eq!(plain, decorated);
+    }
+
+    /// The Jazzy hashes of the standard types boxpush publishes: Quaternion has default
+    /// values, Marker constants. From the type description files of the Jazzy wheels
+    /// (`share/<pkg>/msg/<Type>.json`, visualization_msgs and sensor_msgs 5.3.6; tests/
+    /// jazzy_msgs.rs reads them there) and, for TFMessage, which has no wheel, from rosbags
+    /// 0.11.9's Jazzy typestore (`hash_rihs01`), which agrees with the wheels on the others.
+    #[test]
+    fn standard_types_hash_as_jazzy_does() {
+        use boxpush_msgs::{Image, Marker, MarkerArray, Quaternion, TFMessage};
+        let cases = [
+            (
+                type_hash::<Quaternion>(),
+                "RIHS01_8a765f66778c8ff7c8ab94afcc590a2ed5325a1d9a076ffff38fbce36f458684",
+            ),
+            (
+                type_hash::<Marker>(),
+                "RIHS01_45b13ccf791f225962bf74e746f9644518855d783a6f42ba0cc14fde2b4f3ce0",
+            ),
+            (
+                type_hash::<MarkerArray>(),
+                "RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf",
+            ),
+            (
+                type_hash::<Image>(),
+                "RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47",
+            ),
+            (
+                type_hash::<TFMessage>(),
+                "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+            ),
+        ];
+        for (ours, jazzy) in cases {
+            assert_eq!(ours, jazzy);
+        }
     }
 
     #[test]

@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Checks boxpush's CDR bytes and type hashes against real ROS 2 Jazzy, for
 tests/jazzy_msgs.rs: the boxpush_msgs types that the Jazzy toolchain generated
-from msgs/ (scripts/jazzy-env.sh builds them), serialized by rclpy 7.1.6.
+from msgs/ (scripts/jazzy-env.sh builds them), and the standard types boxpush
+publishes for RViz and Foxglove as the Jazzy wheels ship them (builtin_interfaces,
+std_msgs, geometry_msgs, sensor_msgs, visualization_msgs), serialized by rclpy
+7.1.6.
 
 Usage: jazzy_msgs.py DIR     (run with .venv-jazzy/bin/jazzy-python)
 
@@ -13,15 +16,23 @@ each case this builds the generated type from the JSON, and
 - lists the positions of the CDR alignment padding in those bytes, from the
   generated type's layout (rosidl SLOT_TYPES) and the CDR rules: Fast CDR
   leaves padding bytes unwritten (they hold whatever the buffer held) and
-  rmw_fastrtps pads the end to a multiple of 4, so only the other bytes can be
-  compared;
+  rmw_fastrtps pads the end of a fixed-size type (no string or sequence
+  anywhere in it: its "plain" types, whose size it takes as the maximum
+  serialized size, a multiple of 4) to a multiple of 4, so only the other
+  bytes can be compared;
 - decodes our bytes with deserialize_message and compares every field with the
-  JSON, bit for bit (floats by their IEEE bytes, so -0.0 is not 0.0).
+  JSON, bit for bit (floats by their IEEE bytes, so -0.0 is not 0.0; float32
+  fields as float32).
 It also reads the RIHS01 hash of every type from the type description files
-rosidl_generator_type_description installed (share/boxpush_msgs/*/*.json).
+rosidl_generator_type_description installed (share/boxpush_msgs/*/*.json, and
+share/<pkg>/msg/<Type>.json of each standard type in the manifest, which also
+list the hashes of the types it nests), and each standard type's .msg file
+without its comments and blank lines (what a ros2msg reader and the hash use).
 
-Writes DIR/report.json: {"cases": {name: {"padding": [byte positions], "problems": [...]}},
-"hashes": {type name: "RIHS01_..."}, "rclpy": version}. Exits 0 when it could
+Writes DIR/report.json: {"cases": {name: {"padding": [byte positions], "end_padded": bool,
+"problems": [...]}},
+"hashes": {type name: "RIHS01_..."}, "definitions": {type name: "text"},
+"rclpy": version}. Exits 0 when it could
 check everything (mismatches are reported, for the Rust side to judge), 2 on
 a set-up problem.
 """
@@ -35,7 +46,8 @@ import sys
 
 try:
     import rclpy
-    from rosidl_parser.definition import AbstractSequence, Array, BasicType, NamespacedType
+    from rosidl_parser.definition import (AbstractGenericString, AbstractSequence, Array,
+                                          BasicType, NamespacedType)
     from rclpy.serialization import deserialize_message, serialize_message
     from ament_index_python.packages import get_package_share_directory
 except ImportError as err:  # pragma: no cover - environment problem
@@ -78,39 +90,41 @@ def build(cls, value: dict):
     return msg
 
 
-def plain(msg):
-    """The message as JSON-like values (numpy and array.array become lists)."""
-    out = {}
-    for field in msg.get_fields_and_field_types():
-        v = getattr(msg, field)
-        if hasattr(v, "get_fields_and_field_types"):
-            v = plain(v)
-        elif not isinstance(v, (bool, int, float, str)):
-            v = [plain(x) if hasattr(x, "get_fields_and_field_types") else x.item()
-                 if hasattr(x, "item") else x for x in v]
-        out[field] = v
-    return out
+def compare_msg(where: str, want: dict, msg, problems: list) -> None:
+    """Compares a decoded message with the JSON it should be, field by field as its
+    generated type lays it out (rosidl SLOT_TYPES)."""
+    names = list(msg.get_fields_and_field_types())
+    if set(names) != set(want):
+        problems.append(f"{where}: fields {sorted(names)} are not {sorted(want)}")
+        return
+    for name, slot in zip(names, msg.SLOT_TYPES):
+        compare_slot(f"{where}.{name}", slot, want[name], getattr(msg, name), problems)
 
 
-def compare(where: str, want, got, problems: list) -> None:
-    if isinstance(want, dict):
-        for k in want:
-            compare(f"{where}.{k}", want[k], got.get(k), problems)
-    elif isinstance(want, list):
-        if not isinstance(got, list) or len(want) != len(got):
+def compare_slot(where: str, slot, want, got, problems: list) -> None:
+    if isinstance(slot, NamespacedType):
+        compare_msg(where, want, got, problems)
+    elif isinstance(slot, (AbstractSequence, Array)):
+        got = list(got)
+        if not isinstance(want, list) or len(want) != len(got):
             problems.append(f"{where}: {got!r} is not {want!r}")
             return
         for i, (w, g) in enumerate(zip(want, got)):
-            compare(f"{where}[{i}]", w, g, problems)
-    elif isinstance(want, bool) or isinstance(got, bool):
+            compare_slot(f"{where}[{i}]", slot.value_type, w, g, problems)
+    elif isinstance(slot, BasicType) and slot.typename in ("float", "double"):
+        # float32 by its 4 IEEE bytes (the JSON holds the shortest text of the float32),
+        # float64 by its 8: -0.0 is not 0.0.
+        code = "<f" if slot.typename == "float" else "<d"
+        if isinstance(got, bool) or not isinstance(got, (int, float)) or \
+                math.isnan(float(got)) or struct.pack(code, float(want)) != struct.pack(code, float(got)):
+            problems.append(f"{where}: {got!r} is not {want!r}")
+    elif isinstance(slot, BasicType) and slot.typename == "boolean":
         if want is not got:
             problems.append(f"{where}: {got!r} is not {want!r}")
-    elif isinstance(want, float) or isinstance(got, float):
-        if not isinstance(got, (int, float)) or math.isnan(float(got)) or \
-                struct.pack("<d", float(want)) != struct.pack("<d", float(got)):
+    else:
+        got = got.item() if hasattr(got, "item") else got
+        if type(got) is not type(want) or got != want:
             problems.append(f"{where}: {got!r} is not {want!r}")
-    elif want != got:
-        problems.append(f"{where}: {got!r} is not {want!r}")
 
 
 # Sizes (and so CDR alignments) of the IDL basic types.
@@ -119,8 +133,21 @@ SIZES = {"boolean": 1, "octet": 1, "char": 1, "uint8": 1, "int8": 1, "uint16": 2
 HEADER = 4  # the encapsulation header; CDR aligns relative to the byte after it
 
 
+def fixed_size(slot) -> bool:
+    """Whether a type (a message, or a field's slot type) has no string or sequence in it."""
+    if hasattr(slot, "SLOT_TYPES"):
+        return all(fixed_size(s) for s in slot.SLOT_TYPES)
+    if isinstance(slot, NamespacedType):
+        module = importlib.import_module(".".join(slot.namespaces))
+        return fixed_size(getattr(module, slot.name))
+    if isinstance(slot, Array):
+        return fixed_size(slot.value_type)
+    return isinstance(slot, BasicType)
+
+
 def padding(msg) -> list:
-    """Byte positions (counting the header) of the alignment padding in msg's XCDR1 bytes."""
+    """Byte positions (counting the header) of the alignment padding in msg's XCDR1 bytes,
+    the end's included when rmw_fastrtps pads it (fixed-size types)."""
     pad = []
 
     def align(pos: int, n: int) -> int:
@@ -135,6 +162,9 @@ def padding(msg) -> list:
             return align(pos, n) + n
         if isinstance(slot, NamespacedType):
             return struct_(value, pos)
+        if isinstance(slot, AbstractGenericString):
+            # A 4-byte length (the NUL included), the UTF-8 bytes, then the NUL.
+            return align(pos, 4) + 4 + len(value.encode("utf-8")) + 1
         if isinstance(slot, AbstractSequence):
             pos = align(pos, 4) + 4
         elif not isinstance(slot, Array):
@@ -149,23 +179,40 @@ def padding(msg) -> list:
         return pos
 
     end = struct_(msg, 0)
-    align(end, 4)
+    if fixed_size(msg):
+        align(end, 4)
     return pad
 
 
-def hashes() -> dict:
+def type_hashes(path: str, found: dict) -> None:
+    """Adds every hash a type description file lists (its type and those it nests)."""
+    with open(path) as f:
+        description = json.load(f)
+    for entry in description["type_hashes"]:
+        found[entry["type_name"]] = entry["hash_string"]
+
+
+def hashes(standard_types: list) -> dict:
     share = get_package_share_directory("boxpush_msgs")
     found = {}
     for kind in ("msg", "srv"):
         folder = os.path.join(share, kind)
         for name in sorted(os.listdir(folder)):
-            if not name.endswith(".json"):
-                continue
-            with open(os.path.join(folder, name)) as f:
-                description = json.load(f)
-            for entry in description["type_hashes"]:
-                found[entry["type_name"]] = entry["hash_string"]
+            if name.endswith(".json"):
+                type_hashes(os.path.join(folder, name), found)
+    for ros_type in standard_types:
+        package, kind, name = ros_type.split("/")
+        type_hashes(os.path.join(get_package_share_directory(package), kind, f"{name}.json"), found)
     return found
+
+
+def definition(ros_type: str) -> str:
+    """The type's .msg file as the wheel installed it, without comments, trailing blanks
+    and empty lines (none of these types has a '#' inside a string constant)."""
+    package, kind, name = ros_type.split("/")
+    with open(os.path.join(get_package_share_directory(package), kind, f"{name}.msg")) as f:
+        lines = [line.split("#", 1)[0].rstrip() for line in f]
+    return "".join(f"{line}\n" for line in lines if line.strip())
 
 
 def main() -> int:
@@ -174,7 +221,10 @@ def main() -> int:
     folder = sys.argv[1]
     with open(os.path.join(folder, "manifest.json")) as f:
         manifest = json.load(f)
-    report = {"cases": {}, "hashes": hashes(), "rclpy": None}
+    standard = sorted({case["ros_type"] for case in manifest
+                       if not case["ros_type"].startswith("boxpush_msgs/")})
+    report = {"cases": {}, "hashes": hashes(standard),
+              "definitions": {t: definition(t) for t in standard}, "rclpy": None}
     try:
         from importlib.metadata import version
         report["rclpy"] = version("ros-rclpy")
@@ -191,9 +241,10 @@ def main() -> int:
         with open(os.path.join(folder, f"{case['name']}.rclpy.cdr"), "wb") as f:
             f.write(theirs)
         problems = []
-        compare(case["name"], value, plain(deserialize_message(ours, cls)), problems)
+        compare_msg(case["name"], value, deserialize_message(ours, cls), problems)
         pad = padding(msg)
-        report["cases"][case["name"]] = {"padding": pad, "problems": problems}
+        report["cases"][case["name"]] = {"padding": pad, "end_padded": fixed_size(msg),
+                                         "problems": problems}
         differ = [i for i in range(max(len(ours), len(theirs)))
                   if i >= len(ours) or i >= len(theirs) or ours[i] != theirs[i]]
         print(f"{case['name']}: {len(ours)} bytes ours, {len(theirs)} rclpy's, differing at "

@@ -169,6 +169,8 @@ fn type_and_value(msg: &BoxpushMessage) -> (String, Value) {
         BoxpushMessage::LockstepStatus(m) => {
             (LockstepStatus::ros_type_name(), serde_json::to_value(m))
         }
+        // tests/visualization.rs has the standard types.
+        other => panic!("no sample of {other:?} here"),
     };
     (type_name, value.unwrap())
 }
@@ -191,6 +193,7 @@ fn write_one(bag: &mut BagWriter, t: u64, topic: &str, msg: &BoxpushMessage) {
         BoxpushMessage::EntropyRow(m) => bag.write(topic, t, m),
         BoxpushMessage::EntropyReport(m) => bag.write(topic, t, m),
         BoxpushMessage::LockstepStatus(m) => bag.write(topic, t, m),
+        other => panic!("no sample of {other:?} here"),
     }
     .unwrap();
 }

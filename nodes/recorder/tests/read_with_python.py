@@ -15,10 +15,17 @@ expected.json (written by tests/python_readers.rs):
   3. rosbags' rosbag2 Reader sees metadata.yaml's counts, times, QoS and type hashes, and each
      type hash is what rosbags itself computes (hash_rihs01) from the interface files;
   4. mcap-ros2-support decodes every message too (DecoderFactory via make_reader, and
-     read_ros2_messages).
+     read_ros2_messages);
+  5. rosbags decodes every message with its own Jazzy typestore (Stores.ROS2_JAZZY: the
+     standard types such as visualization_msgs/msg/MarkerArray, tf2_msgs/msg/TFMessage and
+     sensor_msgs/msg/Image as rosbags defines them, not from the bag's schemas; boxpush_msgs
+     from msgs/msg) to the values written, and its serialize_cdr gives the stored bytes back,
+     byte for byte.
+Hashes (3) and values are compared with that same store. Floats compare bit for bit,
+float32 fields as float32.
 `write` writes CASE_DIR/bag_mcap and CASE_DIR/bag_sqlite3 with rosbags' Writer (metadata
-version 9), types registered from msgs/msg/*.msg with get_types_from_msg, the messages in the
-order given.
+version 9), types from rosbags' Jazzy typestore and msgs/msg/*.msg (get_types_from_msg), the
+messages in the order given.
 
 Prints "ok <check>" per check and exits non-zero naming the message and field on a mismatch.
 """
@@ -67,13 +74,18 @@ def fail(where: str, what: str) -> None:
 
 
 def project_store():
-    """A typestore with boxpush_msgs registered from the interface files."""
-    store = get_typestore(Stores.EMPTY)
+    """rosbags' ROS 2 Jazzy typestore (the standard types) with boxpush_msgs registered from
+    the interface files."""
+    store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
     for path in sorted(MSG_DIR.glob("*.msg")):
         types.update(get_types_from_msg(path.read_text(), f"boxpush_msgs/msg/{path.stem}"))
     store.register(types)
     return store
+
+
+class F32(float):
+    """The value of a float32 field (a double holding it exactly), compared as float32."""
 
 
 def plain(store, typename: str, msg):
@@ -88,13 +100,12 @@ def plain(store, typename: str, msg):
 def plain_field(store, desc, value):
     kind, args = desc
     if kind == Nodetype.BASE:
-        return value.item() if hasattr(value, "item") else value
+        value = value.item() if hasattr(value, "item") else value
+        return F32(value) if args[0] == "float32" else value
     if kind == Nodetype.NAME:
         return plain(store, args, value)
     sub, _count = args
     items = value.tolist() if hasattr(value, "tolist") else list(value)
-    if sub[0] == Nodetype.BASE:
-        return [x.item() if hasattr(x, "item") else x for x in items]
     return [plain_field(store, sub, x) for x in items]
 
 
@@ -116,6 +127,11 @@ def same(where: str, expected, actual) -> None:
     elif isinstance(expected, bool):
         if not isinstance(actual, bool) or actual != expected:
             fail(where, f"{actual!r}, expected {expected!r}")
+    elif isinstance(actual, F32):
+        # The JSON holds the float32's shortest text; both round to the same float32.
+        if not isinstance(expected, (int, float)) or isinstance(expected, bool) or \
+                struct.pack("<f", float(actual)) != struct.pack("<f", float(expected)):
+            fail(where, f"float32 {actual!r}, expected {expected!r}")
     elif isinstance(expected, float) or isinstance(actual, float):
         ok = isinstance(actual, (int, float)) and not isinstance(actual, bool)
         if ok:
@@ -204,6 +220,26 @@ def read(case_dir: Path) -> int:
     if len(errors) == n:
         print("ok Reader metadata and type hashes")
 
+    # 5: rosbags' own Jazzy types, not the bag's schemas; and its encoding of them.
+    label = "rosbags Jazzy typestore"
+    n = len(errors)
+    got = []
+    with Reader(Path(case["bag_dir"])) as reader:
+        for conn, timestamp, raw in reader.messages():
+            try:
+                msg = ours.deserialize_cdr(raw, conn.msgtype)
+                again = bytes(ours.serialize_cdr(msg, conn.msgtype))
+            except Exception as err:
+                fail(label, f"{conn.topic} at {timestamp}: {conn.msgtype} does not decode: {err!r}")
+                continue
+            if again != bytes(raw):
+                fail(label, f"{conn.topic} at {timestamp}: serialize_cdr gives other bytes "
+                            f"({len(again)}, stored {len(raw)})")
+            got.append((timestamp, conn.topic, plain(ours, conn.msgtype, msg)))
+    compare_all(label, expected, got)
+    if len(errors) == n:
+        print(f"ok {label} ({len(got)} messages)")
+
     # 4: mcap-ros2-support.
     for label in ("mcap_ros2 DecoderFactory", "mcap_ros2 read_ros2_messages"):
         n = len(errors)
@@ -241,6 +277,8 @@ def build_field(store, desc, value):
             return bool(value)
         if typ.startswith("float"):
             return float(value)
+        if typ in ("string", "wstring"):
+            return str(value)
         return int(value)
     if kind == Nodetype.NAME:
         return build(store, args, value)
