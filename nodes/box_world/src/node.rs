@@ -643,7 +643,7 @@ pub async fn run<F: Future<Output = ()>>(
             .await?;
             send(&rotation_pub, ROTATION_TOPIC, event).await?;
             if markers_on() {
-                if step % WATCH_CHECK_STEPS == 0 {
+                if step.is_multiple_of(WATCH_CHECK_STEPS) {
                     visuals.look_for_viewers(ros.node());
                 }
                 visuals.publish_moving(&world, step, &absent);
