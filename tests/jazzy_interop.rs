@@ -381,6 +381,7 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         })
         .collect();
     assert_eq!(recorded, sent, "the stand-in's choices in the bag");
+    assert_tf_follows_the_states(&bag);
     // ... it counted present at every step ...
     let rotations = found["rotations"].as_array().expect("rotations");
     assert_eq!(rotations.len(), sent.len(), "one rotation event per step");
@@ -448,6 +449,49 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     assert_eq!(episode, u64::from(EPISODES), "every episode's final state");
 
     assert_markers_follow_the_states(&found, &weights.join("config.yaml"), 3);
+}
+
+/// `/tf` as recorded (the Jazzy wheels have no tf2_msgs for rclpy): `world` → `box` at the
+/// pose of each state, in the states' order, for nearly every state.
+fn assert_tf_follows_the_states(bag: &[(boxpush_recorder::BagMessage, BoxpushMessage)]) {
+    let states: Vec<&BoxState> = bag
+        .iter()
+        .filter_map(|(_, m)| match m {
+            BoxpushMessage::BoxState(s) => Some(s),
+            _ => None,
+        })
+        .collect();
+    let transforms: Vec<&boxpush_msgs::TransformStamped> = bag
+        .iter()
+        .filter_map(|(_, m)| match m {
+            BoxpushMessage::TFMessage(tf) => Some(&tf.transforms),
+            _ => None,
+        })
+        .flatten()
+        .collect();
+    assert!(
+        transforms.len() * 10 >= states.len() * 9,
+        "{} transforms for {} states",
+        transforms.len(),
+        states.len()
+    );
+    let mut next = 0;
+    for t in transforms {
+        assert_eq!(
+            (t.header.frame_id.as_str(), t.child_frame_id.as_str()),
+            ("world", "box")
+        );
+        let (x, y) = (t.transform.translation.x, t.transform.translation.y);
+        let k = next
+            + states[next..]
+                .iter()
+                .position(|s| s.x_m == x && s.y_m == y)
+                .unwrap_or_else(|| panic!("a transform to ({x}, {y}) that no later state has"));
+        next = k + 1;
+        let half = states[k].heading_deg.to_radians() / 2.0;
+        assert!((t.transform.rotation.z - half.sin()).abs() < 1e-12);
+        assert!((t.transform.rotation.w - half.cos()).abs() < 1e-12);
+    }
 }
 
 /// The markers the peer saw: the scenery once, as the world's config draws it, and moving
