@@ -494,9 +494,10 @@ fn assert_tf_follows_the_states(bag: &[(boxpush_recorder::BagMessage, BoxpushMes
     }
 }
 
-/// The markers the peer saw: the scenery once, as the world's config draws it, and moving
+/// The markers the peer saw: the scenery once, as the world's config draws it; moving
 /// parts whose box stands at the states' poses, in their order, with every agent at a
-/// place of its own in a colour of its own, and a trace one point longer each step.
+/// place of its own in a colour of its own; and traces that end at the pose of the state
+/// they were sent after, with a point for each state of the episode so far.
 fn assert_markers_follow_the_states(found: &Value, config: &Path, team: usize) {
     let config = boxpush_config::TaskConfig::load(config).expect("the run's config");
     let scenery = config.world().scenery();
@@ -551,23 +552,35 @@ fn assert_markers_follow_the_states(found: &Value, config: &Path, team: usize) {
             close(q[2], yaw.sin()) && close(q[3], yaw.cos()),
             "{body} at {state}"
         );
-        let trace = array
+        let agents = array
             .iter()
-            .find(|m| m["ns"] == json!("trace"))
-            .expect("trace");
-        assert_eq!(
-            trace["points"].as_u64(),
-            Some(int(state, "step") + 1),
-            "{state}"
-        );
-        let agents: Vec<&Value> = array
+            .find(|m| m["ns"] == json!("agents"))
+            .expect("the agents");
+        let places: BTreeSet<String> = agents["point_list"]
+            .as_array()
+            .expect("points")
             .iter()
-            .filter(|m| m["ns"] == json!("agents"))
+            .map(Value::to_string)
             .collect();
-        assert_eq!(agents.len(), team);
-        let places: BTreeSet<String> = agents.iter().map(|a| a["position"].to_string()).collect();
-        let colours: BTreeSet<String> = agents.iter().map(|a| a["color"].to_string()).collect();
-        assert_eq!((places.len(), colours.len()), (team, team), "{agents:?}");
+        let colours: BTreeSet<String> = agents["colors"]
+            .as_array()
+            .expect("colours")
+            .iter()
+            .map(Value::to_string)
+            .collect();
+        assert_eq!((places.len(), colours.len()), (team, team), "{agents}");
+    }
+    let traces = found["traces"].as_array().expect("traces");
+    assert!(!traces.is_empty(), "no trace");
+    for trace in traces {
+        let points = trace["points"].as_u64().expect("points");
+        let end = vec3(&trace["last_point"]);
+        assert!(
+            states.iter().any(|s| int(s, "step") + 1 == points
+                && close(float(s, "x_m"), end[0])
+                && close(float(s, "y_m"), end[1])),
+            "a trace of {points} points ending at {end:?} that no state matches"
+        );
     }
 }
 

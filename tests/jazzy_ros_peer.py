@@ -19,8 +19,8 @@ mode "team", beside `boxpush launch --manual-agent K` (it stands in for agent K)
   Meanwhile it records: every state on a subscription with rclpy's default QoS; every
   choice on /team/push_choice; every rotation event; diagnostics; decisions of
   /team/agent_0; /rosout; and /box_world/markers (transient-local, as a viewer asks): the
-  first scenery array whole, and of each moving-parts array the box's pose, the agents'
-  positions and colours and the trace's length.
+  first scenery array whole, of each moving-parts array the box's pose and the agents'
+  positions and colours, and of each trace its length and last point.
 mode "reset", beside a running team: optionally "param_nodes" and "probe_sets" as in
   "team" (listed, read, described and probed first), then waits for /box_world/reset,
   calls it with "reset_seed", and waits for the state (episode, 0) of the episode the
@@ -136,7 +136,11 @@ def marker_summary(m) -> dict:
                             m.pose.orientation.z, m.pose.orientation.w],
             "scale": [m.scale.x, m.scale.y, m.scale.z],
             "color": [m.color.r, m.color.g, m.color.b, m.color.a],
-            "points": len(m.points)}
+            "points": len(m.points),
+            "last_point": [m.points[-1].x, m.points[-1].y] if m.points else None,
+            # Lists of a few points (the agents) whole.
+            "point_list": [[p.x, p.y] for p in m.points] if len(m.points) <= 64 else None,
+            "colors": [[c.r, c.g, c.b, c.a] for c in m.colors]}
 
 
 def image_summary(i) -> dict:
@@ -303,7 +307,7 @@ class Peer:
         episodes = int(self.plan["episodes"])
         r = self.results
         r.update(states=[], choices=[], rotations=[], diagnostics=[], decisions=[],
-                 rosout=[], sent=[], scenery=None, moving=[])
+                 rosout=[], sent=[], scenery=None, moving=[], traces=[])
         seen_done = [0]
 
         def on_state(s):
@@ -339,6 +343,8 @@ class Peer:
             if "walls" in namespaces:
                 if r["scenery"] is None:
                     r["scenery"] = [marker_summary(x) for x in m.markers]
+            elif namespaces == {"trace"}:
+                r["traces"].append(marker_summary(m.markers[0]))
             else:
                 r["moving"].append([marker_summary(x) for x in m.markers])
 

@@ -32,11 +32,11 @@ pub const ENTROPY_REPORT_TOPIC: &str = "/analyst/entropy_report";
 pub const DIAGNOSTICS_TOPIC: &str = "/box_world/diagnostics";
 
 /// [`crate::MarkerArray`], published by box_world for RViz and Foxglove (unless its
-/// `publish_markers` parameter is false), in frame [`WORLD_FRAME`], metres: the scenery
-/// (walls, obstacle, finish line, goal, learning region) once by one writer, and the moving
-/// parts (box, agents at their regions, the box's trace) after every step by another. QoS:
-/// reliable, transient-local, keep-last 1, so a late joiner gets the scenery and the latest
-/// moving parts.
+/// `publish_markers` parameter is false), in frame [`WORLD_FRAME`], metres, by three
+/// writers: the scenery (walls, obstacle, finish line, goal, learning region) once, the
+/// moving parts (the box, the agents at their regions) after every state, and the box's
+/// trace every 10 steps and at the end of an episode. QoS: reliable, transient-local,
+/// keep-last 1 each, so a late joiner gets the scenery and the latest of the others.
 pub const MARKERS_TOPIC: &str = "/box_world/markers";
 
 /// [`crate::TFMessage`], published by box_world with the markers: [`WORLD_FRAME`] →

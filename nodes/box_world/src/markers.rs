@@ -5,8 +5,8 @@
 //! Everything is in [`WORLD_FRAME`], metres, z up, on the z = 0 plane: the world's own
 //! coordinates (the authors' pixels times `metres_per_px`, as in `BoxState`). Markers are
 //! grouped by namespace, so a display can hide a group: the scenery (`walls`, `obstacle`,
-//! `finish`, `goal`, `learning_region`) is sent once, the moving parts (`box`, `agents`,
-//! `trace`) after every step, each replacing the last by namespace and id.
+//! `finish`, `goal`, `learning_region`) is sent once, the moving parts (`box`, `agents`)
+//! after every step and the `trace` every few, each replacing the last by namespace and id.
 
 use boxpush_msgs::{
     ColorRGBA, Header, Marker, MarkerArray, Point, Pose, Quaternion, TFMessage, Time, Transform,
@@ -188,20 +188,17 @@ fn to_world(pose: &BoxPose, (u, v): (f64, f64)) -> (f64, f64) {
     (pose.x_m + u * c - v * s, pose.y_m + u * s + v * c)
 }
 
-/// The parts that move: the box at `pose` (`size_m` as [`crate::WorldParams::box_size_m`]),
-/// each agent as a sphere in its colour at the region it pushes from (`regions[i]` is agent
-/// `i`'s; `None` for one that is absent), and the trace of the box centre this episode.
+/// The parts that move with every step: the box at `pose` (`size_m` as
+/// [`crate::WorldParams::box_size_m`]) and the agents, one `SPHERE_LIST` whose point `k`
+/// stands at the region its agent pushes from, in that agent's colour (`regions[i]` is
+/// agent `i`'s; `None` for one that is absent, left out). Two markers, so the array stays
+/// under one datagram (about 0.5 KB for 10 agents) and is never sent in fragments.
 pub fn moving_markers(
     pose: &BoxPose,
     size_m: (f64, f64),
     regions: &[Option<Region>],
-    trace_m: &[(f64, f64)],
-    line_width_m: f64,
     stamp: Time,
 ) -> MarkerArray {
-    let mut markers = Vec::with_capacity(regions.len() + 2);
-    let orientation = Quaternion::from_yaw_deg(pose.heading_deg);
-
     let mut body = marker(stamp, "box", 0, Marker::CUBE);
     body.pose = Pose {
         position: Point {
@@ -209,7 +206,7 @@ pub fn moving_markers(
             y: pose.y_m,
             z: SOLID_HEIGHT_M / 2.0,
         },
-        orientation,
+        orientation: Quaternion::from_yaw_deg(pose.heading_deg),
     };
     body.scale = Vector3 {
         x: size_m.0,
@@ -217,38 +214,44 @@ pub fn moving_markers(
         z: SOLID_HEIGHT_M,
     };
     body.color = rgba(0.85, 0.65, 0.13, 0.9);
-    markers.push(body);
 
-    let mut placed = [0usize; 6];
     let radius = 0.1 * size_m.0.min(size_m.1);
+    let mut agents = marker(stamp, "agents", 0, Marker::SPHERE_LIST);
+    agents.scale = Vector3 {
+        x: 2.0 * radius,
+        y: 2.0 * radius,
+        z: 2.0 * radius,
+    };
+    agents.color = rgba(1.0, 1.0, 1.0, 1.0);
+    let mut placed = [0usize; 6];
     for (id, region) in regions.iter().enumerate() {
-        let mut agent = marker(stamp, "agents", id as i32, Marker::SPHERE);
-        match region {
-            Some(region) => {
-                let slot = &mut placed[usize::from(region.index() - 1)];
-                let (x, y) = to_world(pose, region_anchor_box_frame(*region, size_m, *slot));
-                *slot += 1;
-                agent.pose.position = Point { x, y, z: radius };
-                agent.scale = Vector3 {
-                    x: 2.0 * radius,
-                    y: 2.0 * radius,
-                    z: 2.0 * radius,
-                };
-                agent.color = agent_colour(id);
-            }
-            // An absent agent pushes nothing: take its sphere away until it is back.
-            None => agent.action = Marker::DELETE,
-        }
-        markers.push(agent);
+        let Some(region) = region else { continue };
+        let slot = &mut placed[usize::from(region.index() - 1)];
+        let (x, y) = to_world(pose, region_anchor_box_frame(*region, size_m, *slot));
+        *slot += 1;
+        agents.points.push(Point { x, y, z: radius });
+        agents.colors.push(agent_colour(id));
     }
+    MarkerArray {
+        markers: vec![body, agents],
+    }
+}
 
+/// The trace of the box centre this episode (`trace_m`, a point per state so far), as one
+/// `LINE_STRIP`. Sent every [`TRACE_EVERY_STEPS`] steps and at the end of an episode, not
+/// every step: it grows with the episode, and a viewer keeps the last one until replaced.
+pub fn trace_markers(trace_m: &[(f64, f64)], line_width_m: f64, stamp: Time) -> MarkerArray {
     let mut trace = marker(stamp, "trace", 0, Marker::LINE_STRIP);
     trace.points = trace_m.iter().map(|&(x, y)| point(x, y)).collect();
     trace.scale.x = line_width_m;
     trace.color = rgba(0.85, 0.1, 0.1, 0.8);
-    markers.push(trace);
-    MarkerArray { markers }
+    MarkerArray {
+        markers: vec![trace],
+    }
 }
+
+/// Steps between two traces.
+pub const TRACE_EVERY_STEPS: u32 = 10;
 
 /// Width of the trace line for a field `width_m` wide.
 pub fn trace_width_m(width_m: f64) -> f64 {
@@ -292,29 +295,54 @@ mod tests {
         // Heading 90 degrees: box x points along world y.
         let p = pose(2.0, 3.0, 90.0);
         let regions = [Some(Region::R1), Some(Region::R5), Some(Region::R1), None];
-        let m = moving_markers(&p, size, &regions, &[], 0.01, Time::default());
-        let agents: Vec<&Marker> = m.markers.iter().filter(|m| m.ns == "agents").collect();
-        assert_eq!(agents.len(), 4);
+        let m = moving_markers(&p, size, &regions, Time::default());
+        let ns: Vec<&str> = m.markers.iter().map(|m| m.ns.as_str()).collect();
+        assert_eq!(ns, ["box", "agents"]);
+        let agents = &m.markers[1];
+        assert_eq!(agents.type_, Marker::SPHERE_LIST);
+        // The absent agent is left out; the others keep their colours.
+        assert_eq!(agents.points.len(), 3);
+        assert_eq!(
+            agents.colors,
+            [agent_colour(0), agent_colour(1), agent_colour(2)]
+        );
+        assert_ne!(agent_colour(0), agent_colour(1));
         // R1: box (+hx + out, +hy/2) = (0.3 + 0.072, 0.375) -> world (2 - 0.375, 3 + 0.372).
-        let a0 = agents[0].pose.position;
+        let a0 = agents.points[0];
         assert!(
             (a0.x - (2.0 - 0.375)).abs() < 1e-9 && (a0.y - 3.372).abs() < 1e-9,
             "{a0:?}"
         );
-        // The second agent on R1 stands one place further out.
-        let a2 = agents[2].pose.position;
-        assert!((a2.y - (3.0 + 0.3 + 0.144)).abs() < 1e-9, "{a2:?}");
         // R5: box (0, hy + out) -> world (2 - 0.822, 3).
-        let a1 = agents[1].pose.position;
+        let a1 = agents.points[1];
         assert!((a1.x - (2.0 - 0.75 - 0.072)).abs() < 1e-9 && (a1.y - 3.0).abs() < 1e-9);
-        assert_eq!(agents[1].color, agent_colour(1));
-        assert_ne!(agent_colour(0), agent_colour(1));
-        assert_eq!(agents[3].action, Marker::DELETE);
+        // The second agent on R1 stands one place further out.
+        let a2 = agents.points[2];
+        assert!((a2.y - (3.0 + 0.3 + 0.144)).abs() < 1e-9, "{a2:?}");
         let body = &m.markers[0];
-        assert_eq!((body.ns.as_str(), body.type_), ("box", Marker::CUBE));
+        assert_eq!(body.type_, Marker::CUBE);
         assert!((body.pose.orientation.z - 45f64.to_radians().sin()).abs() < 1e-12);
         assert_eq!((body.scale.x, body.scale.y), size);
         assert!(m.markers.iter().all(|m| m.header.frame_id == WORLD_FRAME));
+        // A team of 10 stays under one datagram (no fragments: docs/jazzy.md).
+        let ten = [Some(Region::R3); 10];
+        let bytes = boxpush_msgs::to_cdr(&moving_markers(&p, size, &ten, Time::default()))
+            .expect("encodes");
+        assert!(bytes.len() < 1000, "{} bytes", bytes.len());
+    }
+
+    #[test]
+    fn the_trace_is_one_line_through_every_centre() {
+        let t = trace_markers(&[(0.0, 1.0), (0.5, 1.0), (1.0, 1.5)], 0.02, Time::default());
+        assert_eq!(t.markers.len(), 1);
+        let line = &t.markers[0];
+        assert_eq!(
+            (line.ns.as_str(), line.type_),
+            ("trace", Marker::LINE_STRIP)
+        );
+        assert_eq!(line.points.len(), 3);
+        assert_eq!((line.points[2].x, line.points[2].y), (1.0, 1.5));
+        assert_eq!(line.scale.x, 0.02);
     }
 
     #[test]

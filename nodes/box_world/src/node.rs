@@ -9,8 +9,9 @@
 //! `/box_world/reset` reseeds the world and starts a new episode.
 //!
 //! For RViz and Foxglove ([`crate::markers`]) it publishes `/box_world/markers` (the
-//! scenery once, transient-local; the box, the agents at their regions and the box's trace
-//! after every state) and `/tf` (`world` → `box`), unless `publish_markers` is false. They
+//! scenery once, transient-local; the box and the agents at their regions after every
+//! state; the box's trace every 10 steps) and `/tf` (`world` → `box`), unless
+//! `publish_markers` is false. They
 //! are sent without waiting, so a slow viewer loses markers, never a lockstep step, and
 //! the moving parts and `/tf` only while someone subscribes (checked every
 //! [`WATCH_CHECK_STEPS`] steps).
@@ -45,7 +46,9 @@ use futures::StreamExt;
 use serde::{Deserialize, Serialize};
 
 use crate::lockstep::{Lockstep, Verdict};
-use crate::markers::{box_transform, moving_markers, scenery_markers, trace_width_m};
+use crate::markers::{
+    box_transform, moving_markers, scenery_markers, trace_markers, trace_width_m, TRACE_EVERY_STEPS,
+};
 use crate::{BoxWorld, Observation, Region, StepOutcome, WorldError, WorldParams};
 
 /// The node's name (no namespace: `/box_world`).
@@ -261,6 +264,7 @@ async fn send<T: Serialize>(
 struct Visuals {
     scenery: Publisher<MarkerArray>,
     moving: Publisher<MarkerArray>,
+    trace: Publisher<MarkerArray>,
     tf: Publisher<TFMessage>,
     learning_region_m: Vec<Vec<(f64, f64)>>,
     /// The box's extents and the trace's width, from the parameters the scenery was drawn
@@ -297,6 +301,9 @@ impl Visuals {
         Ok(Self {
             scenery: topic::publisher::<MarkerArray>(node, MARKERS_TOPIC)?,
             moving: topic::publisher::<MarkerArray>(node, MARKERS_TOPIC)?,
+            // A writer of its own: in the moving parts' keep-last-1 history a trace would
+            // push out the step's box before a slow reader had it.
+            trace: topic::publisher::<MarkerArray>(node, MARKERS_TOPIC)?,
             tf: topic::publisher::<TFMessage>(node, TF_TOPIC)?,
             learning_region_m: options.learning_region_m.clone(),
             box_size_m: options.params.box_size_m(),
@@ -324,8 +331,9 @@ impl Visuals {
         self.offer(|v| v.scenery.publish(markers).is_ok());
     }
 
-    /// After every state: the box, the agents and the trace, and `/tf`, each if someone
-    /// reads it. Starts a new trace at step 0.
+    /// After every state: the box and the agents, and `/tf`, each if someone reads it;
+    /// the trace every [`TRACE_EVERY_STEPS`] steps and at the end of the episode. Starts
+    /// a new trace at step 0.
     fn publish_moving(&mut self, world: &BoxWorld, step: u32, absent: &[u32]) {
         let pose = world.pose();
         if step == 0 {
@@ -340,15 +348,12 @@ impl Visuals {
                 .enumerate()
                 .map(|(id, r)| (!absent.contains(&(id as u32))).then_some(*r))
                 .collect();
-            let markers = moving_markers(
-                &pose,
-                self.box_size_m,
-                &regions,
-                &self.trace_m,
-                self.trace_width_m,
-                stamp,
-            );
+            let markers = moving_markers(&pose, self.box_size_m, &regions, stamp);
             self.offer(|v| v.moving.publish(markers).is_ok());
+            if step.is_multiple_of(TRACE_EVERY_STEPS) || world.is_done() {
+                let trace = trace_markers(&self.trace_m, self.trace_width_m, stamp);
+                self.offer(|v| v.trace.publish(trace).is_ok());
+            }
         }
         if self.tf_watched {
             let tf = box_transform(&pose, stamp);

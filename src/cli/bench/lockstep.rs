@@ -49,6 +49,11 @@ pub struct LockstepBenchArgs {
     /// Keep the run folders (logs, step logs) here [default: a temporary folder].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Record both lockstep runs (`launch --record`): the recorder subscribes to the
+    /// markers and `/tf`, so the world builds and sends them every step, as with a viewer
+    /// (without this nobody watches and the world only keeps the trace).
+    #[arg(long)]
+    watched: bool,
 }
 
 /// Which side of the bare exchange this process is.
@@ -462,6 +467,9 @@ fn real_once(
     if !markers {
         argv.push(s("--no-markers"));
     }
+    if args.watched {
+        argv.push(s("--record"));
+    }
     let mut launch = spawn(&argv, &log)?;
     wait(&mut launch, "boxpush launch", &log)?;
     let world_log = dir.join("logs").join("world.log");
@@ -544,8 +552,16 @@ pub fn run(args: LockstepBenchArgs) -> Result<(), Failure> {
     let episodes = u64::from(args.steps).div_ceil(max_steps);
     println!(
         "lockstep, {} agent processes, greedy ({} episodes of at most {max_steps} steps), \
-         against the bare ros2-client exchange ({} steps), {} alternating repeats",
-        args.agents, episodes, args.steps, args.repeats
+         against the bare ros2-client exchange ({} steps), {} alternating repeats{}",
+        args.agents,
+        episodes,
+        args.steps,
+        args.repeats,
+        if args.watched {
+            "; both lockstep runs recorded (the markers and /tf watched)"
+        } else {
+            ""
+        }
     );
     // Three arms, in a rotating order so that none always runs first: the bare exchange,
     // the lockstep with the world's markers and /tf (the default), and without them.
