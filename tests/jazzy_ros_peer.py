@@ -20,7 +20,8 @@ mode "team", beside `boxpush launch --manual-agent K` (it stands in for agent K)
   choice on /team/push_choice; every rotation event; diagnostics; decisions of
   /team/agent_0; /rosout; and /box_world/markers (transient-local, as a viewer asks): the
   first scenery array whole, of each moving-parts array the box's pose and the agents'
-  positions and colours, and of each trace its length and last point.
+  positions and colours, and of each trace its length and last point; the last image on
+  /analyst/action_maps, and with "wait_images" it waits for one after the episodes.
 mode "reset", beside a running team: optionally "param_nodes" and "probe_sets" as in
   "team" (listed, read, described and probed first), then waits for /box_world/reset,
   calls it with "reset_seed", and waits for the state (episode, 0) of the episode the
@@ -348,6 +349,11 @@ class Peer:
             else:
                 r["moving"].append([marker_summary(x) for x in m.markers])
 
+        images = r.setdefault("images", {})
+        self.node.create_subscription(
+            Image, "/analyst/action_maps",
+            lambda i: images.__setitem__("/analyst/action_maps", image_summary(i)),
+            reliable(1, transient=True))
         # As a viewer subscribes to latched markers: the scenery was sent before we came.
         self.node.create_subscription(MarkerArray, "/box_world/markers", on_markers,
                                       reliable(10, transient=True))
@@ -368,6 +374,10 @@ class Peer:
                                                   reliable(64))
         say("joined")
         ok = self.spin_until(lambda: seen_done[0] >= episodes, f"{episodes} episodes")
+        if ok and self.plan.get("wait_images"):
+            # The analyst draws its action maps after each batch (seconds in a debug build).
+            ok = self.spin_until(lambda: "/analyst/action_maps" in images,
+                                 "an action-map image")
         # The last rotation event and log lines may still be on their way.
         end = time.monotonic() + 1.0
         while time.monotonic() < end:

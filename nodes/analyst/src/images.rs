@@ -1,5 +1,6 @@
 //! The analyst's pictures as `sensor_msgs/Image` (rgb8) for live viewers (RViz's and
-//! Foxglove's image panels): the action maps and the effective-entropy curve of a report.
+//! Foxglove's image panels): the action maps and the effective-entropy curve of a report,
+//! or the action maps alone of an analysis whose threshold is not yet determined.
 //!
 //! They are the very pictures an analysis writes to disk (`action_map_NNu.png`,
 //! `effective_entropy.png`): drawn by the same functions into a scratch folder and read
@@ -10,7 +11,11 @@ use std::path::Path;
 
 use boxpush_msgs::{Header, Image, Time};
 
-use crate::analysis::{action_map_file_name, write_maps_and_counts, EFFECTIVE_ENTROPY_PNG};
+use crate::action_map::MagnitudeCounts;
+use crate::analysis::{
+    action_map_file_name, write_maps_and_counts, ThresholdDecision, UndeterminedAnalysis,
+    EFFECTIVE_ENTROPY_PNG,
+};
 use crate::plot::{plot_effective_entropy, FieldDrawing};
 use crate::report::OutputError;
 use crate::{ActionMaps, AnalysisReport};
@@ -18,14 +23,15 @@ use crate::{ActionMaps, AnalysisReport};
 /// The frame id of the analyst's images: they are charts, not camera views.
 pub const IMAGE_FRAME: &str = "analyst";
 
-/// A report's two images.
+/// An analysis' images.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReportImages {
     /// Every rotation magnitude's action map, 1 unit at the left, side by side, each as
     /// its `action_map_NNu.png`.
     pub action_maps: Image,
-    /// The effective-entropy curve, as `effective_entropy.png`.
-    pub effective_entropy: Image,
+    /// The effective-entropy curve, as `effective_entropy.png`; none before the threshold
+    /// is determined.
+    pub effective_entropy: Option<Image>,
 }
 
 struct Rgb {
@@ -113,6 +119,30 @@ fn side_by_side(panels: &[Rgb]) -> Rgb {
     }
 }
 
+fn scratch_dir() -> Result<tempfile::TempDir, OutputError> {
+    tempfile::tempdir().map_err(|source| OutputError::Io {
+        path: std::env::temp_dir(),
+        source,
+    })
+}
+
+/// The action maps drawn into `dir` and read back side by side.
+fn action_maps_image(
+    dir: &Path,
+    counts: &MagnitudeCounts,
+    threshold: &ThresholdDecision,
+    unit_rotation_deg: f64,
+    maps: &ActionMaps,
+    field: &FieldDrawing,
+    stamp: Time,
+) -> Result<Image, OutputError> {
+    write_maps_and_counts(dir, counts, threshold, unit_rotation_deg, maps, field)?;
+    let panels = (1..=counts.largest_applied_units)
+        .map(|units| read_rgb(&dir.join(action_map_file_name(units))))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(image(side_by_side(&panels), stamp))
+}
+
 /// The images of `report` (the analysis of `maps`) on the field `field`, stamped `stamp`.
 pub fn report_images(
     report: &AnalysisReport,
@@ -120,27 +150,45 @@ pub fn report_images(
     field: &FieldDrawing,
     stamp: Time,
 ) -> Result<ReportImages, OutputError> {
-    let scratch = tempfile::tempdir().map_err(|source| OutputError::Io {
-        path: std::env::temp_dir(),
-        source,
-    })?;
+    let scratch = scratch_dir()?;
     let dir = scratch.path();
-    write_maps_and_counts(
+    let action_maps = action_maps_image(
         dir,
         &report.counts,
         &report.threshold,
         report.unit_rotation_deg,
         maps,
         field,
+        stamp,
     )?;
     let entropy_png = dir.join(EFFECTIVE_ENTROPY_PNG);
     plot_effective_entropy(&report.table, &entropy_png)?;
-    let panels = (1..=report.counts.largest_applied_units)
-        .map(|units| read_rgb(&dir.join(action_map_file_name(units))))
-        .collect::<Result<Vec<_>, _>>()?;
     Ok(ReportImages {
-        action_maps: image(side_by_side(&panels), stamp),
-        effective_entropy: image(read_rgb(&entropy_png)?, stamp),
+        action_maps,
+        effective_entropy: Some(image(read_rgb(&entropy_png)?, stamp)),
+    })
+}
+
+/// The action maps of an analysis whose threshold is not determined yet (too few runs):
+/// what `write_undetermined_analysis` draws.
+pub fn undetermined_images(
+    analysis: &UndeterminedAnalysis,
+    maps: &ActionMaps,
+    field: &FieldDrawing,
+    stamp: Time,
+) -> Result<ReportImages, OutputError> {
+    let scratch = scratch_dir()?;
+    Ok(ReportImages {
+        action_maps: action_maps_image(
+            scratch.path(),
+            &analysis.counts,
+            &analysis.threshold,
+            analysis.unit_rotation_deg,
+            maps,
+            field,
+            stamp,
+        )?,
+        effective_entropy: None,
     })
 }
 

@@ -13,7 +13,8 @@
 //! nothing.
 //!
 //! With each report it publishes the action maps and the effective-entropy curve as images
-//! (`/analyst/action_maps`, `/analyst/effective_entropy`; [`crate::images`]) while its
+//! (`/analyst/action_maps`, `/analyst/effective_entropy`; [`crate::images`]), and after each
+//! batch before the threshold is determined the action maps alone, while its
 //! `publish_images` parameter is true (the default), it was given the field to draw on, and
 //! someone subscribes to them; they are drawn on a thread of their own, one report's at a
 //! time, and never with the final report at the stop, which must be quick.
@@ -30,9 +31,12 @@ use boxpush_node::ros2_client::ParameterValue;
 use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
 use futures::StreamExt;
 
-use crate::images::{report_images, ReportImages};
+use crate::images::{report_images, undetermined_images, ReportImages};
 use crate::plot::FieldDrawing;
-use crate::{analyse_reusing, ActionMaps, AnalysisReport, EntropyParams};
+use crate::{analyse_reusing, ActionMaps, AnalysisError, AnalysisReport, EntropyParams};
+
+/// History depth of the analyst's state reader.
+pub const STATE_READER_DEPTH: usize = 10_000;
 
 /// The parameter that turns the images on and off.
 pub const PUBLISH_IMAGES: &str = "publish_images";
@@ -61,17 +65,21 @@ fn analyse_in_background(
     maps: ActionMaps,
     entropy: EntropyParams,
     previous: Option<AnalysisReport>,
-) -> tokio::task::JoinHandle<Result<AnalysisReport, String>> {
-    tokio::task::spawn_blocking(move || {
-        analyse_reusing(&maps, &entropy, previous.as_ref()).map_err(|err| err.to_string())
-    })
+) -> tokio::task::JoinHandle<Result<AnalysisReport, AnalysisError>> {
+    tokio::task::spawn_blocking(move || analyse_reusing(&maps, &entropy, previous.as_ref()))
+}
+
+/// What to draw: a report, or the action maps of an analysis with no threshold yet.
+enum ToDraw {
+    Report(Box<AnalysisReport>),
+    Undetermined(Box<crate::UndeterminedAnalysis>),
 }
 
 /// Draws a report's images on a thread of their own and sends them to `done`. Not a
 /// runtime task: a stop must never wait for pictures (the runtime waits for its blocking
 /// tasks when it shuts down, and drawing takes seconds in a debug build).
 fn draw_in_background(
-    report: AnalysisReport,
+    what: ToDraw,
     maps: ActionMaps,
     field: FieldDrawing,
     mut done: futures::channel::mpsc::Sender<ReportImages>,
@@ -83,7 +91,11 @@ fn draw_in_background(
         .spawn({
             let busy = Arc::clone(&busy);
             move || {
-                match report_images(&report, &maps, &field, stamp_now()) {
+                let drawn = match &what {
+                    ToDraw::Report(report) => report_images(report, &maps, &field, stamp_now()),
+                    ToDraw::Undetermined(u) => undetermined_images(u, &maps, &field, stamp_now()),
+                };
+                match drawn {
                     Ok(images) => {
                         // Room for one, and one drawing at a time; a node that stopped
                         // meanwhile wants none.
@@ -176,7 +188,9 @@ pub async fn run<F: Future<Output = ()>>(
     let log = ros.logger();
     let node = ros.node_mut();
     let rotations = topic::subscription::<RotationEvent>(node, ROTATION_TOPIC)?;
-    let states = topic::subscription::<BoxState>(node, STATE_TOPIC)?;
+    // Deeper than the topic's 100: drawing a report's images or a Monte Carlo table must
+    // not make the node drop states it has not read yet (a state is ~150 bytes).
+    let states = topic::deep_subscription::<BoxState>(node, STATE_TOPIC, STATE_READER_DEPTH)?;
     let reports = topic::publisher::<EntropyReport>(node, ENTROPY_REPORT_TOPIC)?;
     let map_images = topic::publisher::<Image>(node, ACTION_MAP_IMAGE_TOPIC)?;
     let entropy_images = topic::publisher::<Image>(node, ENTROPY_IMAGE_TOPIC)?;
@@ -192,7 +206,7 @@ pub async fn run<F: Future<Output = ()>>(
     let mut rotation_stream = Box::pin(rotations.async_stream());
     let mut state_stream = Box::pin(states.async_stream());
     let mut next_report_at = batch;
-    let mut pending: Option<tokio::task::JoinHandle<Result<AnalysisReport, String>>> = None;
+    let mut pending: Option<tokio::task::JoinHandle<Result<AnalysisReport, AnalysisError>>> = None;
     let (mut published, mut refused, mut said_why) = (0u64, 0u64, false);
     // The last analysis done: the next one reuses its entropy table if the threshold holds.
     let mut last: Option<AnalysisReport> = None;
@@ -222,24 +236,38 @@ pub async fn run<F: Future<Output = ()>>(
             },
             done = async { pending.as_mut().expect("guarded").await }, if pending.is_some() => {
                 pending = None;
+                let done = match done {
+                    Ok(done) => done,
+                    Err(err) => {
+                        ros_log!(log, Error, "the analysis task failed: {err}");
+                        continue;
+                    }
+                };
+                // Pictures only for someone who looks, one drawing at a time: a report's,
+                // or the action maps alone while the threshold waits for more runs.
+                let watched = ros.node().subscription_count(ACTION_MAP_IMAGE_TOPIC) > 0
+                    || ros.node().subscription_count(ENTROPY_IMAGE_TOPIC) > 0;
+                let field = options.field.as_ref().filter(|_| {
+                    watched && images_on.load(Ordering::Relaxed) && !drawing.load(Ordering::Relaxed)
+                });
+                let to_draw = match &done {
+                    Ok(report) => Some(ToDraw::Report(Box::new(report.clone()))),
+                    Err(AnalysisError::ThresholdNotDetermined(u)) => {
+                        Some(ToDraw::Undetermined(u.clone()))
+                    }
+                    Err(_) => None,
+                };
+                if let (Some(field), Some(what)) = (field, to_draw) {
+                    draw_in_background(
+                        what,
+                        maps.clone(),
+                        field.clone(),
+                        images_done.clone(),
+                        Arc::clone(&drawing),
+                    );
+                }
                 match done {
-                    Ok(Ok(report)) => {
-                        // Pictures only for someone who looks, one drawing at a time.
-                        let watched = ros.node().subscription_count(ACTION_MAP_IMAGE_TOPIC) > 0
-                            || ros.node().subscription_count(ENTROPY_IMAGE_TOPIC) > 0;
-                        if let Some(field) = options.field.as_ref().filter(|_| {
-                            watched
-                                && images_on.load(Ordering::Relaxed)
-                                && !drawing.load(Ordering::Relaxed)
-                        }) {
-                            draw_in_background(
-                                report.clone(),
-                                maps.clone(),
-                                field.clone(),
-                                images_done.clone(),
-                                Arc::clone(&drawing),
-                            );
-                        }
+                    Ok(report) => {
                         let message = report.message.clone();
                         if topic::publish(&reports, ENTROPY_REPORT_TOPIC, message).await? {
                             published += 1;
@@ -254,12 +282,11 @@ pub async fn run<F: Future<Output = ()>>(
                         }
                         last = Some(report);
                     }
-                    Ok(Err(why)) if !said_why => {
+                    Err(why) if !said_why => {
                         said_why = true;
                         ros_log!(log, Warn, "no report yet: {why}");
                     }
-                    Ok(Err(_)) => {}
-                    Err(err) => ros_log!(log, Error, "the analysis task failed: {err}"),
+                    Err(_) => {}
                 }
             }
         }
@@ -291,9 +318,10 @@ pub async fn run<F: Future<Output = ()>>(
     }
     // No images with the final report: drawing them would hold up the stop, and the last
     // report's images are already out.
-    let report = analyse_in_background(maps.clone(), entropy, last)
-        .await
-        .unwrap_or_else(|err| Err(format!("the analysis task failed: {err}")));
+    let report = match analyse_in_background(maps.clone(), entropy, last).await {
+        Ok(analysed) => analysed.map_err(|err| err.to_string()),
+        Err(err) => Err(format!("the analysis task failed: {err}")),
+    };
     if let Ok(report) = &report {
         if topic::publish(&reports, ENTROPY_REPORT_TOPIC, report.message.clone()).await? {
             published += 1;
@@ -317,14 +345,16 @@ async fn publish_images(
     entropy_images: &boxpush_node::ros2_client::Publisher<Image>,
     images: ReportImages,
 ) -> Result<(), NodeError> {
-    for (publisher, topic_name, image) in [
-        (map_images, ACTION_MAP_IMAGE_TOPIC, images.action_maps),
+    let drawn = [
+        (map_images, ACTION_MAP_IMAGE_TOPIC, Some(images.action_maps)),
         (
             entropy_images,
             ENTROPY_IMAGE_TOPIC,
             images.effective_entropy,
         ),
-    ] {
+    ];
+    for (publisher, topic_name, image) in drawn {
+        let Some(image) = image else { continue };
         if !topic::publish(publisher, topic_name, image).await? {
             tracing::warn!(
                 topic = topic_name,

@@ -95,6 +95,20 @@ pub fn subscription<T: RosMessage + DeserializeOwned + 'static>(
         .map_err(|err| NodeError::dds(format!("creating the subscription to {topic}"), err))
 }
 
+/// A subscription to `T` on `topic` with the topic's QoS but a reader history of `depth`:
+/// for a reader that must lose nothing while its node is busy (the analyst), where the
+/// topic's own depth only has to cover a lockstep.
+pub fn deep_subscription<T: RosMessage + DeserializeOwned + 'static>(
+    node: &mut Node,
+    topic: &str,
+    depth: usize,
+) -> Result<Subscription<T>, NodeError> {
+    let dds = dds_topic::<T>(node, topic)?;
+    let reader_qos = qos(topic).history(History::KeepLast { depth });
+    node.create_subscription::<T>(&dds, Some(reader_qos))
+        .map_err(|err| NodeError::dds(format!("creating the subscription to {topic}"), err))
+}
+
 /// How long [`publish`] keeps retrying a sample DDS will not take (no reader acknowledging,
 /// or a full send window) before giving up on it.
 pub const PUBLISH_PATIENCE: Duration = Duration::from_secs(2);
