@@ -11,10 +11,11 @@
 //! - the world's parameters (through `config/fastdds_loopback.xml`) and
 //!   `/box_world/reset` called from rclpy;
 //! - rclpy publishing into `boxpush record` and `boxpush analyst`: what is sent is what is
-//!   recorded and counted.
+//!   recorded and counted;
+//! - beside `boxpush launch`, the analyst's action-map image and the world's markers.
 //!
 //! Needs the Jazzy venv that `scripts/test` installs (scripts/jazzy-env.sh); fails, never
-//! skips, without it. ROS domains 140 to 143 (140-159 are this file's).
+//! skips, without it. ROS domains 140 to 144 (140-159 are this file's).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -33,6 +34,7 @@ use crate::util::root;
 const TEAM_DOMAIN: u16 = 140;
 const RESET_DOMAIN: u16 = 141;
 const PUBLISH_DOMAIN: u16 = 142;
+const IMAGE_DOMAIN: u16 = 144;
 
 /// The Jazzy venv's Python with boxpush_msgs (scripts/jazzy-env.sh writes it).
 fn jazzy_python() -> PathBuf {
@@ -582,6 +584,70 @@ fn assert_markers_follow_the_states(found: &Value, config: &Path, team: usize) {
             "a trace of {points} points ending at {end:?} that no state matches"
         );
     }
+}
+
+/// An image from the analyst while `boxpush launch` runs: the action maps, which it draws
+/// after each batch of episodes even before the threshold is determined (here maps of
+/// every episode of a barely trained team, a batch after each), received by rclpy through
+/// the profile we ship for ROS 2 tools beside boxpush. Without its receive buffer no
+/// image arrived under CI load (every burst of fragments overflowed the default one).
+#[test]
+fn rclpy_gets_the_analysts_action_maps_during_a_launch() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let d = tmp.path();
+    let weights = greedy_weights(d, 3);
+    let config = weights.join("config.yaml");
+    let text = std::fs::read_to_string(&config).expect("the run's config");
+    let every_episode = text.replace(
+        "successful_episodes_only: true",
+        "successful_episodes_only: false",
+    );
+    assert_ne!(text, every_episode, "{}", config.display());
+    std::fs::write(&config, every_episode).expect("writing the config");
+    let mut run = launch(
+        d,
+        &weights,
+        IMAGE_DOMAIN,
+        0,
+        &["--episodes-per-report", "1"],
+    );
+    let start = Instant::now();
+    while !node_log(d, "world").contains("box_world is up") {
+        assert!(start.elapsed() < WAIT, "no world\n{}", run.logs());
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // A 2 MB image needs a receive buffer that holds it on a busy host: the profile's.
+    let profile = root().join("config/fastdds_loopback.xml");
+    let (mut peer, out) = start_peer(
+        d,
+        "peer",
+        json!({"mode": "watch", "domain_id": IMAGE_DOMAIN, "timeout_s": 120}),
+        Some(&profile),
+    );
+    let status = peer.wait(Duration::from_secs(150));
+    run.signal("INT");
+    assert!(run.wait(WAIT).success(), "{}", run.logs());
+    assert!(
+        status.success(),
+        "{status}\n{}\n{}",
+        peer.logs(),
+        run.logs()
+    );
+    let found = read_json(&out);
+    let maps = &found["images"]["/analyst/action_maps"];
+    assert_eq!(
+        (&maps["encoding"], &maps["frame_id"], &maps["is_bigendian"]),
+        (&json!("rgb8"), &json!("analyst"), &json!(0)),
+        "{maps}"
+    );
+    assert_eq!(int(maps, "step"), 3 * int(maps, "width"), "{maps}");
+    assert_eq!(
+        int(maps, "data_len"),
+        int(maps, "step") * int(maps, "height")
+    );
+    assert!(int(maps, "height") > 100, "{maps}");
+    assert!(int(maps, "distinct_colours_sampled") > 3, "{maps}");
+    assert!(int(&found, "moving_arrays") > 0, "markers too: {found}");
 }
 
 #[test]

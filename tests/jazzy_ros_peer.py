@@ -22,6 +22,8 @@ mode "team", beside `boxpush launch --manual-agent K` (it stands in for agent K)
   first scenery array whole, of each moving-parts array the box's pose and the agents'
   positions and colours, and of each trace its length and last point; the last image on
   /analyst/action_maps, and with "wait_images" it waits for one after the episodes.
+mode "watch", beside a running launch: waits for the first image on /analyst/action_maps
+  (counting the moving-parts marker arrays meanwhile).
 mode "reset", beside a running team: optionally "param_nodes" and "probe_sets" as in
   "team" (listed, read, described and probed first), then waits for /box_world/reset,
   calls it with "reset_seed", and waits for the state (episode, 0) of the episode the
@@ -384,6 +386,24 @@ class Peer:
             rclpy.spin_once(self.node, timeout_sec=0.05)
         return 0 if ok and not r["problems"] else 4
 
+    def watch(self) -> int:
+        """Beside a running launch: the first action-map image, and the markers until then."""
+        images, r = {}, self.results
+        r.update(images=images, moving_arrays=0)
+
+        def on_markers(m):
+            if "box" in {x.ns for x in m.markers}:
+                r["moving_arrays"] += 1
+        self.node.create_subscription(
+            Image, "/analyst/action_maps",
+            lambda i: images.__setitem__("/analyst/action_maps", image_summary(i)),
+            reliable(1, transient=True))
+        self.node.create_subscription(MarkerArray, "/box_world/markers", on_markers,
+                                      reliable(10, transient=True))
+        say("ready")
+        ok = self.spin_until(lambda: "/analyst/action_maps" in images, "an action-map image")
+        return 0 if ok else 4
+
     def reset(self) -> int:
         states = []
         self.node.create_subscription(bmsg.BoxState, "/box_world/state",
@@ -495,7 +515,8 @@ def main() -> int:
     peer = Peer(plan)
     status = 4
     try:
-        status = {"team": peer.team, "reset": peer.reset, "publish": peer.publish}[plan["mode"]]()
+        status = {"team": peer.team, "reset": peer.reset, "publish": peer.publish,
+                  "watch": peer.watch}[plan["mode"]]()
     finally:
         peer.write()
         say(f"done ({status}); problems: {peer.results['problems']}")

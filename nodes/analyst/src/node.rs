@@ -91,12 +91,17 @@ fn draw_in_background(
         .spawn({
             let busy = Arc::clone(&busy);
             move || {
+                let started = std::time::Instant::now();
                 let drawn = match &what {
                     ToDraw::Report(report) => report_images(report, &maps, &field, stamp_now()),
                     ToDraw::Undetermined(u) => undetermined_images(u, &maps, &field, stamp_now()),
                 };
                 match drawn {
                     Ok(images) => {
+                        tracing::debug!(
+                            seconds = started.elapsed().as_secs_f64(),
+                            "drew the images"
+                        );
                         // Room for one, and one drawing at a time; a node that stopped
                         // meanwhile wants none.
                         let _ = done.try_send(images);
@@ -355,7 +360,9 @@ async fn publish_images(
     ];
     for (publisher, topic_name, image) in drawn {
         let Some(image) = image else { continue };
-        if !topic::publish(publisher, topic_name, image).await? {
+        if topic::publish(publisher, topic_name, image).await? {
+            tracing::debug!(topic = topic_name, "published an image");
+        } else {
             tracing::warn!(
                 topic = topic_name,
                 "DDS did not take an image in time; dropped it"

@@ -698,8 +698,11 @@ pub async fn run<F: Future<Output = ()>>(
          samples DDS would not take at once, dropped: {}",
         visuals.dropped
     );
-    // The last diagnostics and the final state must reach the readers before we leave.
-    tokio::time::sleep(Duration::from_millis(100)).await;
+    // The last diagnostics, states and rotations must reach the readers before we leave.
+    // A reader on a busy host may have lost some; RustDDS repairs them after a heartbeat,
+    // sent every 100 ms while a reader is behind, so stay for a few (ros2-client does not
+    // expose the writers' wait for acknowledgments).
+    tokio::time::sleep(Duration::from_millis(500)).await;
     // Entities before the participant, or RustDDS complains about orphaned writers.
     drop(reset_stream);
     drop(choice_stream);

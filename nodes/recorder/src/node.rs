@@ -35,7 +35,7 @@
 //! - **Stopping:** on the `stop` future (e.g. SIGINT or SIGTERM through
 //!   `boxpush_node::ShutdownSignals`), after [`RecorderOptions::duration`], or at [`RecorderOptions::max_messages`]:
 //!   the samples the readers already hold are drained into the bag (not past the message
-//!   limit), the bag is finished (metadata.yaml and the MCAP footer), then the readers, the
+//!   limit; after a requested stop, until the readers fall quiet, see [`SETTLE_QUIET`]), the bag is finished (metadata.yaml and the MCAP footer), then the readers, the
 //!   spinner, the node and the context are dropped in that order so that DDS announces the
 //!   departure to the peers.
 
@@ -665,9 +665,13 @@ where
 
     let started = tokio::time::Instant::now();
     let outcome = record_until_stopped(&mut recording, &readers, &options, stop).await;
-    // What the readers already hold arrived before the stop: record it too (up to the
-    // message limit).
-    let outcome = outcome.and_then(|reason| drain_all(&mut recording, &readers).map(|()| reason));
+    // What was sent before the stop: record it too (up to the message limit).
+    let outcome = match outcome {
+        Ok(StopReason::Requested) => settle(&mut recording, &readers)
+            .await
+            .map(|()| StopReason::Requested),
+        other => other.and_then(|reason| drain_all(&mut recording, &readers).map(|()| reason)),
+    };
     let elapsed = started.elapsed();
     let topics: Vec<TopicReport> = recording.topics.iter().map(|t| t.report.clone()).collect();
     // Finish the bag before leaving DDS: the data is safe even if teardown hangs.
@@ -736,6 +740,35 @@ where
                 None => return Ok(StopReason::ReadersClosed),
             },
         }
+    }
+}
+
+/// After a requested stop, how long the readers must take nothing before the bag is
+/// finished. A stop often comes just as the last samples are sent (`boxpush launch` stops
+/// every node when the world ends), and on a busy host they may still sit in the socket or
+/// in RustDDS's queue, not yet in the readers: a bag drained at once then lacked the last
+/// steps' rotation events. Samples already sent arrive within milliseconds.
+pub const SETTLE_QUIET: Duration = Duration::from_millis(200);
+/// The most a requested stop waits for the readers to fall quiet: a team that goes on
+/// publishing is cut here.
+pub const SETTLE_LIMIT: Duration = Duration::from_secs(1);
+
+/// Drains the readers until they stay quiet for [`SETTLE_QUIET`] (at most [`SETTLE_LIMIT`]).
+async fn settle(recording: &mut Recording, readers: &Readers) -> Result<(), BagError> {
+    let started = tokio::time::Instant::now();
+    let mut quiet_since = started;
+    loop {
+        let before = recording.written;
+        drain_all(recording, readers)?;
+        let now = tokio::time::Instant::now();
+        if recording.written > before {
+            quiet_since = now;
+        }
+        if recording.is_full() || now - quiet_since >= SETTLE_QUIET || now - started >= SETTLE_LIMIT
+        {
+            return Ok(());
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
     }
 }
 
