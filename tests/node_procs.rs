@@ -277,7 +277,12 @@ pub fn launch(
 }
 
 pub fn node_log(dir: &Path, node: &str) -> String {
-    std::fs::read_to_string(dir.join("launch/logs").join(format!("{node}.log"))).unwrap_or_default()
+    let mut log = std::fs::read_to_string(dir.join("launch/logs").join(format!("{node}.log")))
+        .unwrap_or_default();
+    // Complete lines only: the node may be writing the last one as we read (a CI run
+    // read "agent 3 sent no choice for episode 2 st").
+    log.truncate(log.rfind('\n').map_or(0, |end| end + 1));
+    log
 }
 
 /// Agent `id`'s summary line ("agent_<id>: N choices (M explored), ...").

@@ -35,8 +35,8 @@ use crate::images::{report_images, undetermined_images, ReportImages};
 use crate::plot::FieldDrawing;
 use crate::{analyse_reusing, ActionMaps, AnalysisError, AnalysisReport, EntropyParams};
 
-/// History depth of the analyst's state reader.
-pub const STATE_READER_DEPTH: usize = 10_000;
+/// History depth of the analyst's state and rotation readers.
+pub const READER_DEPTH: usize = 10_000;
 
 /// The parameter that turns the images on and off.
 pub const PUBLISH_IMAGES: &str = "publish_images";
@@ -192,10 +192,11 @@ pub async fn run<F: Future<Output = ()>>(
     )?;
     let log = ros.logger();
     let node = ros.node_mut();
-    let rotations = topic::subscription::<RotationEvent>(node, ROTATION_TOPIC)?;
-    // Deeper than the topic's 100: drawing a report's images or a Monte Carlo table must
-    // not make the node drop states it has not read yet (a state is ~150 bytes).
-    let states = topic::deep_subscription::<BoxState>(node, STATE_TOPIC, STATE_READER_DEPTH)?;
+    // Deeper than the topics' 100: drawing a report's images, a Monte Carlo table or a
+    // busy host must not make the node drop samples it has not read yet (a state is ~150
+    // bytes). A CI run lost 49 of 12,000 rotations from a fast rclpy publisher at 100.
+    let rotations = topic::deep_subscription::<RotationEvent>(node, ROTATION_TOPIC, READER_DEPTH)?;
+    let states = topic::deep_subscription::<BoxState>(node, STATE_TOPIC, READER_DEPTH)?;
     let reports = topic::publisher::<EntropyReport>(node, ENTROPY_REPORT_TOPIC)?;
     let map_images = topic::publisher::<Image>(node, ACTION_MAP_IMAGE_TOPIC)?;
     let entropy_images = topic::publisher::<Image>(node, ENTROPY_IMAGE_TOPIC)?;
