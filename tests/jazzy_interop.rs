@@ -502,7 +502,7 @@ fn assert_tf_follows_the_states(bag: &[(boxpush_recorder::BagMessage, BoxpushMes
 /// they were sent after, with a point for each state of the episode so far.
 fn assert_markers_follow_the_states(found: &Value, config: &Path, team: usize) {
     let config = boxpush_config::TaskConfig::load(config).expect("the run's config");
-    let scenery = config.world().scenery();
+    let scenery = boxpush_box_world::scenery(config.world());
     let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
     let vec3 = |v: &Value| -> Vec<f64> { serde_json::from_value(v.clone()).expect("numbers") };
 

@@ -1,11 +1,11 @@
 //! Loads and validates a boxpush task config: a ROS 2 parameter file
 //! (`node_name: ros__parameters: ...`) holding every number of one task.
 //!
-//! The parameter structs themselves belong to the crates that use them (the
-//! world's in `boxpush_box_world`, the agent's in `boxpush_agent`, the
-//! analyst's in `boxpush_analyst`); this crate only reads the file, checks
-//! every value and reports the first problem with the file, the key and the
-//! reason. It never writes anything.
+//! The parameter structs themselves are the serde-only `boxpush_params` (which the world,
+//! the learner and the analysis re-export); this crate reads the file, checks every value
+//! (the start pose and the learning region against the world's geometry and the
+//! analyst's region rules, hence its two library dependencies) and reports the first
+//! problem with the file, the key and the reason. It never writes anything.
 
 #![deny(missing_docs)]
 
@@ -14,9 +14,9 @@ mod validate;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use boxpush_agent::{DqnConfig, TrainerParams};
-use boxpush_analyst::{ActionMapParams, EntropyParams};
-use boxpush_box_world::WorldParams;
+use boxpush_params::agent::{DqnConfig, TrainerParams};
+use boxpush_params::analyst::{ActionMapParams, EntropyParams};
+use boxpush_params::world::WorldParams;
 use serde::{Deserialize, Serialize};
 
 /// One task, as read from `config/<task>.yaml`.
@@ -131,7 +131,7 @@ impl TaskConfig {
 /// silently ignored, and a missing one silently defaulted, so both are
 /// refused here, before the typed read fills in defaults.
 fn world_sections_match_model(text: &str) -> Result<(), (String, String)> {
-    use boxpush_box_world::params::{AUTHORS_SECTION, RECONSTRUCTION_SECTIONS};
+    use boxpush_params::world::{AUTHORS_SECTION, RECONSTRUCTION_SECTIONS};
     const W: &str = "box_world.ros__parameters";
     // Text that does not parse, or has no world section, is left to the
     // typed read, whose errors name the line and key.
@@ -248,7 +248,7 @@ mod tests {
 
     #[test]
     fn shipped_configs_load_with_the_paper_unit_rotations() {
-        use boxpush_box_world::WorldModel;
+        use boxpush_params::world::WorldModel;
         let strong = shipped("strong.yaml");
         let weak = shipped("weak.yaml");
         assert_eq!(strong.world().model, WorldModel::Authors);

@@ -10,8 +10,8 @@ use std::time::Instant;
 use anyhow::{anyhow, Context};
 use boxpush_analyst::bootstrap::bootstrap_threshold;
 use boxpush_analyst::{
-    action_map_file_name, analyse, write_analysis, write_bytes_atomically, ActionMaps,
-    AnalysisReport, AnalysisSource, EventError, FieldDrawing, LabelledPolygon,
+    action_map_file_name, analyse, write_analysis, ActionMaps, AnalysisReport, AnalysisSource,
+    EventError, FieldDrawing, LabelledPolygon,
 };
 use boxpush_config::TaskConfig;
 use boxpush_msgs::{from_cdr, BoxState, RotationEvent, ROTATION_TOPIC, STATE_TOPIC};
@@ -262,7 +262,7 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
                 .context("the bootstrap of the threshold")?;
         let json = serde_json::to_vec_pretty(&stability).context("encoding bootstrap.json")?;
         let path = out_dir.join("bootstrap.json");
-        write_bytes_atomically(&path, &json)
+        boxpush_files::write_bytes(&path, &json)
             .with_context(|| format!("writing {}", path.display()))?;
         let shares = |tally: Vec<(String, u32)>| -> String {
             tally
@@ -532,7 +532,7 @@ fn wall_outline([x0, y0, x1, y1]: [f64; 4], thickness: f64) -> Vec<(f64, f64)> {
 /// world has inner ones), the obstacle, the finish line, the goal and the box
 /// at its start pose.
 pub(super) fn field_drawing(config: &TaskConfig) -> FieldDrawing {
-    let scenery = config.world().scenery();
+    let scenery = boxpush_box_world::scenery(config.world());
     FieldDrawing {
         title: None,
         width_m: scenery.width_m,

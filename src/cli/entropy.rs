@@ -7,8 +7,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use boxpush_analyst::{
-    plot_effective_entropy, plot_rotation_distributions, plot_total_entropy,
-    write_bytes_atomically, write_entropy_csv, EntropyTable, EntropyTableParams,
+    plot_effective_entropy, plot_rotation_distributions, plot_total_entropy, write_entropy_csv,
+    EntropyTable, EntropyTableParams,
 };
 use clap::Args;
 
@@ -95,7 +95,7 @@ pub fn run(args: EntropyArgs) -> Result<(), Failure> {
         .context("plotting total entropy")?;
     plot_effective_entropy(&table, &out_dir.join("fig7_effective_entropy.png"))
         .context("plotting effective entropy")?;
-    write_bytes_atomically(&out_dir.join("config.yaml"), config.to_yaml().as_bytes())
+    boxpush_files::write_bytes(&out_dir.join("config.yaml"), config.to_yaml().as_bytes())
         .context("saving the config used")?;
     println!("wrote {}", out_dir.display());
     Ok(())

@@ -8,7 +8,6 @@ use anyhow::{anyhow, Context};
 use boxpush_agent::{
     evaluate_greedy, evaluate_random, load_team, AgentError, Score, StepRecord, Z_95,
 };
-use boxpush_analyst::write_bytes_atomically;
 use clap::Args;
 
 use super::{load_config, resolve_config, Failure};
@@ -110,7 +109,7 @@ fn print_score(what: &str, score: &Score) {
 
 fn write_log(path: Option<&Path>, log: &str) -> Result<(), Failure> {
     if let Some(path) = path {
-        write_bytes_atomically(path, log.as_bytes())
+        boxpush_files::write_bytes(path, log.as_bytes())
             .with_context(|| format!("writing the step log {}", path.display()))?;
         println!("wrote {}", path.display());
     }

@@ -10,7 +10,6 @@ use anyhow::{anyhow, Context as _};
 use boxpush_agent::node::{AgentNodeOptions, Mode};
 use boxpush_agent::weights::{agent_file_name, load_agent};
 use boxpush_agent::{LoneAgent, StepRecord};
-use boxpush_analyst::write_bytes_atomically;
 use boxpush_box_world::node::{WorldNodeOptions, WorldStop};
 use boxpush_msgs::RotationEvent;
 use boxpush_node::{domain_id_from_env, parse_domain_id, ShutdownSignal, ShutdownSignals};
@@ -163,7 +162,7 @@ pub struct WorldArgs {
 /// shape, metres. A region the analyst would refuse is drawn as nothing (the analyst says
 /// what is wrong with it).
 fn learning_region_outlines(config: &boxpush_config::TaskConfig) -> Vec<Vec<(f64, f64)>> {
-    let scenery = config.world().scenery();
+    let scenery = boxpush_box_world::scenery(config.world());
     boxpush_analyst::LearningRegion::new(
         &config.action_map().learning_region,
         scenery.width_m,
@@ -236,7 +235,7 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         }
     );
     if let Some(path) = &args.step_log {
-        write_bytes_atomically(path, log.as_bytes())
+        boxpush_files::write_bytes(path, log.as_bytes())
             .with_context(|| format!("writing the step log {}", path.display()))?;
     }
     Ok(())

@@ -18,7 +18,6 @@ use std::time::Instant;
 use anyhow::{anyhow, Context as _};
 use boxpush_analyst::analysis::{action_map_file_name, EFFECTIVE_ENTROPY_PNG};
 use boxpush_analyst::entropy::{EntropyTable, EntropyTableParams};
-use boxpush_analyst::write_bytes_atomically;
 use boxpush_config::TaskConfig;
 use clap::Args;
 use serde::Serialize;
@@ -516,10 +515,11 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     };
     let json = serde_json::to_vec_pretty(&summary).context("encoding predict.json")?;
     let path = report_dir.join("predict.json");
-    write_bytes_atomically(&path, &json).with_context(|| format!("writing {}", path.display()))?;
+    boxpush_files::write_bytes(&path, &json)
+        .with_context(|| format!("writing {}", path.display()))?;
     let markdown = report_markdown(&stem, &summary, &report);
     let path = report_dir.join("report.md");
-    write_bytes_atomically(&path, markdown.as_bytes())
+    boxpush_files::write_bytes(&path, markdown.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     match (summary.optimal_team_size, summary.threshold_deg) {
         (Some(optimum), Some(threshold_deg)) => println!(

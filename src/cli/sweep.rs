@@ -36,7 +36,7 @@ use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT
 use boxpush_analyst::sweep_plot::{
     plot_sweep, SweepEntropyCurve, SweepFigure, SweepReference, SweepScorePoint,
 };
-use boxpush_analyst::{write_bytes_atomically, EntropyTable, EntropyTableParams, MAX_TEAM_SIZE};
+use boxpush_analyst::{EntropyTable, EntropyTableParams, MAX_TEAM_SIZE};
 use boxpush_config::TaskConfig;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -333,7 +333,7 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
 fn write_json<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
     let mut text = serde_json::to_string_pretty(value).context("serialising")?;
     text.push('\n');
-    write_bytes_atomically(path, text.as_bytes())
+    boxpush_files::write_bytes(path, text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))
 }
 
@@ -855,7 +855,7 @@ fn write_outputs(
         );
     }
     let write = |name: &str, text: &str| -> anyhow::Result<()> {
-        write_bytes_atomically(&dir.join(name), text.as_bytes())
+        boxpush_files::write_bytes(&dir.join(name), text.as_bytes())
             .with_context(|| format!("writing {}", dir.join(name).display()))
     };
     write(SWEEP_CSV, &csv)?;
@@ -1328,7 +1328,7 @@ impl CellRun {
         out_dir: &Path,
         grid: &Manifest,
     ) -> Result<Cell, AgentError> {
-        write_bytes_atomically(&self.dir.join("config.yaml"), self.config_yaml.as_bytes())?;
+        boxpush_files::write_bytes(&self.dir.join("config.yaml"), self.config_yaml.as_bytes())?;
         let eval_started = Instant::now();
         let score = evaluate_greedy(
             &outcome.team,
@@ -1361,7 +1361,7 @@ impl CellRun {
         let path = cell_file(out_dir, self.team, self.seed);
         let mut text = serde_json::to_string_pretty(&cell).unwrap_or_default();
         text.push('\n');
-        write_bytes_atomically(&path, text.as_bytes())?;
+        boxpush_files::write_bytes(&path, text.as_bytes())?;
         // The cell is recorded: its checkpoint (mostly replay memory) is no longer needed.
         let checkpoint = self.dir.join(CHECKPOINT_FILE);
         if checkpoint.exists() {

@@ -12,7 +12,7 @@ use boxpush_agent::{
     agent_file_name, evaluate_greedy, AgentError, RunOutcome, RunSpec, Score, CHECKPOINT_FILE,
     EPISODES_CSV, Z_95,
 };
-use boxpush_analyst::{plot_learning_curve, write_bytes_atomically};
+use boxpush_analyst::{plot_learning_curve, OutputError};
 use boxpush_config::TaskConfig;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -283,7 +283,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     );
     let started = Instant::now();
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(u64, Result<SeedResult, AgentError>)>> = Mutex::new(Vec::new());
+    let results: Mutex<Vec<(u64, Result<SeedResult, SeedFailure>)>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
@@ -316,7 +316,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         trainer.success_score,
     );
 
-    let failures: Vec<&AgentError> = results
+    let failures: Vec<&SeedFailure> = results
         .iter()
         .filter_map(|(_, r)| r.as_ref().err())
         .collect();
@@ -336,6 +336,21 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     }
 }
 
+/// Why one seed of a run failed: training or scoring it, or writing its learning curve.
+#[derive(Debug, thiserror::Error)]
+enum SeedFailure {
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+impl SeedFailure {
+    fn is_bad_input(&self) -> bool {
+        matches!(self, Self::Agent(e) if e.is_bad_input())
+    }
+}
+
 /// Exit status 2 for a bad file, 1 otherwise.
 fn agent_failure(error: AgentError) -> Failure {
     if error.is_bad_input() {
@@ -351,7 +366,7 @@ fn train_seeds(
     bar: &ProgressBar,
     eval_runs: u32,
     eval_seed: u64,
-) -> Vec<Result<SeedResult, AgentError>> {
+) -> Vec<Result<SeedResult, SeedFailure>> {
     let mut specs = Vec::with_capacity(stack.len());
     let mut ready = Vec::with_capacity(stack.len());
     for run in stack {
@@ -361,7 +376,7 @@ fn train_seeds(
                 source,
             })
             .and_then(|()| {
-                write_bytes_atomically(&run.dir.join("config.yaml"), run.config_yaml.as_bytes())
+                boxpush_files::write_bytes(&run.dir.join("config.yaml"), run.config_yaml.as_bytes())
                     .map_err(AgentError::from)
             });
         ready.push(prepared);
@@ -384,6 +399,7 @@ fn train_seeds(
                         "not trained: another seed of its stack could not start".to_owned(),
                     ))
                 })
+                .map_err(SeedFailure::from)
             })
             .collect();
     }
@@ -401,7 +417,7 @@ fn score_seed(
     outcome: RunOutcome,
     eval_runs: u32,
     eval_seed: u64,
-) -> Result<SeedResult, AgentError> {
+) -> Result<SeedResult, SeedFailure> {
     let config = &run.config;
     let returns: Vec<f64> = outcome.episodes.iter().map(|e| e.episode_return).collect();
     let successes: Vec<bool> = outcome.episodes.iter().map(|e| e.success).collect();
@@ -434,10 +450,11 @@ fn score_seed(
             "success_score": config.trainer().success_score,
             "trained": score.fraction() >= config.trainer().success_score,
         });
-        write_bytes_atomically(
+        boxpush_files::write_bytes(
             &run.dir.join(GREEDY_SCORE_JSON),
             json.to_string().as_bytes(),
-        )?;
+        )
+        .map_err(AgentError::from)?;
         Some(score)
     } else {
         None
@@ -489,7 +506,7 @@ fn seed_line(r: &SeedResult) -> String {
 }
 
 fn print_summary(
-    results: &[(u64, Result<SeedResult, AgentError>)],
+    results: &[(u64, Result<SeedResult, SeedFailure>)],
     wall_secs: f64,
     eval_runs: u32,
     success_score: f64,

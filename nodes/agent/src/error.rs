@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use boxpush_analyst::OutputError;
 use boxpush_box_world::{StepError, WorldError};
+use boxpush_files::AtomicWriteError;
 
 /// An error of the agent library.
 #[derive(Debug, thiserror::Error)]
@@ -45,7 +45,7 @@ pub enum AgentError {
     },
     /// An output could not be written.
     #[error(transparent)]
-    Output(#[from] OutputError),
+    Output(#[from] AtomicWriteError<std::io::Error>),
     /// The box world refused its parameters or team.
     #[error("the box world refused: {0}")]
     World(#[from] WorldError),

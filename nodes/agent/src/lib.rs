@@ -17,13 +17,14 @@
 //! - [`learner`]: the DQN update, in one function. [`adam`]: the optimiser.
 //! - [`trainer`]: training one seed in E worlds side by side.
 //! - [`evaluate`]: greedy score, random baseline, Wilson interval.
-//! - [`lone`]: one agent alone, as its ROS 2 node runs it; [`node`]: that node.
+//! - [`lone`]: one agent alone, as its ROS 2 node runs it; `node`: that node, built
+//!   only with the `ros` feature (the crate's one dependency on DDS and tokio).
 //! - [`policy`]: a greedy agent's forward pass in plain Rust, which the evaluator
 //!   and the agent nodes share.
 //! - [`weights`], [`checkpoint`]: the files. [`rng`]: the seed streams.
 //! - [`cpu`]: the allocator and subnormal settings that make updates cheaper.
 //!
-//! What it must not do, outside [`node`]: talk to ROS, read configs (it gets parameters
+//! What it must not do, outside `node`: talk to ROS, read configs (it gets parameters
 //! from the config crate through its caller), or draw from any generator but
 //! its own seeded streams (see [`rng`]). Results depend only on the parameters
 //! and the seed, never on threads or timing.
@@ -41,6 +42,7 @@ pub mod kernels;
 pub mod learner;
 pub mod lone;
 pub mod network;
+#[cfg(feature = "ros")]
 pub mod node;
 pub mod policy;
 pub mod replay;

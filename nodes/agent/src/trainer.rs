@@ -35,7 +35,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use boxpush_analyst::write_bytes_atomically;
 use boxpush_box_world::{BoxWorld, Region, WorldParams};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -507,7 +506,7 @@ pub fn write_episodes_csv(path: &Path, episodes: &[EpisodeRecord]) -> Result<(),
             e.epsilon
         );
     }
-    write_bytes_atomically(path, &text)?;
+    boxpush_files::write_bytes(path, &text)?;
     Ok(())
 }
 

@@ -16,7 +16,6 @@
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 
-use boxpush_analyst::write_bytes_atomically;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::error::AgentError;
@@ -87,7 +86,7 @@ pub(crate) fn write_safetensors(
             reason: format!("cannot be serialised: {e:?}"),
         }
     })?;
-    write_bytes_atomically(path, &bytes)?;
+    boxpush_files::write_bytes(path, &bytes)?;
     Ok(())
 }
 

@@ -13,8 +13,9 @@
 //!   entropy table, optimum and the `EntropyReport` message) and
 //!   [`write_analysis`] (maps, counts, tables, report.json): the one
 //!   analysis the live node and `boxpush analyze` share.
-//! - [`node`]: the analyst ROS 2 node, which feeds [`ActionMaps`] live and
-//!   publishes [`analyse`]'s report after every batch of episodes.
+//! - `node` (with the `ros` feature, the crate's one dependency on DDS and tokio): the
+//!   analyst ROS 2 node, which feeds [`ActionMaps`] live and publishes [`analyse`]'s
+//!   report after every batch of episodes.
 //! - [`bootstrap`]: how stable the threshold and the predicted size are, by
 //!   resampling episodes.
 //! - [`entropy`]: distributions, entropies, [`EntropyTable`] and the optimum.
@@ -31,6 +32,7 @@ pub mod analysis;
 pub mod bootstrap;
 pub mod entropy;
 pub mod images;
+#[cfg(feature = "ros")]
 pub mod node;
 pub mod params;
 pub mod plot;
@@ -60,4 +62,4 @@ pub use plot::{
     LEARNING_CURVE_WINDOW,
 };
 pub use render::{render_gif, BoxShape, FrameLayout, RenderOptions, RenderStep};
-pub use report::{write_bytes_atomically, write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};
+pub use report::{write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};

@@ -1,15 +1,14 @@
 //! Files the analyst writes: the entropy CSV here, and the shared way every
 //! output (CSV or PNG) reaches disk.
 //!
-//! Outputs are written to a temporary file in the destination's directory
-//! and then renamed over the destination, so a reader (or a crashed run)
-//! only ever sees the old file or the complete new one, never half a table.
-//! The temporary file has to be in the same directory because a rename is
-//! only atomic within one file system.
+//! Outputs go through `boxpush_files`: a reader (or a crashed run) only ever
+//! sees the old file or the complete new one, never half a table.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+
+use boxpush_files::AtomicWriteError;
 
 use crate::entropy::EntropyTable;
 
@@ -72,60 +71,29 @@ impl From<std::io::Error> for WriteFailure {
     }
 }
 
-/// Where to write the temporary file for `path`: a hidden file beside it,
-/// named after it and this process, and ending in `suffix`. The process id
-/// keeps two runs writing the same output from sharing a temporary file;
-/// `suffix` lets the PNG writer keep a `.png` ending, from which plotters
-/// picks its encoder.
-fn temp_path(path: &Path, suffix: &str) -> Result<PathBuf, OutputError> {
-    let name = path.file_name().ok_or_else(|| OutputError::NoFileName {
-        path: path.to_path_buf(),
-    })?;
-    let stem = Path::new(name)
-        .file_stem()
-        .unwrap_or(name)
-        .to_string_lossy()
-        .into_owned();
-    let temp_name = format!(".{stem}.{}.tmp{suffix}", std::process::id());
-    Ok(path.with_file_name(temp_name))
-}
-
-/// Writes `path` atomically: `write` fills a temporary file beside it, which
-/// is then synced and renamed over `path`. On any failure the temporary file
-/// is removed and `path` is left as it was.
+/// Writes `path` atomically through [`boxpush_files::write_with`]: `write` fills a
+/// temporary file beside it (ending in `suffix`), which is then synced and renamed over
+/// `path`. On any failure the temporary file is removed and `path` is left as it was.
 pub(crate) fn write_atomically<F>(path: &Path, suffix: &str, write: F) -> Result<(), OutputError>
 where
     F: FnOnce(&Path) -> Result<(), WriteFailure>,
 {
-    let temp = temp_path(path, suffix)?;
-    let result = write(&temp).and_then(|()| {
-        // Sync before the rename so a crash cannot leave the new name
-        // pointing at data that never reached the disk.
-        File::open(&temp).and_then(|f| f.sync_all())?;
-        std::fs::rename(&temp, path)?;
-        Ok(())
-    });
-    result.map_err(|failure| {
-        // The write already failed and that error is what the caller needs;
-        // a temporary file that cannot be removed either (or was never
-        // created) adds nothing to it, so this error is dropped on purpose.
-        let _ = std::fs::remove_file(&temp);
-        match failure {
-            WriteFailure::Io(source) => OutputError::Io {
-                path: path.to_path_buf(),
-                source,
-            },
-            WriteFailure::Plot(message) => OutputError::Plot {
-                path: path.to_path_buf(),
-                message,
-            },
-        }
+    boxpush_files::write_with(path, suffix, write).map_err(|err| match err {
+        AtomicWriteError::NoFileName { path } => OutputError::NoFileName { path },
+        AtomicWriteError::Io { path, source }
+        | AtomicWriteError::Write {
+            path,
+            source: WriteFailure::Io(source),
+        } => OutputError::Io { path, source },
+        AtomicWriteError::Write {
+            path,
+            source: WriteFailure::Plot(message),
+        } => OutputError::Plot { path, message },
     })
 }
 
-/// Writes `bytes` to `path` atomically, like every other output of a run
-/// (the resolved config saved beside the results, for example).
-pub fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+/// Writes `bytes` to `path` atomically, an [`OutputError`] naming it if that fails.
+pub(crate) fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     write_atomically(path, "", |temp| {
         std::fs::write(temp, bytes)?;
         Ok(())
@@ -232,16 +200,5 @@ mod tests {
         let err = write_entropy_csv(&table, Path::new("..")).unwrap_err();
         assert!(matches!(err, OutputError::NoFileName { .. }), "{err}");
         assert!(err.to_string().contains(".."), "{err}");
-    }
-
-    #[test]
-    fn temp_files_sit_beside_the_target() {
-        let t = temp_path(Path::new("out/fig3a.png"), ".png").unwrap();
-        assert_eq!(t.parent(), Some(Path::new("out")));
-        let name = t.file_name().unwrap().to_string_lossy().into_owned();
-        assert!(
-            name.starts_with(".fig3a.") && name.ends_with(".tmp.png"),
-            "{name}"
-        );
     }
 }

@@ -17,7 +17,8 @@
 //! same parameters, team size, seed and actions it produces bit-identical
 //! episodes, and [`BoxWorld::step`] does not allocate.
 //!
-//! The one exception is the box_world ROS 2 node, [`node`], which runs the
+//! The one exception is the box_world ROS 2 node, `node`, built only with the `ros`
+//! feature (the crate's one dependency on DDS and tokio), which runs the
 //! same [`BoxWorld`] in lockstep with the agents over DDS; [`lockstep`] is
 //! its protocol (which choices count), kept free of DDS so it is unit-tested
 //! on its own, as [`markers`] is what it shows RViz and Foxglove.
@@ -30,6 +31,7 @@ pub mod error;
 pub mod geometry;
 pub mod lockstep;
 pub mod markers;
+#[cfg(feature = "ros")]
 pub mod node;
 pub mod params;
 pub mod region;
@@ -43,7 +45,7 @@ pub(crate) mod test_support;
 
 pub use error::{StepError, WorldError};
 pub use geometry::{box_corners_world, OrientedRect};
-pub use params::{Scenery, WorldModel, WorldParams};
+pub use params::{scenery, Scenery, WorldModel, WorldParams};
 pub use region::{random_regions, Region};
 pub use reward::Reward;
 pub use sensing::{sensing_cells_world, Observation, OBSERVATION_LEN};

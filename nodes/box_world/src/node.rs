@@ -307,7 +307,7 @@ impl Visuals {
             tf: topic::publisher::<TFMessage>(node, TF_TOPIC)?,
             learning_region_m: options.learning_region_m.clone(),
             box_size_m: options.params.box_size_m(),
-            trace_width_m: trace_width_m(options.params.scenery().width_m),
+            trace_width_m: trace_width_m(crate::scenery(&options.params).width_m),
             trace_m: Vec::new(),
             markers_watched: false,
             tf_watched: false,
@@ -324,7 +324,7 @@ impl Visuals {
     /// Once, and again when the parameters change: a transient-local writer of its own
     /// keeps it for late joiners while the moving parts replace each other.
     fn publish_scenery(&mut self, params: &WorldParams) {
-        let scenery = params.scenery();
+        let scenery = crate::scenery(params);
         self.box_size_m = params.box_size_m();
         self.trace_width_m = trace_width_m(scenery.width_m);
         let markers = scenery_markers(&scenery, &self.learning_region_m, stamp_now());

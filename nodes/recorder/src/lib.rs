@@ -15,7 +15,7 @@
 //! - [`node`] is the recorder node itself (`boxpush record`, `boxpush launch --record`): it
 //!   subscribes to every boxpush topic and writes what arrives through [`BagWriter`],
 //!   flushing every second and finishing the bag on SIGINT or SIGTERM. The topics
-//!   ([`node::recorded_topics`]): `/box_world/state`, `/team/push_choice`,
+//!   (`node::recorded_topics`): `/box_world/state`, `/team/push_choice`,
 //!   `/box_world/rotation`, `/analyst/entropy_report` and `/box_world/diagnostics`
 //!   (boxpush_msgs types), then the visualization topics in standard ROS 2 Jazzy types:
 //!   `/box_world/markers` (`visualization_msgs/msg/MarkerArray`, from the world's two
@@ -25,7 +25,8 @@
 //!   rosbags and `ros2 bag` decode the bag without the packages installed; its RIHS01 hash
 //!   is Jazzy's (tests: `tests/jazzy_msgs.rs`, `tests/visualization.rs`).
 //!
-//! The [`node`] module is the only part of the crate that talks to DDS, and it only
+//! The `node` module, built only with the `ros` feature, is the only part of the crate
+//! that talks to DDS (bags are read and written without it), and it only
 //! subscribes: nothing here ever publishes. The rest only moves bytes between files and
 //! message values. The crate never interprets what it reads (the analyst does the
 //! analysis; offline analysis passes over the visualization topics), and never panics on any
@@ -37,6 +38,7 @@
 mod error;
 mod mcap_format;
 mod metadata;
+#[cfg(feature = "ros")]
 pub mod node;
 mod project;
 mod reader;

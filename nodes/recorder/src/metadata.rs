@@ -12,7 +12,6 @@
 //! was one string holding YAML with integer policies.
 
 use std::collections::BTreeMap;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -181,27 +180,19 @@ impl BagMetadataV9 {
     }
 }
 
-/// Writes `text` to `dir/metadata.yaml` atomically: into a temporary file in the same
-/// directory, synced, then renamed over the old one, so a reader (or a crash) sees either
-/// the old or the new file, never half of one.
+/// Writes `text` to `dir/metadata.yaml` atomically (`boxpush_files`), so a reader (or a
+/// crash) sees either the old or the new file, never half of one.
 pub(crate) fn write_metadata_atomically(dir: &Path, text: &str) -> Result<()> {
     let path = dir.join(METADATA_FILE);
-    let tmp = dir.join(format!(".{METADATA_FILE}.tmp"));
-    let write = || -> std::io::Result<()> {
-        let mut file = std::fs::File::create(&tmp)?;
-        file.write_all(text.as_bytes())?;
-        file.sync_all()?;
-        drop(file);
-        std::fs::rename(&tmp, &path)?;
-        // The rename itself is durable only once the directory is synced.
-        if let Ok(dir) = std::fs::File::open(dir) {
-            let _ = dir.sync_all();
-        }
-        Ok(())
-    };
-    write().map_err(|err| {
-        let _ = std::fs::remove_file(&tmp);
-        BagError::io(&path, "writing", err)
+    boxpush_files::write_bytes(&path, text.as_bytes()).map_err(|err| {
+        let source = match err {
+            boxpush_files::AtomicWriteError::Io { source, .. }
+            | boxpush_files::AtomicWriteError::Write { source, .. } => source,
+            no_name @ boxpush_files::AtomicWriteError::NoFileName { .. } => {
+                std::io::Error::other(no_name.to_string())
+            }
+        };
+        BagError::io(&path, "writing", source)
     })
 }
 
