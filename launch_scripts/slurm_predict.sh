@@ -15,7 +15,7 @@
 # Settings (environment variables, all optional; give the finishing job the same):
 #   BOXPUSH         the boxpush executable                 [target/release/boxpush]
 #   PREDICT_CONFIG  task config                            [config/strong.yaml]
-#   PREDICT_SEEDS   K: seeds 0..K-1 (predict --seeds K)    [unset: --paper-scale, 100]
+#   PREDICT_SEEDS   K: seeds 0..K-1 (predict --seeds 0..K-1) [unset: --paper-scale, 100]
 #   PREDICT_OUT     predict's output folder (--out)        [runs/predict/<stem>_paper_scale,
 #                                                           or runs/predict/<stem> with PREDICT_SEEDS]
 #   PREDICT_JOBS    seeds trained at once per task         [the task's CPUs]
@@ -44,13 +44,13 @@ CONFIG="${PREDICT_CONFIG:-config/strong.yaml}"
 STEM="$(basename "${CONFIG%.*}")"
 if [ -n "${PREDICT_SEEDS:-}" ]; then
   case "$PREDICT_SEEDS" in
-    '' | *[!0-9]*)
-      echo "slurm_predict.sh: PREDICT_SEEDS must be a count of seeds (K: seeds 0..K-1)" >&2
+    '' | *[!0-9]* | 0)
+      echo "slurm_predict.sh: PREDICT_SEEDS must be a count of seeds, at least 1 (K: seeds 0..K-1)" >&2
       exit 2
       ;;
   esac
   SEEDS="$PREDICT_SEEDS"
-  SCALE=(--seeds "$SEEDS")
+  SCALE=(--seeds "0..$((SEEDS - 1))")
   OUT="${PREDICT_OUT:-runs/predict/$STEM}"
 else
   SEEDS=100 # predict's PAPER_SEEDS
@@ -85,7 +85,7 @@ LIST="$(
 JOBS="${PREDICT_JOBS:-${SLURM_CPUS_PER_TASK:-1}}"
 echo "slurm_predict.sh: task $INDEX of $COUNT trains seeds $LIST into $OUT/train"
 
-# predict's phase 1 is `train --config CONFIG --seeds 0..K --out-dir OUT/train
+# predict's phase 1 is `train --config CONFIG --seeds 0..K-1 --out-dir OUT/train
 # --overwrite|--resume` (src/cli/predict.rs): the same config file (its stem
 # names the seed folders, its text is checked on resume), the same default
 # evaluation (--eval-runs 100, --eval-seed 0). --jobs changes no result.

@@ -11,7 +11,7 @@
 #   BOXPUSH        the boxpush executable   [target/release/boxpush]
 #   SWEEP_CONFIG   task config              [config/strong.yaml]
 #   SWEEP_TEAMS    team sizes               [1..20]
-#   SWEEP_SEEDS    seeds (a bare N = 0..N-1) [10]
+#   SWEEP_SEEDS    seeds, as --seeds     [0..9]
 #   SWEEP_OUT      shared output folder     [runs/sweep/<config stem>]
 #   SWEEP_JOBS     cells at once per task   [the task's CPUs]
 #   SWEEP_REPORT   a predict report folder  [runs/predict/<config stem>/report if present]
@@ -42,7 +42,7 @@ set -euo pipefail
 BOXPUSH="${BOXPUSH:-target/release/boxpush}"
 CONFIG="${SWEEP_CONFIG:-config/strong.yaml}"
 TEAMS="${SWEEP_TEAMS:-1..20}"
-SEEDS="${SWEEP_SEEDS:-10}"
+SEEDS="${SWEEP_SEEDS:-0..9}"
 STEM="$(basename "${CONFIG%.*}")"
 OUT="${SWEEP_OUT:-runs/sweep/$STEM}"
 REPORT=()

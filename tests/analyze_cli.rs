@@ -26,7 +26,7 @@ const LIMIT_PER_RUN: f64 = 0.25;
 
 /// One message of a test run, in log-time order.
 #[derive(Debug, Clone)]
-enum Msg {
+pub(crate) enum Msg {
     Rotation(RotationEvent),
     State(BoxState),
 }
@@ -50,7 +50,7 @@ impl Lcg {
 /// 30 episodes of 20 steps; every fifth episode fails. Magnitudes 0..=3
 /// mostly happen in the approach to the gaps (x 8..12), 4..=6 mostly far
 /// from it, so strong.yaml's rule should find 3 units (15 deg).
-fn synthetic_run() -> Vec<Msg> {
+pub(crate) fn synthetic_run() -> Vec<Msg> {
     let mut rng = Lcg(7);
     let mut out = Vec::new();
     for episode in 0..30u32 {
@@ -189,7 +189,7 @@ fn expected(
     }
 }
 
-fn write_bag(dir: &Path, messages: &[Msg]) {
+pub(crate) fn write_bag(dir: &Path, messages: &[Msg]) {
     let mut bag = BagWriter::create(
         dir,
         WriterOptions {
@@ -211,7 +211,7 @@ fn write_bag(dir: &Path, messages: &[Msg]) {
 
 /// strong.yaml with a quick Monte Carlo and the given replacements, as
 /// `dir/<name>`.
-fn config_with(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+pub(crate) fn config_with(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
     let mut text =
         std::fs::read_to_string(config("reconstruction.yaml")).expect("reconstruction.yaml");
     for (from, to) in [("monte_carlo_samples: 200000", "monte_carlo_samples: 3000")]
@@ -229,7 +229,7 @@ fn config_with(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
     path
 }
 
-fn analyze(cwd: &Path, bag: &Path, config: &Path, out: &Path, extra: &[&str]) -> Output {
+pub(crate) fn analyze(cwd: &Path, bag: &Path, config: &Path, out: &Path, extra: &[&str]) -> Output {
     let mut args = vec![
         "analyze",
         bag.to_str().expect("utf-8"),

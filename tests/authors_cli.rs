@@ -49,7 +49,7 @@ fn a_tiny_sweep_on_the_authors_world_scores_each_seed_by_one_greedy_episode() {
         "--teams",
         "1..2",
         "--seeds",
-        "2",
+        "0..1",
         "--eval-runs",
         "100",
         "--jobs",

@@ -41,7 +41,7 @@ fn tiny(dir: &Path, success_score: &str) -> std::path::PathBuf {
 
 /// `boxpush predict` on `cfg` with `seeds` seeds and `episodes` episodes each, into `out`.
 fn predict(d: &Path, cfg: &Path, seeds: u32, episodes: u32, out: &Path) -> std::process::Output {
-    let (seeds, episodes) = (seeds.to_string(), episodes.to_string());
+    let (seeds, episodes) = (format!("0..{}", seeds - 1), episodes.to_string());
     boxpush(
         d,
         &[
@@ -197,7 +197,7 @@ fn paper_scale_trains_100_seeds_and_sigterm_stops_the_phase_it_is_in() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
     assert!(
-        predict.stderr().contains("on seeds 0..100"),
+        predict.stderr().contains("on seeds 0..99"),
         "{}",
         predict.logs()
     );
@@ -230,7 +230,7 @@ fn a_seed_whose_world_never_comes_up_is_launched_again() {
         command
             .args(["predict", "--config"])
             .arg(&cfg)
-            .args(["--seeds", "1", "--episodes", "1", "--bootstrap", "0"])
+            .args(["--seeds", "0", "--episodes", "1", "--bootstrap", "0"])
             .args(["--domain-id", "99", "--world-up-timeout-s", "3", "--out"])
             .arg(&out)
             .current_dir(d);

@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::analyze_cli::{analyze, config_with, synthetic_run, write_bag};
 use crate::train_cli::tiny_config;
 use crate::util::{boxpush, ok, text};
 
@@ -31,7 +32,7 @@ fn sweep_teams(
         "--teams",
         teams,
         "--seeds",
-        "2",
+        "0..1",
         "--eval-runs",
         "2",
         "--jobs",
@@ -48,14 +49,21 @@ fn read(path: &Path) -> String {
 }
 
 /// A predict report folder as `boxpush predict` writes it (the stable keys only).
+/// A predict report folder: `boxpush analyze` of a synthetic bag (a real report.json and
+/// entropy.csv), its optimum then set to `optimum` with the entropy curve to match, so a
+/// sweep over sizes 1..3 has a prediction inside its grid to judge.
 fn report(dir: &Path, optimum: usize) -> PathBuf {
+    let bag = dir.join("report_bag");
+    write_bag(&bag, &synthetic_run());
+    let config = config_with(dir, "report.yaml", &[]);
     let report = dir.join("report");
-    std::fs::create_dir_all(&report).expect("report dir");
-    std::fs::write(
-        report.join("report.json"),
-        format!("{{\"optimal_team_size\": {optimum}, \"threshold_deg\": 10.0}}"),
-    )
-    .expect("report.json");
+    ok(&analyze(dir, &bag, &config, &report, &[]));
+    let path = report.join("report.json");
+    let mut json: serde_json::Value =
+        serde_json::from_str(&read(&path)).expect("report.json parses");
+    json["optimal_team_size"] = serde_json::json!(optimum);
+    json["threshold_deg"] = serde_json::json!(10.0);
+    std::fs::write(&path, json.to_string()).expect("report.json");
     std::fs::write(
         report.join("entropy.csv"),
         "team_size,total_entropy_bits,effective_entropy_bits,mc_effective_entropy_bits,\
@@ -195,7 +203,7 @@ fn without_a_report_the_paper_threshold_is_used_and_said_so() {
             "--teams",
             "4..6",
             "--seeds",
-            "1",
+            "0",
             "--eval-runs",
             "1",
             "--out-dir",
@@ -225,7 +233,7 @@ fn bad_arguments_are_refused_naming_the_argument() {
         (&["--teams", "5..2"], "--teams"),
         (&["--teams", "two"], "--teams"),
         (&["--teams", "2,2"], "--teams"),
-        (&["--seeds", "0"], "--seeds"),
+        (&["--seeds", "3..1"], "--seeds"),
         (&["--shard", "2/2"], "--shard"),
         (&["--shard", "0/0"], "--shard"),
         (&["--shard", "1"], "--shard"),
@@ -273,4 +281,80 @@ fn bad_arguments_are_refused_naming_the_argument() {
     assert_eq!(merged.status.code(), Some(2));
     assert!(text(&merged.stderr).contains("--teams differs"));
     assert!(!dir.join("m").exists());
+}
+
+/// One list syntax with one meaning: `train` and `sweep` read a bare `N` as that one seed
+/// and `A..B` as A to B with both ends included.
+#[test]
+fn train_and_sweep_read_a_seed_list_the_same_way() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let dir = tmp.path();
+    let config = tiny_config(dir, 2);
+    let trained_seeds = |out: &str| -> Vec<String> {
+        let mut seeds: Vec<String> = std::fs::read_dir(dir.join(out))
+            .expect("train's folder")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        seeds.sort();
+        seeds
+    };
+    let swept_seeds = |out: &str| -> serde_json::Value {
+        let manifest: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(out).join("sweep.json")).expect("sweep.json"),
+        )
+        .expect("sweep.json parses");
+        manifest["seeds"].clone()
+    };
+    for (list, seeds) in [
+        ("1..2", vec![1, 2]),
+        ("3", vec![3]),
+        ("0..=1,4", vec![0, 1, 4]),
+    ] {
+        let (train_out, sweep_out) = (format!("train_{list}"), format!("sweep_{list}"));
+        let config = config.to_str().expect("utf-8");
+        ok(&boxpush(
+            dir,
+            &[
+                "train",
+                "--config",
+                config,
+                "--team",
+                "1",
+                "--seeds",
+                list,
+                "--eval-runs",
+                "1",
+                "--out-dir",
+                &train_out,
+            ],
+        ));
+        let want: Vec<String> = seeds
+            .iter()
+            .map(|s| format!("tiny__team1__seed{s}"))
+            .collect();
+        assert_eq!(trained_seeds(&train_out), want, "train --seeds {list}");
+        ok(&boxpush(
+            dir,
+            &[
+                "sweep",
+                "--config",
+                config,
+                "--teams",
+                "1",
+                "--seeds",
+                list,
+                "--episodes",
+                "2",
+                "--eval-runs",
+                "1",
+                "--out-dir",
+                &sweep_out,
+            ],
+        ));
+        assert_eq!(
+            swept_seeds(&sweep_out),
+            serde_json::json!(seeds),
+            "sweep --seeds {list}"
+        );
+    }
 }

@@ -31,9 +31,8 @@
 //!   `boxpush analyze` of the recorded bag, an agent's decisions, absent, dead,
 //!   stalled and restarted agents, train mode, the reset service, and no libtorch in
 //!   any node process. Uses ROS domains 66 and 79 to 89.
-//! - `launch_scripts`: `launch_scripts/launch.sh` run to the end, with a killed
-//!   agent and with SIGTERM; `boxpush.launch.py` compiled, described without ROS
-//!   and its commands run as a team. ROS domains 73 to 76.
+//! - `launch_scripts`: `boxpush.launch.py` compiled, described without ROS and its
+//!   commands run as a team. ROS domain 74.
 //! - `netns`: the world and the agents in two network namespaces joined by a
 //!   veth pair (two hosts), a greedy episode over DDS equal to the evaluator's;
 //!   and no discovery with multicast off on the link. Needs root. ROS domains 71, 72.

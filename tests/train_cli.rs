@@ -69,7 +69,7 @@ fn hidden_files(dir: &Path) -> Vec<String> {
 fn a_run_writes_weights_config_episodes_curve_and_checkpoint_per_seed() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = tiny_config(dir.path(), 6);
-    let stdout = ok(&train(dir.path(), &config, &["--seeds", "0..2"]));
+    let stdout = ok(&train(dir.path(), &config, &["--seeds", "0..1"]));
     for seed in [0, 1] {
         let run = run_dir(dir.path(), seed);
         for agent in 0..3 {
@@ -128,7 +128,7 @@ fn seeds_give_the_same_bits_whatever_the_jobs_and_differ_from_each_other() {
     ok(&train(
         one.path(),
         &config,
-        &["--seeds", "0..3", "--jobs", "1"],
+        &["--seeds", "0..2", "--jobs", "1"],
     ));
     // Another order and another thread count.
     ok(&train(
@@ -167,7 +167,7 @@ fn a_seed_trains_the_same_bits_alone_in_any_stack_and_on_any_simd_level() {
     ok(&train(
         dirs[1].path(),
         &config,
-        &["--seeds", "0..4", "--stack", "4", "--jobs", "1"],
+        &["--seeds", "0..3", "--stack", "4", "--jobs", "1"],
     ));
     ok(&train(
         dirs[2].path(),
@@ -424,7 +424,7 @@ fn bad_arguments_are_refused_before_any_output() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = tiny_config(dir.path(), 4);
     for (args, words) in [
-        (vec!["--seeds", "3..3"], "names no seed"),
+        (vec!["--seeds", "3..2"], "is empty"),
         (vec!["--seeds", "1,1"], "seed 1 is given twice"),
         (
             vec!["--jobs", "0", "--seeds", "0"],

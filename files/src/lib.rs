@@ -6,7 +6,10 @@
 //! `File::create` would give (0666 less the umask), so outputs stay readable by others.
 //!
 //! Every crate that writes results (weights, checkpoints, tables, figures, bag
-//! metadata) goes through [`write_with`] or [`write_bytes`].
+//! metadata) goes through [`write_with`] or [`write_bytes`]. A JSON file that one phase
+//! writes and another reads (`greedy_score.json`, `report.json`, `bootstrap.json`) is one
+//! Rust type, read back by [`read_json`]: a missing, misspelt or mistyped field is an
+//! error naming the file and the field, never a silent default.
 
 use std::fs::{File, Permissions};
 use std::io::Write;
@@ -39,6 +42,51 @@ pub enum AtomicWriteError<E> {
         /// The writer's error.
         source: E,
     },
+}
+
+/// Why a JSON file could not be read as the type asked for. Names the file and, for a
+/// field that is missing, unknown or of the wrong type, where in the file it is.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadJsonError {
+    /// The file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not the JSON of that type.
+    #[error("{}: {reason}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong and where, e.g. "at `counts`: missing field `rows` at line 40
+        /// column 3".
+        reason: String,
+    },
+}
+
+/// Reads `path` as JSON of type `T`.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, ReadJsonError> {
+    let bytes = std::fs::read(path).map_err(|source| ReadJsonError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut deserializer = serde_json::Deserializer::from_slice(&bytes);
+    serde_path_to_error::deserialize(&mut deserializer).map_err(|err| {
+        let at = err.path().to_string();
+        let reason = if at == "." {
+            err.inner().to_string()
+        } else {
+            format!("at `{at}`: {}", err.inner())
+        };
+        ReadJsonError::Invalid {
+            path: path.to_path_buf(),
+            reason,
+        }
+    })
 }
 
 /// Writes `path` atomically: `write` fills the temporary file at the path it is given
@@ -154,6 +202,60 @@ mod tests {
         assert!(err.to_string().contains("missing"), "{err}");
         let err = write_bytes(Path::new(".."), b"x").expect_err("no file name");
         assert!(matches!(err, AtomicWriteError::NoFileName { .. }), "{err}");
+    }
+
+    #[derive(Debug, PartialEq, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Inner {
+        rows: Vec<u32>,
+    }
+
+    #[derive(Debug, PartialEq, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Outer {
+        seed: u64,
+        counts: Inner,
+    }
+
+    #[test]
+    fn json_reads_as_its_type_and_a_bad_field_is_named_with_its_file() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("report.json");
+        let read = |text: &str| {
+            std::fs::write(&path, text).expect("write");
+            read_json::<Outer>(&path)
+        };
+        assert_eq!(
+            read(r#"{"seed": 3, "counts": {"rows": [1, 2]}}"#).expect("reads"),
+            Outer {
+                seed: 3,
+                counts: Inner { rows: vec![1, 2] }
+            }
+        );
+        for (text, words) in [
+            (
+                r#"{"seed": 3, "counts": {"rowz": [1]}}"#,
+                "at `counts.rowz`: unknown field `rowz`",
+            ),
+            (
+                r#"{"seed": 3, "counts": {}}"#,
+                "at `counts`: missing field `rows`",
+            ),
+            (
+                r#"{"seed": "3", "counts": {"rows": []}}"#,
+                "at `seed`: invalid type",
+            ),
+            (r#"{"counts": {"rows": []}}"#, "missing field `seed`"),
+            ("not json", "expected"),
+        ] {
+            let err = read(text).expect_err(text).to_string();
+            assert!(
+                err.contains("report.json") && err.contains(words),
+                "{text}: {err}"
+            );
+        }
+        let err = read_json::<Outer>(&dir.path().join("gone.json")).expect_err("no file");
+        assert!(matches!(err, ReadJsonError::Io { .. }), "{err}");
     }
 
     #[test]

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
-use boxpush_analyst::bootstrap::bootstrap_threshold;
+use boxpush_analyst::bootstrap::{bootstrap_threshold, BOOTSTRAP_JSON};
 use boxpush_analyst::{
     action_map_file_name, analyse, write_analysis, ActionMaps, AnalysisReport, AnalysisSource,
     EventError, FieldDrawing, LabelledPolygon,
@@ -261,7 +261,7 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
             bootstrap_threshold(&maps, config.entropy(), args.bootstrap, args.bootstrap_seed)
                 .context("the bootstrap of the threshold")?;
         let json = serde_json::to_vec_pretty(&stability).context("encoding bootstrap.json")?;
-        let path = out_dir.join("bootstrap.json");
+        let path = out_dir.join(BOOTSTRAP_JSON);
         boxpush_files::write_bytes(&path, &json)
             .with_context(|| format!("writing {}", path.display()))?;
         let shares = |tally: Vec<(String, u32)>| -> String {

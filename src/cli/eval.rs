@@ -5,9 +5,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context};
-use boxpush_agent::{
-    evaluate_greedy, evaluate_random, load_team, AgentError, Score, StepRecord, Z_95,
-};
+use boxpush_agent::{evaluate_greedy, evaluate_random, load_team, Score, StepRecord, Z_95};
 use clap::Args;
 
 use super::{load_config, resolve_config, Failure};
@@ -63,14 +61,6 @@ pub struct BaselineArgs {
 
 /// Header of the step log.
 pub const STEP_LOG_HEADER: &str = "run,step,box_x_m,box_y_m,heading_deg,rotation_deg,collided";
-
-fn agent_failure(error: AgentError) -> Failure {
-    if error.is_bad_input() {
-        Failure::bad_input(error)
-    } else {
-        Failure::from(anyhow::Error::new(error))
-    }
-}
 
 fn check_runs(runs: u32) -> Result<(), Failure> {
     if runs == 0 {
@@ -129,7 +119,7 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
     let config = load_config(&config_path)?;
     let team_size = config.trainer().team_size as usize;
     let team =
-        load_team(&args.weights, config.dqn(), team_size, &config_path).map_err(agent_failure)?;
+        load_team(&args.weights, config.dqn(), team_size, &config_path).map_err(Failure::from)?;
     let mut log = String::new();
     let logging = args.step_log.is_some();
     if logging {
@@ -141,7 +131,7 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
             log_step(&mut log, r);
         }
     })
-    .map_err(agent_failure)?;
+    .map_err(Failure::from)?;
     println!(
         "{}: team of {team_size}, {} greedy runs from random initial regions (seed {})",
         args.weights.display(),
@@ -171,7 +161,7 @@ pub fn run_baseline(args: BaselineArgs) -> Result<(), Failure> {
             log_step(&mut log, r);
         }
     })
-    .map_err(agent_failure)?;
+    .map_err(Failure::from)?;
     println!(
         "{}: random team of {team_size}, regions drawn uniformly at every step, {} runs (seed {})",
         config_path.display(),

@@ -9,6 +9,7 @@ mod entropy;
 mod eval;
 mod field;
 mod launch;
+mod lists;
 mod nodes;
 mod param;
 mod predict;
@@ -117,6 +118,17 @@ impl Failure {
 
 /// Exit status of a command whose node never came up.
 pub const NEVER_CAME_UP_EXIT_CODE: u8 = 3;
+
+impl From<boxpush_agent::AgentError> for Failure {
+    /// Exit status 2 for a bad file (corrupt, mismatched or missing), 1 otherwise.
+    fn from(error: boxpush_agent::AgentError) -> Self {
+        if error.is_bad_input() {
+            Failure::bad_input(error)
+        } else {
+            Failure::from(anyhow::Error::new(error))
+        }
+    }
+}
 
 impl From<anyhow::Error> for Failure {
     fn from(error: anyhow::Error) -> Self {

@@ -16,15 +16,19 @@ use std::process::Stdio;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context as _};
+use boxpush_agent::{GreedyScoreFile, GREEDY_SCORE_JSON};
+use boxpush_analyst::action_map::MagnitudeCount;
 use boxpush_analyst::analysis::{action_map_file_name, EFFECTIVE_ENTROPY_PNG};
+use boxpush_analyst::bootstrap::{ThresholdBootstrap, BOOTSTRAP_JSON};
 use boxpush_analyst::entropy::{EntropyTable, EntropyTableParams};
+use boxpush_analyst::{ReportFile, REPORT_JSON};
 use boxpush_config::TaskConfig;
 use clap::Args;
 use serde::Serialize;
 use serde_json::Value;
 
+use super::lists::{format_list, parse_seeds, SeedList};
 use super::nodes::{absent_agent_steps, resolve_domain, ABSENT_AGENT_STEPS};
-use super::train::GREEDY_SCORE_JSON;
 use super::{load_config, resolve_config, Failure, NEVER_CAME_UP_EXIT_CODE};
 use boxpush_node::{parse_domain_id, ShutdownSignal, ShutdownSignals};
 
@@ -70,9 +74,11 @@ pub struct PredictArgs {
     /// Task config [default: config/strong.yaml].
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Seeds trained (0..K) [default: the config's trainer.seeds].
-    #[arg(long, conflicts_with = "paper_scale")]
-    seeds: Option<u32>,
+    /// Seeds trained: `N` (that one), `A..B` (A to B, both included; `A..=B` is the
+    /// same) or a comma list of those: `0..9` is 10 seeds [default: 0 to the config's
+    /// trainer.seeds - 1].
+    #[arg(long, value_parser = parse_seeds, conflicts_with = "paper_scale")]
+    seeds: Option<SeedList>,
     /// The paper's scale: 100 seeds (training episodes stay the config's).
     #[arg(long)]
     paper_scale: bool,
@@ -130,7 +136,10 @@ struct PredictSummary<'a> {
     threshold_deg: Option<f64>,
     threshold_units: Option<u64>,
     optimal_team_size: Option<u64>,
+    /// bootstrap.json as a JSON value (keys in name order), as predict.json has always held it.
     bootstrap: &'a Value,
+    #[serde(skip)]
+    stability: Option<&'a ThresholdBootstrap>,
     paper_threshold_deg: f64,
     optimum_at_paper_threshold: usize,
     phase_seconds: &'a PhaseSeconds,
@@ -251,37 +260,23 @@ impl Children {
     }
 }
 
-fn read_json(path: &Path) -> Result<Value, Failure> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_slice(&bytes)
-        .with_context(|| format!("{} is not JSON", path.display()))
-        .map_err(Failure::from)
-}
-
-/// `json[key]` as a number, or an error naming the file and key.
-fn number(json: &Value, key: &str, file: &Path) -> Result<f64, Failure> {
-    json[key].as_f64().ok_or_else(|| {
-        Failure::from(anyhow!(
-            "{}: `{key}` is missing or not a number",
-            file.display()
-        ))
-    })
-}
-
 pub fn run(args: PredictArgs) -> Result<(), Failure> {
     let started = Instant::now();
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
-    let seeds = if args.paper_scale {
-        PAPER_SEEDS
+    let seeds: Vec<u64> = if args.paper_scale {
+        (0..u64::from(PAPER_SEEDS)).collect()
     } else {
-        args.seeds.unwrap_or(config.trainer().seeds)
+        args.seeds
+            .map_or_else(|| (0..u64::from(config.trainer().seeds)).collect(), |s| s.0)
     };
-    if seeds == 0 || args.episodes == 0 {
+    if seeds.is_empty() || args.episodes == 0 {
         return Err(Failure::bad_input(anyhow!(
-            "--seeds and --episodes must be at least 1"
+            "trainer.seeds in {} and --episodes must be at least 1",
+            config_path.display()
         )));
     }
+    let seed_list = format_list(&seeds);
     let domain_id = resolve_domain(args.domain_id)?;
     let stem = config_path
         .file_stem()
@@ -305,7 +300,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     phase(
         1,
         &format!(
-            "training a team of {team} on seeds 0..{seeds}, {} episodes each",
+            "training a team of {team} on seeds {seed_list}, {} episodes each",
             trainer.episodes
         ),
     );
@@ -317,7 +312,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
             "--config".into(),
             config_arg.clone(),
             "--seeds".into(),
-            format!("0..{seeds}"),
+            seed_list.clone(),
             "--out-dir".into(),
             train_dir.display().to_string(),
             if args.resume {
@@ -339,15 +334,14 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     );
     let mut scores = Vec::new();
     let mut kept = Vec::new();
-    for seed in 0..u64::from(seeds) {
+    for &seed in &seeds {
         let dir = train_dir.join(format!("{stem}__team{team}__seed{seed}"));
         let path = dir.join(GREEDY_SCORE_JSON);
-        let score = read_json(&path)?;
-        let greedy_score = number(&score, "score", &path)?;
-        let trained = score["trained"].as_bool().unwrap_or(false);
+        let score = GreedyScoreFile::read(&path).map_err(|e| Failure::from(anyhow!(e)))?;
+        let trained = score.trained;
         scores.push(SeedScore {
             seed,
-            greedy_score,
+            greedy_score: score.score,
             kept: trained,
         });
         if trained {
@@ -356,8 +350,9 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     }
     let kept_list: Vec<String> = kept.iter().map(|(s, _)| s.to_string()).collect();
     eprintln!(
-        "predict:   kept {} of {seeds} seeds: {}",
+        "predict:   kept {} of {} seeds: {}",
         kept.len(),
+        seeds.len(),
         if kept.is_empty() {
             "none".to_owned()
         } else {
@@ -475,40 +470,50 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
     seconds.analyse = clock.elapsed().as_secs_f64();
     seconds.total = started.elapsed().as_secs_f64();
 
-    let report_path = report_dir.join("report.json");
-    let report = read_json(&report_path)?;
-    let determined = report["threshold_determined"].as_bool().unwrap_or(true);
-    let stability = if args.bootstrap > 0 && determined {
-        read_json(&report_dir.join("bootstrap.json"))?
+    let report_path = report_dir.join(REPORT_JSON);
+    let report: ReportFile =
+        boxpush_files::read_json(&report_path).map_err(|e| Failure::from(anyhow!(e)))?;
+    let determined = report.threshold_determined;
+    let stability: Option<ThresholdBootstrap> = if args.bootstrap > 0 && determined {
+        Some(
+            boxpush_files::read_json(&report_dir.join(BOOTSTRAP_JSON))
+                .map_err(|e| Failure::from(anyhow!(e)))?,
+        )
     } else {
-        Value::Null
+        None
     };
+    let stability_json = stability
+        .as_ref()
+        .and_then(|b| serde_json::to_value(b).ok())
+        .unwrap_or(Value::Null);
     let paper = paper_comparison(&config).map_err(Failure::from)?;
-    let counts = &report["counts"];
     let summary = PredictSummary {
         config: config_arg,
         team_size: team,
-        seeds_trained: seeds,
+        seeds_trained: u32::try_from(seeds.len()).unwrap_or(u32::MAX),
         training_episodes: trainer.episodes,
         success_score: trainer.success_score,
         seeds: &scores,
         kept_seeds: kept.iter().map(|(seed, _)| *seed).collect(),
         episodes_per_seed: args.episodes,
-        runs_counted: counts["episodes_counted"].as_u64().unwrap_or(0),
-        repeats_folded: counts["repeats_folded"].as_u64().unwrap_or(0),
+        runs_counted: report.counts.episodes_counted,
+        repeats_folded: report.counts.repeats_folded,
         threshold_determined: determined,
-        threshold_statement: report["threshold_statement"]
-            .as_str()
-            .unwrap_or_default()
-            .to_owned(),
-        threshold_deg: if determined {
-            Some(number(&report, "threshold_deg", &report_path)?)
-        } else {
-            None
+        threshold_statement: report.threshold_statement.clone(),
+        threshold_deg: match (determined, report.threshold_deg) {
+            (false, _) => None,
+            (true, Some(deg)) => Some(deg),
+            (true, None) => {
+                return Err(Failure::from(anyhow!(
+                    "{}: threshold_determined is true but threshold_deg is null",
+                    report_path.display()
+                )))
+            }
         },
-        threshold_units: report["threshold_units"].as_u64(),
-        optimal_team_size: report["optimal_team_size"].as_u64(),
-        bootstrap: &stability,
+        threshold_units: report.threshold_units.map(u64::from),
+        optimal_team_size: report.optimal_team_size.map(|n| n as u64),
+        bootstrap: &stability_json,
+        stability: stability.as_ref(),
         paper_threshold_deg: paper.threshold_deg,
         optimum_at_paper_threshold: paper.optimum,
         phase_seconds: &seconds,
@@ -527,7 +532,7 @@ pub fn run(args: PredictArgs) -> Result<(), Failure> {
              {} runs of {} seeds); {}; report in {} ({:.0} s)",
             summary.runs_counted,
             kept.len(),
-            spread_line(&stability, &report, optimum),
+            spread_line(stability.as_ref(), &report, optimum),
             path.display(),
             seconds.total
         ),
@@ -568,14 +573,19 @@ fn paper_comparison(config: &TaskConfig) -> anyhow::Result<PaperComparison> {
 /// "the bootstrap puts 52 % on 8 (also 2: 30 %, ...)" from bootstrap.json, and, when the
 /// 95 % intervals on the per-run rates allow more than one threshold (report.json's
 /// `threshold_range_note`), what the bootstrap cannot see: it only redraws these runs.
-fn spread_line(stability: &Value, report: &Value, optimum: u64) -> String {
-    let Some(tally) = stability["optimal_team_size"].as_object() else {
+fn spread_line(
+    stability: Option<&ThresholdBootstrap>,
+    report: &ReportFile,
+    optimum: u64,
+) -> String {
+    let Some(stability) = stability else {
         return "no bootstrap".to_owned();
     };
-    let resamples = stability["resamples"].as_f64().unwrap_or(0.0).max(1.0);
-    let mut entries: Vec<(u64, f64)> = tally
+    let resamples = f64::from(stability.resamples).max(1.0);
+    let mut entries: Vec<(u64, f64)> = stability
+        .optimal_team_size
         .iter()
-        .filter_map(|(k, v)| Some((k.parse().ok()?, v.as_f64()?)))
+        .map(|(&size, &n)| (size as u64, f64::from(n)))
         .collect();
     entries.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     let share = |n: f64| format!("{:.0} %", 100.0 * n / resamples);
@@ -588,10 +598,10 @@ fn spread_line(stability: &Value, report: &Value, optimum: u64) -> String {
         .filter(|(size, _)| *size != optimum)
         .map(|(size, n)| format!("{size}: {}", share(*n)))
         .collect();
-    let caveat = match report["threshold_range_note"].as_str() {
+    let caveat = match report.threshold_range_note.as_deref() {
         Some(note) => format!(
             ", but it redraws only these {} runs and cannot move a count no run shows: {note}",
-            stability["runs"]
+            stability.runs
         ),
         None => String::new(),
     };
@@ -606,10 +616,10 @@ fn spread_line(stability: &Value, report: &Value, optimum: u64) -> String {
     )
 }
 
-fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String {
+fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &ReportFile) -> String {
     let mut md = String::new();
     let kept: Vec<String> = s.kept_seeds.iter().map(u64::to_string).collect();
-    let rule = &report["threshold_rule"];
+    let rule = &report.threshold_rule;
     md.push_str(&format!("# Predicted optimal team size: {stem}\n\n"));
     let (Some(optimum), Some(threshold_deg), Some(threshold_units)) =
         (s.optimal_team_size, s.threshold_deg, s.threshold_units)
@@ -618,35 +628,34 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
             "- **No optimal team size predicted: {}.** The rule names a threshold only from \
              enough runs that a rotation no run showed can be told from one beyond the limit \
              (`min_count_per_run` {} a run); with fewer, no effective entropy is computed.\n",
-            s.threshold_statement, rule["min_count_per_run"]
+            s.threshold_statement,
+            json_number(rule.min_count_per_run)
         ));
         push_counts(&mut md, report, |row| {
-            row["magnitude_units"]
-                .as_u64()
-                .and_then(|u| rule["rates"].get(u.saturating_sub(1) as usize))
-                .and_then(|r| r["verdict"].as_str())
-                .unwrap_or("")
-                .replace('_', " ")
+            rule.rates
+                .get(row.magnitude_units.saturating_sub(1) as usize)
+                .map_or(String::new(), |r| r.verdict.words().to_owned())
         });
         return md;
     };
     md.push_str(&format!(
         "- **Predicted optimal team size: {optimum}**, the argmax of effective entropy under \
          the measured threshold; {}.\n",
-        spread_line(s.bootstrap, report, optimum)
+        spread_line(s.stability, report, optimum)
     ));
     md.push_str(&format!(
         "- **Rotation threshold measured from the runs: {threshold_deg} deg** \
          ({threshold_units} units), the largest magnitude with at least {} applied rotations \
          inside the learning region (`min_count_per_run` {} x {} runs); every larger one has \
          fewer ({} units: {}). {}.\n",
-        rule["limit"],
-        rule["min_count_per_run"],
+        json_number(rule.limit),
+        json_number(rule.min_count_per_run),
         s.runs_counted,
-        rule["first_beyond_units"],
-        rule["first_beyond_inside"],
-        report["threshold_range_note"]
-            .as_str()
+        rule.first_beyond_units,
+        rule.first_beyond_inside,
+        report
+            .threshold_range_note
+            .as_deref()
             .unwrap_or("The 95 % intervals on the per-run rates allow no other threshold")
     ));
     md.push_str(&format!(
@@ -681,24 +690,21 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
         "![effective entropy]({EFFECTIVE_ENTROPY_PNG})\n\n"
     ));
     md.push_str("| team size | effective entropy (bits) | total entropy (bits) |\n|---|---|---|\n");
-    if let Some(rows) = report["entropy_report"]["rows"].as_array() {
-        for row in rows {
-            let bold = row["team_size"].as_u64() == Some(optimum);
-            let ee = format!(
-                "{:.4}",
-                row["effective_entropy_bits"].as_f64().unwrap_or(f64::NAN)
-            );
+    if let Some(entropy) = &report.entropy_report {
+        for row in &entropy.rows {
+            let bold = u64::from(row.team_size) == optimum;
+            let ee = format!("{:.4}", row.effective_entropy_bits);
             md.push_str(&format!(
                 "| {} | {} | {:.4} |\n",
-                row["team_size"],
+                row.team_size,
                 if bold { format!("**{ee}**") } else { ee },
-                row["total_entropy_bits"].as_f64().unwrap_or(f64::NAN)
+                row.total_entropy_bits
             ));
         }
     }
 
     push_counts(&mut md, report, |row| {
-        if row["magnitude_units"].as_u64().unwrap_or(0) <= threshold_units {
+        if u64::from(row.magnitude_units) <= threshold_units {
             "within".to_owned()
         } else {
             "beyond".to_owned()
@@ -708,24 +714,22 @@ fn report_markdown(stem: &str, s: &PredictSummary<'_>, report: &Value) -> String
 }
 
 /// The counts table (its last column from `verdict`), the action maps and the closing line.
-fn push_counts(md: &mut String, report: &Value, verdict: impl Fn(&Value) -> String) {
+fn push_counts(md: &mut String, report: &ReportFile, verdict: impl Fn(&MagnitudeCount) -> String) {
     md.push_str("\n## Counts per rotation magnitude\n\n");
     md.push_str(
         "Applied rotations over the counted runs, by where the box centre was when it \
          turned.\n\n| units | degrees | inside the learning region | outside | |\n\
          |---|---|---|---|---|\n",
     );
-    if let Some(rows) = report["counts"]["rows"].as_array() {
-        for row in rows {
-            let units = row["magnitude_units"].as_u64().unwrap_or(0);
-            md.push_str(&format!(
-                "| {units} | {} | {} | {} | {} |\n",
-                row["degrees"],
-                row["inside"],
-                row["outside"],
-                verdict(row)
-            ));
-        }
+    for row in &report.counts.rows {
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            row.magnitude_units,
+            json_number(row.degrees),
+            row.inside,
+            row.outside,
+            verdict(row)
+        ));
     }
 
     md.push_str("\n## Action maps\n\n");
@@ -733,14 +737,11 @@ fn push_counts(md: &mut String, report: &Value, verdict: impl Fn(&Value) -> Stri
         "Box centres where the team turned the box by each magnitude; the effective learning \
          region outlined (`analyst.action_map.learning_region`).\n\n",
     );
-    let largest = report["counts"]["largest_applied_units"]
-        .as_u64()
-        .unwrap_or(0);
-    for units in 1..=largest {
-        let file = action_map_file_name(units as u32);
+    for units in 1..=report.counts.largest_applied_units {
+        let file = action_map_file_name(units);
         md.push_str(&format!("![{units} units]({file})\n"));
     }
-    if report["threshold_determined"] == false {
+    if !report.threshold_determined {
         md.push_str(
             "\nEvery number is in `predict.json` and `report.json` beside this file (the \
              rule's reading and the 95 % interval of each magnitude's rate per run under \
@@ -753,6 +754,12 @@ fn push_counts(md: &mut String, report: &Value, verdict: impl Fn(&Value) -> Stri
          in `action_map_counts.csv`, the entropy table in `entropy.csv`, the bootstrap's \
          tallies in `bootstrap.json`.\n",
     );
+}
+
+/// `x` as report.json writes it (serde_json: `5.0`, not Rust's `5`), so report.md quotes
+/// the file's numbers exactly.
+fn json_number(x: f64) -> String {
+    serde_json::to_string(&x).unwrap_or_else(|_| x.to_string())
 }
 
 #[cfg(test)]

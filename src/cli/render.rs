@@ -17,6 +17,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::eval::STEP_LOG_HEADER;
+use super::lists::parse_list;
 use super::{load_config, resolve_config, Failure};
 
 /// Animates recorded episodes as a GIF: one frame per step, showing the
@@ -45,9 +46,9 @@ pub struct RenderArgs {
     /// train` run folder has one), else config/strong.yaml].
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Episodes to render, in the order given: `N`, `A..B` (B left out),
-    /// `A..=B`, comma lists of them, or `all` [default: the first episode
-    /// recorded].
+    /// Episodes to render, in the order given: `N` (that one), `A..B` (A to B, both
+    /// included; `A..=B` is the same), a comma list of those, or `all` [default: the
+    /// first episode recorded].
     #[arg(long, value_parser = parse_episodes)]
     episodes: Option<EpisodeList>,
     /// Frames (steps) per second, 1 to 50.
@@ -72,30 +73,11 @@ fn parse_episodes(text: &str) -> Result<EpisodeList, String> {
     if text.trim() == "all" {
         return Ok(EpisodeList::All);
     }
-    let number = |s: &str| {
-        s.trim()
-            .parse::<u32>()
-            .map_err(|_| format!("`{}` is not an episode (a whole number >= 0)", s.trim()))
-    };
-    let mut episodes = Vec::new();
-    for part in text.split(',').map(str::trim) {
-        if let Some((a, b)) = part.split_once("..=") {
-            episodes.extend(number(a)?..=number(b)?);
-        } else if let Some((a, b)) = part.split_once("..") {
-            episodes.extend(number(a)?..number(b)?);
-        } else {
-            episodes.push(number(part)?);
-        }
-    }
-    if episodes.is_empty() {
-        return Err(format!("`{text}` names no episode"));
-    }
-    let mut sorted = episodes.clone();
-    sorted.sort_unstable();
-    if let Some(pair) = sorted.windows(2).find(|w| w[0] == w[1]) {
-        return Err(format!("episode {} is given twice", pair[0]));
-    }
-    Ok(EpisodeList::These(episodes))
+    parse_list(text, "episode")?
+        .into_iter()
+        .map(|e| u32::try_from(e).map_err(|_| format!("episode {e} is beyond {}", u32::MAX)))
+        .collect::<Result<Vec<_>, _>>()
+        .map(EpisodeList::These)
 }
 
 /// Frames from which a render shows a progress bar (on a terminal).
@@ -617,10 +599,11 @@ mod tests {
         assert_eq!(parse_episodes("all"), Ok(EpisodeList::All));
         assert_eq!(
             parse_episodes("3, 0..2,7..=8"),
-            Ok(EpisodeList::These(vec![3, 0, 1, 7, 8]))
+            Ok(EpisodeList::These(vec![3, 0, 1, 2, 7, 8]))
         );
         assert!(parse_episodes("1,1").is_err_and(|e| e.contains("twice")));
         assert!(parse_episodes("x").is_err_and(|e| e.contains("`x`")));
-        assert!(parse_episodes("4..4").is_err_and(|e| e.contains("no episode")));
+        assert!(parse_episodes("4..3").is_err_and(|e| e.contains("empty")));
+        assert!(parse_episodes("4294967296").is_err_and(|e| e.contains("beyond")));
     }
 }

@@ -36,12 +36,13 @@ use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT
 use boxpush_analyst::sweep_plot::{
     plot_sweep, SweepEntropyCurve, SweepFigure, SweepReference, SweepScorePoint,
 };
-use boxpush_analyst::{EntropyTable, EntropyTableParams, MAX_TEAM_SIZE};
+use boxpush_analyst::{EntropyTable, EntropyTableParams, ReportFile, MAX_TEAM_SIZE, REPORT_JSON};
 use boxpush_config::TaskConfig;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
+use super::lists::{parse_list, parse_seeds, SeedList};
 use super::{load_config, resolve_config, Failure};
 
 /// Train every team size on every seed, score each greedily, and set the
@@ -78,13 +79,13 @@ struct SweepRunArgs {
     /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Team sizes: `A..B` (both ends included, as in "sizes 1-20"), `A..=B`,
-    /// `N`, or a comma list of those.
+    /// Team sizes: `N` (that one), `A..B` (A to B, both included; `A..=B` is the
+    /// same) or a comma list of those, e.g. `1..10,15`; run in ascending order.
     #[arg(long, value_parser = parse_teams, default_value = "1..20")]
     teams: TeamList,
-    /// Seeds: a bare number N is a count (seeds 0..N-1); otherwise seeds
-    /// `A..B` (both ends included), `A..=B`, or a comma list of seeds and
-    /// ranges [default: the config's trainer.seeds as a count].
+    /// Seeds: `N` (that one), `A..B` (A to B, both included; `A..=B` is the same)
+    /// or a comma list of those: `0..99` is 100 seeds [default: 0 to the config's
+    /// trainer.seeds - 1].
     #[arg(long, value_parser = parse_seeds)]
     seeds: Option<SeedList>,
     /// Run only shard i of n (0 <= i < n): the cells whose index in the
@@ -151,10 +152,6 @@ struct MergeArgs {
 #[derive(Debug, Clone, PartialEq)]
 struct TeamList(Vec<usize>);
 
-/// Seeds, ascending, distinct.
-#[derive(Debug, Clone, PartialEq)]
-struct SeedList(Vec<u64>);
-
 /// Shard `index` of `count`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Shard {
@@ -162,57 +159,15 @@ struct Shard {
     count: usize,
 }
 
-/// Parses `A..B` (inclusive), `A..=B`, `N` and comma lists of them.
-fn parse_list(text: &str, what: &str) -> Result<Vec<u64>, String> {
-    let mut out = Vec::new();
-    for part in text.split(',').map(str::trim) {
-        let number = |s: &str| {
-            s.trim()
-                .parse::<u64>()
-                .map_err(|_| format!("`{}` is not a {what} (a whole number)", s.trim()))
-        };
-        let range = part
-            .split_once("..=")
-            .or_else(|| part.split_once(".."))
-            .map(|(a, b)| (number(a), number(b)));
-        match range {
-            Some((a, b)) => {
-                let (a, b) = (a?, b?);
-                if a > b {
-                    return Err(format!("`{part}` is empty ({a} > {b})"));
-                }
-                out.extend(a..=b);
-            }
-            None => out.push(number(part)?),
-        }
-    }
-    let mut sorted = out.clone();
-    sorted.sort_unstable();
-    if let Some(pair) = sorted.windows(2).find(|w| w[0] == w[1]) {
-        return Err(format!("{what} {} is given twice", pair[0]));
-    }
-    Ok(sorted)
-}
-
 fn parse_teams(text: &str) -> Result<TeamList, String> {
-    let teams = parse_list(text, "team size")?;
+    let mut teams = parse_list(text, "team size")?;
+    teams.sort_unstable();
     if let Some(bad) = teams.iter().find(|&&n| n < 1 || n > MAX_TEAM_SIZE as u64) {
         return Err(format!(
             "team size {bad} is out of range (1..={MAX_TEAM_SIZE})"
         ));
     }
     Ok(TeamList(teams.into_iter().map(|n| n as usize).collect()))
-}
-
-fn parse_seeds(text: &str) -> Result<SeedList, String> {
-    let trimmed = text.trim();
-    if let Ok(count) = trimmed.parse::<u64>() {
-        if count == 0 {
-            return Err("a count of 0 seeds names no seed".to_owned());
-        }
-        return Ok(SeedList((0..count).collect()));
-    }
-    Ok(SeedList(parse_list(text, "seed")?))
 }
 
 fn parse_shard(text: &str) -> Result<Shard, String> {
@@ -472,25 +427,16 @@ fn default_report_dir(stem: &str) -> PathBuf {
 
 /// Reads a predict report folder's report.json and entropy.csv.
 fn read_report(dir: &Path) -> anyhow::Result<Prediction> {
-    let json: serde_json::Value = read_json(&dir.join("report.json"))?;
-    if json["threshold_determined"] == false {
+    let path = dir.join(REPORT_JSON);
+    let report: ReportFile = boxpush_files::read_json(&path)?;
+    let (Some(optimal), Some(threshold)) = (report.optimal_team_size, report.threshold_deg) else {
         bail!(
             "{}: no prediction to compare: {}",
-            dir.join("report.json").display(),
-            json["threshold_statement"]
-                .as_str()
-                .unwrap_or("threshold not determined")
+            path.display(),
+            report.threshold_statement
         );
-    }
-    let optimal = json["optimal_team_size"].as_u64().ok_or_else(|| {
-        anyhow!(
-            "{}: no optimal_team_size",
-            dir.join("report.json").display()
-        )
-    })?;
-    let threshold = json["threshold_deg"]
-        .as_f64()
-        .ok_or_else(|| anyhow!("{}: no threshold_deg", dir.join("report.json").display()))?;
+    };
+    let optimal = optimal as u64;
     let csv_path = dir.join("entropy.csv");
     let text = std::fs::read_to_string(&csv_path)
         .with_context(|| format!("reading {}", csv_path.display()))?;
@@ -983,10 +929,14 @@ fn run_sweep(args: SweepRunArgs) -> Result<(), Failure> {
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "config".to_owned());
-    let seeds = args
-        .seeds
-        .map(|s| s.0)
-        .unwrap_or_else(|| (0..u64::from(config.trainer().seeds)).collect());
+    let seeds = args.seeds.map_or_else(
+        || (0..u64::from(config.trainer().seeds)).collect(),
+        |s| {
+            let mut seeds = s.0;
+            seeds.sort_unstable();
+            seeds
+        },
+    );
     let jobs = match args.jobs {
         Some(0) => return Err(bad(anyhow!("--jobs must be at least 1"))),
         Some(j) => j,
@@ -1494,13 +1444,6 @@ mod tests {
         assert!(parse_teams("5..3").is_err());
         assert!(parse_teams("3,3").is_err());
         assert!(parse_teams("a").is_err());
-    }
-
-    #[test]
-    fn a_bare_seed_number_is_a_count() {
-        assert_eq!(parse_seeds("3"), Ok(SeedList(vec![0, 1, 2])));
-        assert_eq!(parse_seeds("4..5,9"), Ok(SeedList(vec![4, 5, 9])));
-        assert!(parse_seeds("0").is_err());
     }
 
     #[test]

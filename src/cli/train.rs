@@ -9,14 +9,15 @@ use std::time::Instant;
 use anyhow::{anyhow, Context};
 use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
 use boxpush_agent::{
-    agent_file_name, evaluate_greedy, AgentError, RunOutcome, RunSpec, Score, CHECKPOINT_FILE,
-    EPISODES_CSV, Z_95,
+    agent_file_name, evaluate_greedy, AgentError, GreedyScoreFile, RunOutcome, RunSpec, Score,
+    CHECKPOINT_FILE, EPISODES_CSV, GREEDY_SCORE_JSON, Z_95,
 };
 use boxpush_analyst::{plot_learning_curve, OutputError};
 use boxpush_config::TaskConfig;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use super::lists::{parse_seeds, SeedList};
 use super::{load_config, resolve_config, Failure};
 
 /// Train a team of independent deep Q-learners per seed, then score it.
@@ -43,10 +44,11 @@ pub struct TrainArgs {
     /// Team size [default: the config's trainer.team_size].
     #[arg(long)]
     team: Option<u32>,
-    /// Seeds: `A..B` (B excluded), `A..=B`, `S`, or a comma list of those
-    /// [default: 0..trainer.seeds].
+    /// Seeds, in the order given: `N` (that one), `A..B` (A to B, both included;
+    /// `A..=B` is the same) or a comma list of those: `0..9` is 10 seeds [default: 0
+    /// to the config's trainer.seeds - 1].
     #[arg(long, value_parser = parse_seeds)]
-    seeds: Option<Seeds>,
+    seeds: Option<SeedList>,
     /// Training episodes per seed [default: the config's trainer.episodes].
     #[arg(long)]
     episodes: Option<u32>,
@@ -78,40 +80,6 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 0)]
     eval_seed: u64,
 }
-
-/// A list of seeds, in the order given.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Seeds(Vec<u64>);
-
-fn parse_seeds(text: &str) -> Result<Seeds, String> {
-    let mut seeds = Vec::new();
-    for part in text.split(',').map(str::trim) {
-        let number = |s: &str| {
-            s.trim()
-                .parse::<u64>()
-                .map_err(|_| format!("`{s}` is not a seed (a whole number >= 0)"))
-        };
-        if let Some((a, b)) = part.split_once("..=") {
-            seeds.extend(number(a)?..=number(b)?);
-        } else if let Some((a, b)) = part.split_once("..") {
-            seeds.extend(number(a)?..number(b)?);
-        } else {
-            seeds.push(number(part)?);
-        }
-    }
-    if seeds.is_empty() {
-        return Err(format!("`{text}` names no seed"));
-    }
-    let mut sorted = seeds.clone();
-    sorted.sort_unstable();
-    if let Some(pair) = sorted.windows(2).find(|w| w[0] == w[1]) {
-        return Err(format!("seed {} is given twice", pair[0]));
-    }
-    Ok(Seeds(seeds))
-}
-
-/// Each run folder's greedy score after training (with `--eval-runs` > 0).
-pub const GREEDY_SCORE_JSON: &str = "greedy_score.json";
 
 /// Files a training run writes into its folder.
 const RUN_FILES: [&str; 5] = [
@@ -239,7 +207,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
             config_yaml: &config_yaml,
             resume: args.resume,
         };
-        let resume_from = preflight(&spec).map_err(agent_failure)?;
+        let resume_from = preflight(&spec).map_err(Failure::from)?;
         runs.push(SeedRun {
             seed,
             dir,
@@ -351,15 +319,6 @@ impl SeedFailure {
     }
 }
 
-/// Exit status 2 for a bad file, 1 otherwise.
-fn agent_failure(error: AgentError) -> Failure {
-    if error.is_bad_input() {
-        Failure::bad_input(error)
-    } else {
-        Failure::from(anyhow::Error::new(error))
-    }
-}
-
 /// Trains `stack` as one stack, then scores each seed.
 fn train_seeds(
     stack: &[SeedRun],
@@ -441,20 +400,17 @@ fn score_seed(
         )?;
         // For workflows that pick seeds by score (predict): what was measured, and whether
         // it meets the config's criterion.
-        let json = serde_json::json!({
-            "seed": run.seed,
-            "runs": score.runs,
-            "successes": score.successes,
-            "score": score.fraction(),
-            "eval_seed": eval_seed,
-            "success_score": config.trainer().success_score,
-            "trained": score.fraction() >= config.trainer().success_score,
-        });
-        boxpush_files::write_bytes(
-            &run.dir.join(GREEDY_SCORE_JSON),
-            json.to_string().as_bytes(),
-        )
-        .map_err(AgentError::from)?;
+        let file = GreedyScoreFile {
+            eval_seed,
+            runs: score.runs,
+            score: score.fraction(),
+            seed: run.seed,
+            success_score: config.trainer().success_score,
+            successes: score.successes,
+            trained: score.fraction() >= config.trainer().success_score,
+        };
+        boxpush_files::write_bytes(&run.dir.join(GREEDY_SCORE_JSON), file.to_json().as_bytes())
+            .map_err(AgentError::from)?;
         Some(score)
     } else {
         None
@@ -549,21 +505,5 @@ fn print_summary(
             results.len(),
             100.0 * success_score
         );
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn seed_lists() {
-        assert_eq!(parse_seeds("0..3"), Ok(Seeds(vec![0, 1, 2])));
-        assert_eq!(parse_seeds("2..=3,7"), Ok(Seeds(vec![2, 3, 7])));
-        assert_eq!(parse_seeds("5"), Ok(Seeds(vec![5])));
-        assert!(parse_seeds("3..3").is_err());
-        assert!(parse_seeds("1,1").is_err());
-        assert!(parse_seeds("-1").is_err());
-        assert!(parse_seeds("a..b").is_err());
     }
 }

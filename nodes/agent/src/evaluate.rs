@@ -28,6 +28,43 @@ pub const Z_95: f64 = 1.959_963_984_540_054;
 /// seed (the world's own generator draws the initial regions).
 const RANDOM_ACTIONS_STREAM: u64 = 1;
 
+/// The file a trained seed's greedy score is written to, beside its weights.
+pub const GREEDY_SCORE_JSON: &str = "greedy_score.json";
+
+/// `greedy_score.json`: a trained seed's greedy score, which `boxpush train` writes and
+/// `boxpush predict` reads to pick the seeds it keeps. Fields in name order, as the file
+/// has always had them.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GreedyScoreFile {
+    /// Seed of the evaluation's initial regions.
+    pub eval_seed: u64,
+    /// Greedy runs made.
+    pub runs: u32,
+    /// The share of runs that reached the goal, 0..=1.
+    pub score: f64,
+    /// The training seed.
+    pub seed: u64,
+    /// The config's `trainer.success_score`.
+    pub success_score: f64,
+    /// Runs that reached the goal.
+    pub successes: u32,
+    /// `score >= success_score`: the seed counts as trained.
+    pub trained: bool,
+}
+
+impl GreedyScoreFile {
+    /// The file's text (one line of JSON).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// Reads `path`; an error names the file and what is missing or wrong.
+    pub fn read(path: &std::path::Path) -> Result<Self, boxpush_files::ReadJsonError> {
+        boxpush_files::read_json(path)
+    }
+}
+
 /// How many runs reached the goal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Score {
@@ -193,6 +230,42 @@ mod tests {
     use super::*;
     use crate::rng::team_rngs;
     use crate::test_support::{strong_world, tiny_config};
+
+    #[test]
+    fn a_greedy_score_file_reads_back_and_a_renamed_field_is_named() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join(GREEDY_SCORE_JSON);
+        let file = GreedyScoreFile {
+            eval_seed: 0,
+            runs: 100,
+            score: 0.97,
+            seed: 4,
+            success_score: 0.8,
+            successes: 97,
+            trained: true,
+        };
+        std::fs::write(&path, file.to_json()).expect("write");
+        assert_eq!(GreedyScoreFile::read(&path).expect("reads back"), file);
+        // What the file has always looked like (serde_json's sorted keys).
+        assert_eq!(
+            file.to_json(),
+            r#"{"eval_seed":0,"runs":100,"score":0.97,"seed":4,"success_score":0.8,"successes":97,"trained":true}"#
+        );
+        std::fs::write(&path, file.to_json().replace("\"score\"", "\"scor\"")).expect("write");
+        let err = GreedyScoreFile::read(&path)
+            .expect_err("a renamed field")
+            .to_string();
+        assert!(
+            err.contains(GREEDY_SCORE_JSON) && err.contains("`scor`"),
+            "{err}"
+        );
+        std::fs::write(&path, r#"{"seed":4}"#).expect("write");
+        let err = GreedyScoreFile::read(&path)
+            .expect_err("missing fields")
+            .to_string();
+        assert!(err.contains(&path.display().to_string()), "{err}");
+        assert!(err.contains("missing field `eval_seed`"), "{err}");
+    }
 
     #[test]
     fn wilson_interval_matches_known_values() {

@@ -59,7 +59,9 @@ pub use config::{
     TF1_WEIGHT_STD,
 };
 pub use error::AgentError;
-pub use evaluate::{evaluate_greedy, evaluate_random, Score, StepRecord, Z_95};
+pub use evaluate::{
+    evaluate_greedy, evaluate_random, GreedyScoreFile, Score, StepRecord, GREEDY_SCORE_JSON, Z_95,
+};
 pub use learner::TeamLearner;
 pub use lone::{Decision, LoneAgent};
 pub use network::{layer_specs, LayerSpec, TeamQNetwork, NUM_ACTIONS, STATE_DIM};

@@ -49,7 +49,7 @@ use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hash, Hasher};
 
 use boxpush_msgs::{BoxState, RotationEvent};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::params::{ActionMapParams, RegionShape};
 
@@ -513,7 +513,8 @@ pub enum EventError {
 }
 
 /// Events refused so far, by reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RejectedEvents {
     /// Non-finite rotation or centre.
     pub non_finite: u64,
@@ -620,7 +621,8 @@ impl SeenSteps {
 }
 
 /// Counts for one rotation magnitude.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MagnitudeCount {
     /// The magnitude, whole units (1, 2, ...).
     pub magnitude_units: u32,
@@ -641,7 +643,8 @@ pub struct MagnitudeCount {
 }
 
 /// What went into the counts, and what did not.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MagnitudeCounts {
     /// One row per magnitude 1..=largest seen (applied or collided), in
     /// order; rows of magnitudes that never happened are zero.

@@ -73,7 +73,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use boxpush_msgs::{EntropyReport, EntropyRow as EntropyRowMsg};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::action_map::{ActionMaps, MagnitudeCounts, RejectedEvents};
 use crate::entropy::{EntropyError, EntropyTable, EntropyTableParams, OptimalTeamSize};
@@ -219,7 +219,7 @@ pub enum AnalysisError {
 }
 
 /// Where a magnitude's per-run rate stands against the limit, at 95 %.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RateVerdict {
     /// The interval's lower end reaches the limit.
@@ -243,7 +243,8 @@ impl RateVerdict {
 
 /// One magnitude's rate per run and its 95 % interval (see the module
 /// documentation).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MagnitudeRate {
     /// The magnitude, whole units.
     pub magnitude_units: u32,
@@ -265,7 +266,8 @@ pub struct MagnitudeRate {
 
 /// The threshold rule's decision and the numbers behind it (see the module
 /// documentation for the rule).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ThresholdDecision {
     /// The config's limit per run.
     pub min_count_per_run: f64,
@@ -660,7 +662,8 @@ pub fn analyse_reusing(
 }
 
 /// Where the analysed data came from, for report.json.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AnalysisSource {
     /// What was analysed (a bag path, "live on /box_world/rotation", ...).
     pub description: String,
@@ -719,8 +722,8 @@ pub fn write_analysis(
     plot_effective_entropy(&report.table, &path)?;
     written.paths.push(path);
 
-    let path = dir.join("report.json");
-    write_report_json(&path, &ReportJson::new(report, source))?;
+    let path = dir.join(REPORT_JSON);
+    write_report_json(&path, &ReportFile::new(report, source))?;
     written.paths.push(path);
     Ok(written)
 }
@@ -747,8 +750,8 @@ pub fn write_undetermined_analysis(
         maps,
         field,
     )?;
-    let path = dir.join("report.json");
-    write_report_json(&path, &ReportJson::undetermined(analysis, source))?;
+    let path = dir.join(REPORT_JSON);
+    write_report_json(&path, &ReportFile::undetermined(analysis, source))?;
     written.paths.push(path);
     Ok(written)
 }
@@ -812,7 +815,7 @@ pub(crate) fn write_maps_and_counts(
     Ok(written)
 }
 
-fn write_report_json(path: &Path, json: &ReportJson<'_>) -> Result<(), OutputError> {
+fn write_report_json(path: &Path, json: &ReportFile) -> Result<(), OutputError> {
     let bytes = serde_json::to_vec_pretty(json).map_err(|e| OutputError::InvalidDrawing {
         path: path.to_path_buf(),
         reason: format!("cannot encode the report as JSON: {e}"),
@@ -842,40 +845,67 @@ pub fn write_counts_csv(counts: &MagnitudeCounts, path: &Path) -> Result<(), Out
     })
 }
 
-/// report.json's layout. The threshold and optimum fields are `null` when
-/// the threshold is not determined.
-#[derive(Serialize)]
-struct ReportJson<'a> {
-    source: &'a AnalysisSource,
-    unit_rotation_deg: f64,
-    threshold_determined: bool,
+/// The file [`ReportFile`] is written to.
+pub const REPORT_JSON: &str = "report.json";
+
+/// `report.json`: every number of an analysis, which [`write_analysis`] and
+/// [`write_undetermined_analysis`] write and `boxpush predict` and `boxpush sweep` read back
+/// (`boxpush_files::read_json`: a missing or renamed field is an error naming the file and
+/// the field). The threshold and optimum fields are `null` when the threshold is not
+/// determined.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportFile {
+    /// Where the data came from.
+    pub source: AnalysisSource,
+    /// Degrees of one unit rotation.
+    pub unit_rotation_deg: f64,
+    /// Whether the runs were enough to name a threshold.
+    pub threshold_determined: bool,
     /// The one-line statement ([`ThresholdDecision::statement`]).
-    threshold_statement: String,
+    pub threshold_statement: String,
     /// [`ThresholdDecision::range_note`]: `null` when the 95 % range is one
     /// threshold.
-    threshold_range_note: Option<String>,
-    runs_needed: u64,
-    more_runs_needed: u64,
-    threshold_deg: Option<f64>,
-    threshold_units: Option<u32>,
-    optimal_team_size: Option<usize>,
-    optimal_effective_entropy_bits: Option<f64>,
-    runner_up: Option<crate::entropy::RunnerUp>,
-    episodes_analysed: u64,
-    episodes_ended: u64,
-    episodes_succeeded: u64,
-    threshold_rule: &'a ThresholdDecision,
-    counts: &'a MagnitudeCounts,
-    rejected_events: RejectedEvents,
-    action_map: &'a ActionMapParams,
-    entropy: &'a EntropyParams,
-    entropy_report: Option<&'a EntropyReport>,
+    pub threshold_range_note: Option<String>,
+    /// Runs the rule needs before it names a threshold.
+    pub runs_needed: u64,
+    /// Runs still missing (0 when determined).
+    pub more_runs_needed: u64,
+    /// The measured threshold, degrees.
+    pub threshold_deg: Option<f64>,
+    /// The measured threshold, whole units.
+    pub threshold_units: Option<u32>,
+    /// The argmax of effective entropy under the threshold.
+    pub optimal_team_size: Option<usize>,
+    /// Its effective entropy, bits.
+    pub optimal_effective_entropy_bits: Option<f64>,
+    /// The second-best size.
+    pub runner_up: Option<crate::entropy::RunnerUp>,
+    /// Runs counted.
+    pub episodes_analysed: u64,
+    /// Episodes that ended in the data.
+    pub episodes_ended: u64,
+    /// Of them, episodes that reached the goal.
+    pub episodes_succeeded: u64,
+    /// The threshold rule's decision and the numbers behind it.
+    pub threshold_rule: ThresholdDecision,
+    /// The counts per magnitude.
+    pub counts: MagnitudeCounts,
+    /// Events refused, by reason.
+    pub rejected_events: RejectedEvents,
+    /// The action map's settings.
+    pub action_map: ActionMapParams,
+    /// The entropy table's settings.
+    pub entropy: EntropyParams,
+    /// The `EntropyReport` message published live; `null` when not determined.
+    pub entropy_report: Option<EntropyReport>,
 }
 
-impl<'a> ReportJson<'a> {
-    fn new(report: &'a AnalysisReport, source: &'a AnalysisSource) -> Self {
+impl ReportFile {
+    /// The file of a determined analysis.
+    pub fn new(report: &AnalysisReport, source: &AnalysisSource) -> Self {
         Self {
-            source,
+            source: source.clone(),
             unit_rotation_deg: report.unit_rotation_deg,
             threshold_determined: true,
             threshold_statement: report.threshold.statement(report.unit_rotation_deg),
@@ -890,18 +920,19 @@ impl<'a> ReportJson<'a> {
             episodes_analysed: report.episodes_analysed,
             episodes_ended: report.episodes_ended,
             episodes_succeeded: report.episodes_succeeded,
-            threshold_rule: &report.threshold,
-            counts: &report.counts,
+            threshold_rule: report.threshold.clone(),
+            counts: report.counts.clone(),
             rejected_events: report.rejected,
-            action_map: &report.action_map,
-            entropy: &report.entropy,
-            entropy_report: Some(&report.message),
+            action_map: report.action_map.clone(),
+            entropy: report.entropy.clone(),
+            entropy_report: Some(report.message.clone()),
         }
     }
 
-    fn undetermined(analysis: &'a UndeterminedAnalysis, source: &'a AnalysisSource) -> Self {
+    /// The file of an analysis whose threshold is not determined.
+    pub fn undetermined(analysis: &UndeterminedAnalysis, source: &AnalysisSource) -> Self {
         Self {
-            source,
+            source: source.clone(),
             unit_rotation_deg: analysis.unit_rotation_deg,
             threshold_determined: false,
             threshold_statement: analysis.threshold.statement(analysis.unit_rotation_deg),
@@ -916,11 +947,11 @@ impl<'a> ReportJson<'a> {
             episodes_analysed: analysis.counts.episodes_counted,
             episodes_ended: analysis.episodes_ended,
             episodes_succeeded: analysis.episodes_succeeded,
-            threshold_rule: &analysis.threshold,
-            counts: &analysis.counts,
+            threshold_rule: analysis.threshold.clone(),
+            counts: analysis.counts.clone(),
             rejected_events: analysis.rejected,
-            action_map: &analysis.action_map,
-            entropy: &analysis.entropy,
+            action_map: analysis.action_map.clone(),
+            entropy: analysis.entropy.clone(),
             entropy_report: None,
         }
     }
@@ -1406,6 +1437,25 @@ mod tests {
         assert_eq!(json["threshold_determined"], true);
         assert_eq!(json["threshold_units"], 3);
         assert_eq!(json["more_runs_needed"], 0);
+        // One type writes and reads the file; a renamed field is an error naming it.
+        let path = dir.path().join(REPORT_JSON);
+        let back: ReportFile = boxpush_files::read_json(&path).unwrap();
+        assert_eq!(back, ReportFile::new(&report, &AnalysisSource::default()));
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(
+            &path,
+            text.replace("\"first_beyond_inside\"", "\"first_beyond\""),
+        )
+        .unwrap();
+        let err = boxpush_files::read_json::<ReportFile>(&path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(REPORT_JSON)
+                && err.contains("at `threshold_rule.first_beyond`")
+                && err.contains("`first_beyond`"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -1504,5 +1554,10 @@ mod tests {
             .as_str()
             .unwrap()
             .starts_with("threshold not determined: 4 runs counted, at least 15 needed"));
+        let back: ReportFile = boxpush_files::read_json(&dir.path().join(REPORT_JSON)).unwrap();
+        assert_eq!(
+            back,
+            ReportFile::undetermined(&analysis, &AnalysisSource::default())
+        );
     }
 }

@@ -24,15 +24,20 @@ use std::collections::BTreeMap;
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::action_map::{ActionMaps, MagnitudeCount, MagnitudeCounts};
 use crate::analysis::{decide_threshold, ThresholdDecision};
 use crate::entropy::{EntropyError, EntropyTable, EntropyTableParams};
 use crate::params::EntropyParams;
 
-/// The bootstrap's outcome.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// The file [`ThresholdBootstrap`] is written to by `boxpush analyze`.
+pub const BOOTSTRAP_JSON: &str = "bootstrap.json";
+
+/// The bootstrap's outcome: `bootstrap.json`, which `boxpush analyze` writes and `boxpush
+/// predict` reads back (`boxpush_files::read_json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ThresholdBootstrap {
     /// Resamples drawn.
     pub resamples: u32,

@@ -564,7 +564,8 @@ pub struct OptimalTeamSize {
 }
 
 /// The second-best team size in an `EntropyTable`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RunnerUp {
     /// The team size.
     pub team_size: usize,

@@ -47,8 +47,8 @@ pub use action_map::{
 pub use analysis::{
     action_map_file_name, analyse, analyse_reusing, decide_threshold, min_runs_for_threshold,
     write_analysis, write_counts_csv, write_undetermined_analysis, AnalysisError, AnalysisReport,
-    AnalysisSource, MagnitudeRate, RateVerdict, ThresholdDecision, UndeterminedAnalysis,
-    WrittenFiles, ACTION_MAP_CSV_HEADER,
+    AnalysisSource, MagnitudeRate, RateVerdict, ReportFile, ThresholdDecision,
+    UndeterminedAnalysis, WrittenFiles, ACTION_MAP_CSV_HEADER, REPORT_JSON,
 };
 pub use entropy::{
     EntropyError, EntropyEstimate, EntropyRow, EntropyTable, EntropyTableParams,
