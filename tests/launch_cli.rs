@@ -55,9 +55,10 @@ fn the_node_set_and_the_evaluator_give_bit_identical_trajectories() {
     }
 }
 
-/// Every node a launch starts runs `boxpush-node`, which maps no libtorch (docs/profile.md:
-/// its static initialisers cost each node process about 0.4 s of CPU), while `boxpush`
-/// itself, which links it for the bench's floor, does: the check can tell them apart.
+/// Every node a launch starts runs `boxpush-node`, and launch itself `boxpush`: neither maps
+/// libtorch (docs/profile.md: its static initialisers cost each process about 0.4 s of
+/// CPU). Only `boxpush-bench` links it, for the update benchmark's floor, which shows that
+/// the check can tell them apart.
 #[test]
 fn the_launched_nodes_run_without_libtorch() {
     const DOMAIN: u16 = 66;
@@ -99,16 +100,25 @@ fn the_launched_nodes_run_without_libtorch() {
             }
             "boxpush" => {
                 launchers += 1;
-                assert!(
-                    maps(pid).contains("libtorch_cpu"),
-                    "launch {pid} without libtorch"
-                );
+                let mapped = maps(pid);
+                assert!(!mapped.is_empty(), "no maps for launch {pid}");
+                assert!(!mapped.contains("libtorch"), "launch {pid} maps libtorch");
             }
             other => panic!("an unexpected process {pid} ({other}) on domain {DOMAIN}"),
         }
     }
     // The world, the recorder and two agents; and launch itself.
     assert_eq!((nodes, launchers), (4, 1), "{}", run.logs());
+    // The programs' dynamic sections: only the benchmarks need libtorch.
+    let needs_libtorch = |program: &str| {
+        let bytes = std::fs::read(program).unwrap_or_else(|e| panic!("{program}: {e}"));
+        bytes
+            .windows(b"libtorch_cpu.so".len())
+            .any(|w| w == b"libtorch_cpu.so")
+    };
+    assert!(needs_libtorch(env!("CARGO_BIN_EXE_boxpush-bench")));
+    assert!(!needs_libtorch(env!("CARGO_BIN_EXE_boxpush")));
+    assert!(!needs_libtorch(env!("CARGO_BIN_EXE_boxpush-node")));
     run.signal("INT");
     let status = run.wait(WAIT);
     assert!(status.success(), "launch after SIGINT\n{}", run.logs());

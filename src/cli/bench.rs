@@ -1,6 +1,6 @@
-//! `boxpush bench`: throughput measurements that belong in the README, run
-//! as a subcommand (never as timed tests) so they can be repeated on a quiet
-//! machine and reported as medians.
+//! `boxpush-bench`: throughput measurements, a program of their own (never timed tests,
+//! and not part of the product `boxpush`), so they can be repeated on a quiet machine and
+//! reported as medians beside a peer measured in the same run.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -31,7 +31,7 @@ pub enum BenchCommand {
 
 /// Box-world steps per second on one core, agents choosing regions
 /// uniformly at random, episodes reset as they end. Prints every repeat and
-/// the median. Build with --release (scripts/boxpush does).
+/// the median. Build with --release (scripts/boxpush-bench does).
 #[derive(Debug, Args)]
 pub struct WorldBenchArgs {
     /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
@@ -101,7 +101,7 @@ pub struct UpdateBenchArgs {
 /// episodes in the config's world (as many as the steps need, each agent's
 /// region drawn uniformly every step, the regions' counts drawn as from a
 /// bag), rendered to a GIF in a temporary folder, `--width` px wide. Prints
-/// every repeat and the median. Build with --release (scripts/boxpush does).
+/// every repeat and the median. Build with --release (scripts/boxpush-bench does).
 #[derive(Debug, Args)]
 pub struct RenderBenchArgs {
     /// Task config (ROS 2 parameter file) [default: config/strong.yaml].
@@ -140,9 +140,9 @@ pub const GEMM_SIZE: usize = 512;
 pub const GEMM_CALLS: u32 = 16;
 
 /// The floor's yardstick: libtorch's `mm` on two fixed `GEMM_SIZE` x
-/// `GEMM_SIZE` float32 matrices. The `boxpush` program supplies it
-/// (`src/main.rs`), the one place that links libtorch, so that this library,
-/// and with it `boxpush-node`, never loads libtorch.
+/// `GEMM_SIZE` float32 matrices. The `boxpush-bench` program supplies it
+/// (`src/bin/boxpush-bench.rs`), the one place that links libtorch, so that this library,
+/// and with it `boxpush` and `boxpush-node`, never loads libtorch.
 pub trait Sgemm {
     /// One sample: GFLOP/s of `GEMM_CALLS` products.
     fn sample(&mut self) -> f64;
@@ -153,7 +153,7 @@ pub type SgemmMaker = fn(a: &[f32], b: &[f32]) -> Box<dyn Sgemm>;
 
 static SGEMM: std::sync::OnceLock<SgemmMaker> = std::sync::OnceLock::new();
 
-/// Gives `boxpush bench update` its yardstick (once, before [`super::run`]).
+/// Gives `boxpush-bench update` its yardstick (once, before [`super::run_bench`]).
 pub fn provide_sgemm(maker: SgemmMaker) {
     let _ = SGEMM.set(maker);
 }
@@ -264,7 +264,7 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
         (false, Some(make)) => Some(make(&a, &b)),
         (false, None) => {
             return Err(Failure::from(anyhow::anyhow!(
-                "this program has no libtorch to measure the floor with; run `boxpush bench \
+                "this program has no libtorch to measure the floor with; run `boxpush-bench \
                  update`, or pass --no-floor"
             )))
         }

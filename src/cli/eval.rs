@@ -5,7 +5,8 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context};
-use boxpush_agent::{evaluate_greedy, evaluate_random, load_team, Score, StepRecord, Z_95};
+use boxpush_agent::{evaluate_greedy, evaluate_random, load_team, Score, StepRecord};
+use boxpush_analyst::wilson_interval;
 use clap::Args;
 
 use super::{load_config, resolve_config, Failure};
@@ -86,7 +87,7 @@ pub fn log_step(log: &mut String, r: &StepRecord) {
 }
 
 fn print_score(what: &str, score: &Score) {
-    let (lo, hi) = score.wilson_interval(Z_95);
+    let (lo, hi) = wilson_interval(score.fraction(), u64::from(score.runs));
     println!(
         "{what}: {:.1} % ({} of {} runs reached the goal; Wilson 95 % interval {:.1}-{:.1} %)",
         100.0 * score.fraction(),

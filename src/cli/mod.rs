@@ -37,8 +37,6 @@ enum Command {
     Entropy(entropy::EntropyArgs),
     Field(field::FieldArgs),
     #[command(subcommand)]
-    Bench(bench::BenchCommand),
-    #[command(subcommand)]
     Bag(bag::BagCommand),
     Train(train::TrainArgs),
     Eval(eval::EvalArgs),
@@ -153,7 +151,6 @@ pub fn run() -> Result<(), Failure> {
     match cli.command {
         Command::Entropy(args) => entropy::run(args),
         Command::Field(args) => field::run(args),
-        Command::Bench(command) => bench::run(command),
         Command::Bag(command) => bag::run(command),
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
@@ -189,7 +186,7 @@ pub fn run() -> Result<(), Failure> {
                   code; `boxpush launch` starts its nodes from here, and `boxpush predict` \
                   its launches.\n\n\
                   Why a second program: nothing boxpush runs needs libtorch (the learner is \
-                  plain Rust) except the floor of `boxpush bench update`, yet libtorch's \
+                  plain Rust) except the floor of `boxpush-bench update`, yet libtorch's \
                   static initialisers run in every process that loads it, about 0.4 s of \
                   CPU each, and a launch of ten agents paid them twelve times \
                   (docs/profile.md)."
@@ -208,19 +205,45 @@ enum NodeCommand {
     Launch(launch::LaunchArgs),
 }
 
-/// The program file of `boxpush-node`, which sits next to `boxpush` in every build.
-pub fn node_program() -> Result<PathBuf, Failure> {
+/// Throughput benchmarks of boxpush, as medians of repeats on this machine (never timed
+/// tests): a program of their own, so the product `boxpush` neither ships them nor links
+/// libtorch (the update benchmark's yardstick).
+#[derive(Debug, Parser)]
+#[command(name = "boxpush-bench", version, long_about = None)]
+struct BenchCli {
+    #[command(subcommand)]
+    command: bench::BenchCommand,
+}
+
+/// `boxpush-bench`'s main.
+pub fn run_bench() -> Result<(), Failure> {
+    let cli = BenchCli::parse();
+    init_tracing(None);
+    bench::run(cli.command)
+}
+
+/// The program file of `boxpush`, which sits next to `boxpush-bench` in every build.
+pub fn product_program() -> Result<PathBuf, Failure> {
+    sibling_program("boxpush")
+}
+
+fn sibling_program(name: &str) -> Result<PathBuf, Failure> {
     let exe = std::env::current_exe()
-        .map_err(|err| anyhow::anyhow!("finding the boxpush executable: {err}"))?;
-    let node = exe.with_file_name("boxpush-node");
-    if node.is_file() {
-        Ok(node)
+        .map_err(|err| anyhow::anyhow!("finding the running executable: {err}"))?;
+    let program = exe.with_file_name(name);
+    if program.is_file() {
+        Ok(program)
     } else {
         Err(Failure::from(anyhow::anyhow!(
-            "{} is missing: build both programs (`cargo build --release --bins`)",
-            node.display()
+            "{} is missing: build every program (`cargo build --release --bins`)",
+            program.display()
         )))
     }
+}
+
+/// The program file of `boxpush-node`, which sits next to `boxpush` in every build.
+pub fn node_program() -> Result<PathBuf, Failure> {
+    sibling_program("boxpush-node")
 }
 
 /// `boxpush-node`'s main.

@@ -32,11 +32,13 @@ use std::time::Instant;
 
 use anyhow::{anyhow, bail, Context};
 use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
-use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT_FILE, Z_95};
+use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT_FILE};
 use boxpush_analyst::sweep_plot::{
     plot_sweep, SweepEntropyCurve, SweepFigure, SweepReference, SweepScorePoint,
 };
-use boxpush_analyst::{EntropyTable, EntropyTableParams, ReportFile, MAX_TEAM_SIZE, REPORT_JSON};
+use boxpush_analyst::{
+    wilson_interval, EntropyTable, EntropyTableParams, ReportFile, MAX_TEAM_SIZE, REPORT_JSON,
+};
 use boxpush_config::TaskConfig;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -353,23 +355,6 @@ struct SizeSummary {
     seed_scores: Vec<f64>,
 }
 
-/// Wilson score interval for a mean `p` of `n` values in [0, 1] at `z`.
-///
-/// Exact in form for 0/1 values (a binomial over seeds); for values inside
-/// [0, 1] it is conservative in the sense that their variance is at most
-/// p (1 - p), the Bernoulli variance the interval assumes.
-fn wilson(p: f64, n: usize, z: f64) -> (f64, f64) {
-    if n == 0 {
-        return (0.0, 1.0);
-    }
-    let n = n as f64;
-    let z2 = z * z;
-    let denom = 1.0 + z2 / n;
-    let centre = (p + z2 / (2.0 * n)) / denom;
-    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
-    ((centre - half).max(0.0), (centre + half).min(1.0))
-}
-
 fn summarise(grid: &Manifest, cells: &BTreeMap<(usize, u64), Cell>) -> Vec<SizeSummary> {
     grid.teams
         .iter()
@@ -387,7 +372,7 @@ fn summarise(grid: &Manifest, cells: &BTreeMap<(usize, u64), Cell>) -> Vec<SizeS
                 .filter(|c| c.trained)
                 .count();
             let mean = scores.iter().sum::<f64>() / scores.len().max(1) as f64;
-            let (low, high) = wilson(mean, scores.len(), Z_95);
+            let (low, high) = wilson_interval(mean, scores.len() as u64);
             SizeSummary {
                 team_size: team,
                 seeds: scores.len(),
@@ -580,7 +565,7 @@ fn verdict(grid: &Manifest, sizes: &[SizeSummary], prediction: Prediction) -> Ve
     let at = sizes.iter().find(|s| s.team_size == predicted);
     let agree = at.map(|_| overlapping.contains(&predicted));
     let seeds = sizes.iter().map(|s| s.seeds).min().unwrap_or(0);
-    let decisive = wilson(1.0, seeds, Z_95).0 > wilson(0.0, seeds, Z_95).1;
+    let decisive = wilson_interval(1.0, seeds as u64).0 > wilson_interval(0.0, seeds as u64).1;
     let pct = |x: f64| format!("{:.0} %", 100.0 * x);
     let ci = |s: &SizeSummary| format!("{}-{}", pct(s.ci95_low), pct(s.ci95_high));
     let summary = match at {
@@ -1453,20 +1438,5 @@ mod tests {
         assert!(parse_shard("1/0").is_err());
         assert!(parse_shard("1").is_err());
         assert!(parse_shard("-1/3").is_err());
-    }
-
-    #[test]
-    fn wilson_over_seeds() {
-        // 10 of 10 seeds at 100 %: the lower end is 72.2 % (Newcombe's Table I style value).
-        let (lo, hi) = wilson(1.0, 10, Z_95);
-        assert!(
-            (lo - 0.7225).abs() < 5e-4 && (hi - 1.0).abs() < 1e-12,
-            "{lo} {hi}"
-        );
-        // Three seeds cannot separate 0 % from 100 %; four can.
-        assert!(wilson(1.0, 3, Z_95).0 < wilson(0.0, 3, Z_95).1);
-        assert!(wilson(1.0, 4, Z_95).0 > wilson(0.0, 4, Z_95).1);
-        let (lo, hi) = wilson(0.5, 10, Z_95);
-        assert!((lo - 0.2366).abs() < 5e-4 && (hi - 0.7634).abs() < 5e-4);
     }
 }

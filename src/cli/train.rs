@@ -10,9 +10,9 @@ use anyhow::{anyhow, Context};
 use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
 use boxpush_agent::{
     agent_file_name, evaluate_greedy, AgentError, GreedyScoreFile, RunOutcome, RunSpec, Score,
-    CHECKPOINT_FILE, EPISODES_CSV, GREEDY_SCORE_JSON, Z_95,
+    CHECKPOINT_FILE, EPISODES_CSV, GREEDY_SCORE_JSON,
 };
-use boxpush_analyst::{plot_learning_curve, OutputError};
+use boxpush_analyst::{plot_learning_curve, wilson_interval, OutputError};
 use boxpush_config::TaskConfig;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -434,7 +434,7 @@ fn score_seed(
 }
 
 fn score_text(score: &Score) -> String {
-    let (lo, hi) = score.wilson_interval(Z_95);
+    let (lo, hi) = wilson_interval(score.fraction(), u64::from(score.runs));
     format!(
         "{:.1} % ({} of {}; 95 % CI {:.1}-{:.1} %)",
         100.0 * score.fraction(),

@@ -21,9 +21,6 @@ use crate::network::TeamQNetwork;
 use crate::policy::GreedyPolicy;
 use crate::rng::stream_rng;
 
-/// z for a two-sided 95 % interval.
-pub const Z_95: f64 = 1.959_963_984_540_054;
-
 /// The random team's region choices use this stream of the evaluation
 /// seed (the world's own generator draws the initial regions).
 const RANDOM_ACTIONS_STREAM: u64 = 1;
@@ -82,22 +79,6 @@ impl Score {
         } else {
             f64::from(self.successes) / f64::from(self.runs)
         }
-    }
-
-    /// Wilson score interval for the success probability at `z` (use
-    /// [`Z_95`]): it stays inside [0, 1] and is sensible at 0 % and 100 %,
-    /// where the normal approximation collapses to a point.
-    pub fn wilson_interval(&self, z: f64) -> (f64, f64) {
-        if self.runs == 0 {
-            return (0.0, 1.0);
-        }
-        let n = f64::from(self.runs);
-        let p = self.fraction();
-        let z2 = z * z;
-        let denom = 1.0 + z2 / n;
-        let centre = (p + z2 / (2.0 * n)) / denom;
-        let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
-        ((centre - half).max(0.0), (centre + half).min(1.0))
     }
 }
 
@@ -265,36 +246,6 @@ mod tests {
             .to_string();
         assert!(err.contains(&path.display().to_string()), "{err}");
         assert!(err.contains("missing field `eval_seed`"), "{err}");
-    }
-
-    #[test]
-    fn wilson_interval_matches_known_values() {
-        // Known values (e.g. Newcombe 1998, Table I): 81/263 -> 0.2553..0.3662.
-        let (lo, hi) = Score {
-            runs: 263,
-            successes: 81,
-        }
-        .wilson_interval(Z_95);
-        assert!(
-            (lo - 0.2553).abs() < 5e-4 && (hi - 0.3662).abs() < 5e-4,
-            "{lo} {hi}"
-        );
-        // 0/100 and 100/100: one end at the bound, the other 3.7 % away.
-        let (lo, hi) = Score {
-            runs: 100,
-            successes: 0,
-        }
-        .wilson_interval(Z_95);
-        assert!(lo.abs() < 1e-12 && (hi - 0.0370).abs() < 5e-4, "{lo} {hi}");
-        let (lo, hi) = Score {
-            runs: 100,
-            successes: 100,
-        }
-        .wilson_interval(Z_95);
-        assert!(
-            (lo - 0.9630).abs() < 5e-4 && (hi - 1.0).abs() < 1e-12,
-            "{lo} {hi}"
-        );
     }
 
     #[test]

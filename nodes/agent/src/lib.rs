@@ -16,7 +16,7 @@
 //! - [`replay`]: the replay memories. [`epsilon`]: exploration.
 //! - [`learner`]: the DQN update, in one function. [`adam`]: the optimiser.
 //! - [`trainer`]: training one seed in E worlds side by side.
-//! - [`evaluate`]: greedy score, random baseline, Wilson interval.
+//! - [`evaluate`]: greedy score (its Wilson interval is the analysis' `wilson_interval`), random baseline.
 //! - [`lone`]: one agent alone, as its ROS 2 node runs it; `node`: that node, built
 //!   only with the `ros` feature (the crate's one dependency on DDS and tokio).
 //! - [`policy`]: a greedy agent's forward pass in plain Rust, which the evaluator
@@ -60,7 +60,7 @@ pub use config::{
 };
 pub use error::AgentError;
 pub use evaluate::{
-    evaluate_greedy, evaluate_random, GreedyScoreFile, Score, StepRecord, GREEDY_SCORE_JSON, Z_95,
+    evaluate_greedy, evaluate_random, GreedyScoreFile, Score, StepRecord, GREEDY_SCORE_JSON,
 };
 pub use learner::TeamLearner;
 pub use lone::{Decision, LoneAgent};

@@ -101,7 +101,7 @@ pub struct RunOutcome {
 /// and writes about 105 KB (parameters, target, Adam moments, gradients at
 /// the default network), so larger stacks fall out of the caches: at team
 /// 20 one seed a stack ran 30.8 us an agent update against 40.4 us for ten
-/// (`boxpush bench update --teams 20 --stack 1` and `--stack 10`, fastest
+/// (`boxpush-bench update --teams 20 --stack 1` and `--stack 10`, fastest
 /// of 6 alternating runs, docs/profile.md); at teams 1 and 2 stacks of up
 /// to 20 agents cost nothing. A seed's bits do not depend on its stack.
 pub const DEFAULT_STACK_AGENTS: usize = 20;

@@ -89,7 +89,7 @@ pub const ACTION_MAP_CSV_HEADER: &str =
     "magnitude_units,degrees,inside,outside,collided_inside,collided_outside";
 
 /// The standard normal quantile of a two-sided 95 % interval.
-const Z_95: f64 = 1.959_963_984_540_054;
+pub const Z_95: f64 = 1.959_963_984_540_054;
 
 /// The 95 % Garwood upper bound of a Poisson mean whose count was 0,
 /// `-ln(0.025)`: with R runs and none showing a magnitude, its rate may still
@@ -115,18 +115,21 @@ pub fn min_runs_for_threshold(min_count_per_run: f64) -> u64 {
     bound.floor() as u64 + 1
 }
 
-/// The 95 % Wilson score interval for `successes` of `trials`; (0, 1) when
-/// there was no trial.
-pub fn wilson_interval(successes: u64, trials: u64) -> (f64, f64) {
-    if trials == 0 {
+/// The project's one Wilson score interval, at 95 %: for a share `p` of `n` trials
+/// (successes over runs, or seeds over a sweep's cells); (0, 1) when there was no trial.
+/// It stays inside [0, 1] and is sensible at 0 % and 100 %, where the normal approximation
+/// collapses to a point. For a mean of `n` values inside [0, 1] (the reconstruction's
+/// greedy scores) it is conservative: their variance is at most p (1 - p), the Bernoulli
+/// variance it assumes.
+pub fn wilson_interval(p: f64, n: u64) -> (f64, f64) {
+    if n == 0 {
         return (0.0, 1.0);
     }
-    let n = trials as f64;
-    let p = (successes.min(trials) as f64) / n;
+    let n = n as f64;
     let z2 = Z_95 * Z_95;
     let denominator = 1.0 + z2 / n;
     let centre = (p + z2 / (2.0 * n)) / denominator;
-    let half = Z_95 / denominator * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    let half = Z_95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denominator;
     ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
@@ -458,7 +461,11 @@ pub fn decide_threshold(
             let (inside, runs_inside) = counts
                 .row(m)
                 .map_or((0, 0), |r| (r.inside, r.runs_inside.min(r.inside)));
-            let rate_low = wilson_interval(runs_inside, runs).0;
+            let rate_low = if runs == 0 {
+                0.0
+            } else {
+                wilson_interval(runs_inside.min(runs) as f64 / runs as f64, runs).0
+            };
             let rate_high = if runs == 0 {
                 f64::INFINITY
             } else {
@@ -1071,12 +1078,35 @@ mod tests {
             assert!((got - want).abs() / want < 1e-4, "k = {k}: {got} vs {want}");
         }
         // Wilson: 0 of 4 and 5 of 10.
-        let (lo, hi) = wilson_interval(0, 4);
+        let (lo, hi) = wilson_interval(0.0, 4);
         assert_eq!(lo, 0.0);
         assert!((hi - 0.489_9).abs() < 1e-4, "{hi}");
-        let (lo, hi) = wilson_interval(5, 10);
+        let (lo, hi) = wilson_interval(0.5, 10);
         assert!((lo - 0.236_6).abs() < 1e-4 && (hi - 0.763_4).abs() < 1e-4);
-        assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
+        assert_eq!(wilson_interval(0.0, 0), (0.0, 1.0));
+        // Known values (Newcombe 1998, Table I): 81/263 -> 0.2553..0.3662.
+        let (lo, hi) = wilson_interval(81.0 / 263.0, 263);
+        assert!(
+            (lo - 0.2553).abs() < 5e-4 && (hi - 0.3662).abs() < 5e-4,
+            "{lo} {hi}"
+        );
+        // 0/100 and 100/100: one end at the bound, the other 3.7 % away.
+        let (lo, hi) = wilson_interval(0.0, 100);
+        assert!(lo.abs() < 1e-12 && (hi - 0.0370).abs() < 5e-4, "{lo} {hi}");
+        let (lo, hi) = wilson_interval(1.0, 100);
+        assert!(
+            (lo - 0.9630).abs() < 5e-4 && (hi - 1.0).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+        // 10 of 10 seeds: the lower end is 72.2 %; three seeds cannot separate 0 % from
+        // 100 %, four can (the sweep's "decisive").
+        let (lo, hi) = wilson_interval(1.0, 10);
+        assert!(
+            (lo - 0.7225).abs() < 5e-4 && (hi - 1.0).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+        assert!(wilson_interval(1.0, 3).0 < wilson_interval(0.0, 3).1);
+        assert!(wilson_interval(1.0, 4).0 > wilson_interval(0.0, 4).1);
     }
 
     /// The profile: 1..7 units inside 3 0 2 4 1 1 2, over 4 runs.

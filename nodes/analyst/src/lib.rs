@@ -50,6 +50,7 @@ pub use analysis::{
     AnalysisSource, MagnitudeRate, RateVerdict, ReportFile, ThresholdDecision,
     UndeterminedAnalysis, WrittenFiles, ACTION_MAP_CSV_HEADER, REPORT_JSON,
 };
+pub use analysis::{wilson_interval, Z_95};
 pub use entropy::{
     EntropyError, EntropyEstimate, EntropyRow, EntropyTable, EntropyTableParams,
     MonteCarloRotationCounts, OptimalTeamSize, RotationThreshold, RunnerUp,

@@ -1,7 +1,7 @@
-//! `boxpush bench lockstep`: the node set's lockstep (`boxpush launch`, greedy, N agent
+//! `boxpush-bench lockstep`: the node set's lockstep (`boxpush launch`, greedy, N agent
 //! processes) against the bare ros2-client exchange of the same shape, in one run.
 //!
-//! The bare exchange is `boxpush bench exchange` (hidden): one leader process publishes a
+//! The bare exchange is `boxpush-bench exchange` (hidden): one leader process publishes a
 //! `BoxState` per step on `/box_world/state` and waits for one `PushChoice` per follower on
 //! `/team/push_choice` before the next step; N follower processes answer every state. Same
 //! messages, topics and QoS (`boxpush_node::topic`), same discovery wait, same publish, on a
@@ -359,8 +359,21 @@ impl Drop for Proc {
     }
 }
 
-fn spawn(args: &[String], log: &Path) -> anyhow::Result<Proc> {
-    let exe = std::env::current_exe().context("finding the boxpush executable")?;
+/// Which program a child runs: this one (`boxpush-bench exchange`), or the product
+/// `boxpush` beside it (`train`, `launch`: what the benchmark times).
+#[derive(Clone, Copy)]
+enum Program {
+    Bench,
+    Boxpush,
+}
+
+fn spawn(program: Program, args: &[String], log: &Path) -> anyhow::Result<Proc> {
+    let exe = match program {
+        Program::Bench => {
+            std::env::current_exe().context("finding the boxpush-bench executable")?
+        }
+        Program::Boxpush => crate::cli::product_program().map_err(|f| f.error)?,
+    };
     let file = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
     let child = Command::new(exe)
         .args(args)
@@ -403,7 +416,6 @@ fn bare_once(args: &LockstepBenchArgs, dir: &Path) -> anyhow::Result<f64> {
     for id in 0..args.agents {
         let log = dir.join(format!("follower_{id}.log"));
         let argv = [
-            s("bench"),
             s("exchange"),
             s("--role"),
             s("follower"),
@@ -412,11 +424,10 @@ fn bare_once(args: &LockstepBenchArgs, dir: &Path) -> anyhow::Result<f64> {
             s("--domain-id"),
             domain.clone(),
         ];
-        followers.push((spawn(&argv, &log)?, log));
+        followers.push((spawn(Program::Bench, &argv, &log)?, log));
     }
     let log = dir.join("leader.log");
     let argv = [
-        s("bench"),
         s("exchange"),
         s("--role"),
         s("leader"),
@@ -427,7 +438,7 @@ fn bare_once(args: &LockstepBenchArgs, dir: &Path) -> anyhow::Result<f64> {
         s("--domain-id"),
         domain,
     ];
-    let mut leader = spawn(&argv, &log)?;
+    let mut leader = spawn(Program::Bench, &argv, &log)?;
     wait(&mut leader, "the exchange leader", &log)?;
     for (id, (follower, log)) in followers.iter_mut().enumerate() {
         wait(follower, &format!("exchange follower {id}"), log)?;
@@ -470,7 +481,7 @@ fn real_once(
     if args.watched {
         argv.push(s("--record"));
     }
-    let mut launch = spawn(&argv, &log)?;
+    let mut launch = spawn(Program::Boxpush, &argv, &log)?;
     wait(&mut launch, "boxpush launch", &log)?;
     let world_log = dir.join("logs").join("world.log");
     let text = std::fs::read_to_string(&world_log)
@@ -538,7 +549,7 @@ pub fn run(args: LockstepBenchArgs) -> Result<(), Failure> {
             ];
             std::fs::create_dir_all(&out).context("creating the output folder")?;
             let log = out.join("train.log");
-            let mut train = spawn(&argv, &log)?;
+            let mut train = spawn(Program::Boxpush, &argv, &log)?;
             wait(&mut train, "boxpush train", &log)?;
             let stem = config_path
                 .file_stem()
