@@ -24,8 +24,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use boxpush_msgs::{
-    BoxState, EntropyReport, Image, RotationEvent, Time, ACTION_MAP_IMAGE_TOPIC,
-    ENTROPY_IMAGE_TOPIC, ENTROPY_REPORT_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
+    BoxState, EntropyReport, Image, RotationEvent, ACTION_MAP_IMAGE_TOPIC, ENTROPY_IMAGE_TOPIC,
+    ENTROPY_REPORT_TOPIC, ROTATION_TOPIC, STATE_TOPIC,
 };
 use boxpush_node::ros2_client::ParameterValue;
 use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
@@ -93,8 +93,12 @@ fn draw_in_background(
             move || {
                 let started = std::time::Instant::now();
                 let drawn = match &what {
-                    ToDraw::Report(report) => report_images(report, &maps, &field, stamp_now()),
-                    ToDraw::Undetermined(u) => undetermined_images(u, &maps, &field, stamp_now()),
+                    ToDraw::Report(report) => {
+                        report_images(report, &maps, &field, boxpush_node::stamp_now())
+                    }
+                    ToDraw::Undetermined(u) => {
+                        undetermined_images(u, &maps, &field, boxpush_node::stamp_now())
+                    }
                 };
                 match drawn {
                     Ok(images) => {
@@ -115,13 +119,6 @@ fn draw_in_background(
         tracing::warn!("no images with this report: cannot start a thread: {err}");
         busy.store(false, Ordering::Relaxed);
     }
-}
-
-fn stamp_now() -> Time {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos());
-    Time::from_nanos(u64::try_from(nanos).unwrap_or(u64::MAX))
 }
 
 /// What a run of the node did.

@@ -34,8 +34,8 @@ use std::time::Duration;
 
 use boxpush_msgs::{
     BoxState, LockstepStatus, MarkerArray, PushChoice, ResetWorldRequest, ResetWorldResponse,
-    RotationEvent, TFMessage, Time, DIAGNOSTICS_TOPIC, MARKERS_TOPIC, PUSH_CHOICE_TOPIC,
-    RESET_SERVICE, ROTATION_TOPIC, STATE_TOPIC, TF_TOPIC,
+    RotationEvent, TFMessage, DIAGNOSTICS_TOPIC, MARKERS_TOPIC, PUSH_CHOICE_TOPIC, RESET_SERVICE,
+    ROTATION_TOPIC, STATE_TOPIC, TF_TOPIC,
 };
 use boxpush_node::params::{declare, with_parameter};
 use boxpush_node::ros2_client::{
@@ -286,13 +286,6 @@ struct Visuals {
 const WATCH_CHECK_STEPS: u32 = 25;
 
 /// Now, for the markers' headers: viewers show them against the wall clock.
-fn stamp_now() -> Time {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos());
-    Time::from_nanos(u64::try_from(nanos).unwrap_or(u64::MAX))
-}
-
 impl Visuals {
     fn new(
         node: &mut boxpush_node::ros2_client::Node,
@@ -327,7 +320,7 @@ impl Visuals {
         let scenery = crate::scenery(params);
         self.box_size_m = params.box_size_m();
         self.trace_width_m = trace_width_m(scenery.width_m);
-        let markers = scenery_markers(&scenery, &self.learning_region_m, stamp_now());
+        let markers = scenery_markers(&scenery, &self.learning_region_m, boxpush_node::stamp_now());
         self.offer(|v| v.scenery.publish(markers).is_ok());
     }
 
@@ -340,7 +333,7 @@ impl Visuals {
             self.trace_m.clear();
         }
         self.trace_m.push((pose.x_m, pose.y_m));
-        let stamp = stamp_now();
+        let stamp = boxpush_node::stamp_now();
         if self.markers_watched {
             let regions: Vec<Option<Region>> = world
                 .regions()

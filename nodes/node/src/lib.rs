@@ -36,3 +36,12 @@ pub use signals::{ShutdownSignal, ShutdownSignals};
 
 /// Re-exported so node crates name one ros2-client.
 pub use ros2_client;
+
+/// The wall clock as a `builtin_interfaces/Time`, for the headers of the visualization
+/// messages (boxpush runs no sim time: `use_sim_time: true` is refused).
+pub fn stamp_now() -> boxpush_msgs::Time {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    boxpush_msgs::Time::from_nanos(u64::try_from(nanos).unwrap_or(u64::MAX))
+}
