@@ -281,10 +281,10 @@ fn cell_file(dir: &Path, team: usize, seed: u64) -> PathBuf {
         .join(format!("team{team:03}__seed{seed}.json"))
 }
 
+/// A sweep file (manifest or cell) as its type; errors name the file and the field.
 fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> anyhow::Result<T> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{} is not a sweep file", path.display()))
+    boxpush_files::read_json(path)
+        .with_context(|| format!("{} is not a sweep file", path.display()))
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
