@@ -9,7 +9,10 @@
 //! metadata) goes through [`write_with`] or [`write_bytes`]. A JSON file that one phase
 //! writes and another reads (`greedy_score.json`, `report.json`, `bootstrap.json`) is one
 //! Rust type, read back by [`read_json`]: a missing, misspelt or mistyped field is an
-//! error naming the file and the field, never a silent default.
+//! error naming the file and the field, never a silent default. A CSV table one phase
+//! hands another is a serde row type too, read and written through [`csv`].
+
+pub mod csv;
 
 use std::fs::{File, Permissions};
 use std::io::Write;
