@@ -246,91 +246,103 @@ pub fn sector(lx: f64, ly: f64) -> usize {
     }
 }
 
+/// Refuses unusable parameters, in the order [`AuthorsWorld::new`] documents: the team,
+/// the step limit, then every size, distance and coordinate by name.
+fn check_params(p: &AuthorsParams, team_size: usize) -> Result<(), WorldError> {
+    if team_size == 0 {
+        return Err(WorldError::EmptyTeam);
+    }
+    if team_size > crate::world::MAX_TEAM_SIZE {
+        return Err(WorldError::TeamTooLarge(team_size));
+    }
+    if p.max_steps == 0 {
+        return Err(WorldError::NoSteps);
+    }
+    for (name, v) in [
+        ("authors.box.depth_px", p.box_.depth_px),
+        ("authors.box.width_px", p.box_.width_px),
+        ("authors.wall_point_spacing_px", p.wall_point_spacing_px),
+        ("authors.sensing_range_px", p.sensing_range_px),
+        ("authors.push.unit_rotation_deg", p.push.unit_rotation_deg),
+        ("authors.metres_per_px", p.metres_per_px),
+        ("authors.field_px", p.field_px[0]),
+        ("authors.field_px", p.field_px[1]),
+    ] {
+        positive(name, v)?;
+    }
+    for (name, v) in [
+        ("authors.target.finish_margin_px", p.target.finish_margin_px),
+        ("authors.obstacle.radius_px", p.obstacle.radius_px),
+        ("authors.push.translation_px", p.push.translation_px),
+        (
+            "authors.collision.obstacle_distance_px",
+            p.collision.obstacle_distance_px,
+        ),
+        (
+            "authors.collision.wall_distance_px",
+            p.collision.wall_distance_px,
+        ),
+    ] {
+        non_negative(name, v)?;
+    }
+    let walls = p
+        .walls_px
+        .values()
+        .flatten()
+        .map(|&v| ("authors.walls_px", v));
+    for (name, v) in [
+        ("authors.box.start_x_px", p.box_.start_x_px),
+        ("authors.box.start_y_px", p.box_.start_y_px),
+        ("authors.box.start_heading_deg", p.box_.start_heading_deg),
+        ("authors.obstacle.centre_x_px", p.obstacle.centre_x_px),
+        ("authors.obstacle.centre_y_px", p.obstacle.centre_y_px),
+        ("authors.target.x_px", p.target.x_px),
+        ("authors.target.y_px", p.target.y_px),
+        ("authors.reward.w_goal", p.reward.w_goal),
+        ("authors.reward.w_collision", p.reward.w_collision),
+        ("authors.reward.w_rotation", p.reward.w_rotation),
+        ("authors.reward.w_distance", p.reward.w_distance),
+        ("authors.reward.goal", p.reward.goal),
+        ("authors.reward.collision", p.reward.collision),
+        ("authors.reward.rotation_offset", p.reward.rotation_offset),
+        (
+            "authors.reward.distance_coefficient",
+            p.reward.distance_coefficient,
+        ),
+    ]
+    .into_iter()
+    .chain(walls)
+    {
+        finite(name, v)?;
+    }
+    Ok(())
+}
+
+/// The heading grid: unit rotations per full turn, and the start heading in units on it.
+/// Errors when the unit does not divide 360 or the start heading is off the grid.
+fn heading_grid(p: &AuthorsParams) -> Result<(u32, u32), WorldError> {
+    let unit = p.push.unit_rotation_deg;
+    let units_per_turn = whole_multiple(360.0, unit)
+        .filter(|n| (1..=360_000).contains(n))
+        .ok_or(WorldError::UnitRotationNotDivisor(unit))? as u32;
+    let start = p.box_.start_heading_deg;
+    let start_units = whole_multiple(start, unit).ok_or(WorldError::StartHeadingNotMultiple {
+        heading_deg: start,
+        unit_deg: unit,
+    })?;
+    let start_units = start_units.rem_euclid(i64::from(units_per_turn)) as u32;
+    Ok((units_per_turn, start_units))
+}
+
 impl AuthorsWorld {
     /// A world for a team of `team_size` agents. Errors on unusable
     /// parameters: non-finite or non-positive sizes and distances, a unit
     /// rotation that does not divide 360, a start heading off its grid, no
     /// steps, or a team of 0 or more than [`crate::world::MAX_TEAM_SIZE`].
     pub fn new(params: AuthorsParams, team_size: usize) -> Result<AuthorsWorld, WorldError> {
-        if team_size == 0 {
-            return Err(WorldError::EmptyTeam);
-        }
-        if team_size > crate::world::MAX_TEAM_SIZE {
-            return Err(WorldError::TeamTooLarge(team_size));
-        }
-        if params.max_steps == 0 {
-            return Err(WorldError::NoSteps);
-        }
+        check_params(&params, team_size)?;
+        let (units_per_turn, start_units) = heading_grid(&params)?;
         let p = &params;
-        for (name, v) in [
-            ("authors.box.depth_px", p.box_.depth_px),
-            ("authors.box.width_px", p.box_.width_px),
-            ("authors.wall_point_spacing_px", p.wall_point_spacing_px),
-            ("authors.sensing_range_px", p.sensing_range_px),
-            ("authors.push.unit_rotation_deg", p.push.unit_rotation_deg),
-            ("authors.metres_per_px", p.metres_per_px),
-            ("authors.field_px", p.field_px[0]),
-            ("authors.field_px", p.field_px[1]),
-        ] {
-            positive(name, v)?;
-        }
-        for (name, v) in [
-            ("authors.target.finish_margin_px", p.target.finish_margin_px),
-            ("authors.obstacle.radius_px", p.obstacle.radius_px),
-            ("authors.push.translation_px", p.push.translation_px),
-            (
-                "authors.collision.obstacle_distance_px",
-                p.collision.obstacle_distance_px,
-            ),
-            (
-                "authors.collision.wall_distance_px",
-                p.collision.wall_distance_px,
-            ),
-        ] {
-            non_negative(name, v)?;
-        }
-        let walls = p
-            .walls_px
-            .values()
-            .flatten()
-            .map(|&v| ("authors.walls_px", v));
-        for (name, v) in [
-            ("authors.box.start_x_px", p.box_.start_x_px),
-            ("authors.box.start_y_px", p.box_.start_y_px),
-            ("authors.box.start_heading_deg", p.box_.start_heading_deg),
-            ("authors.obstacle.centre_x_px", p.obstacle.centre_x_px),
-            ("authors.obstacle.centre_y_px", p.obstacle.centre_y_px),
-            ("authors.target.x_px", p.target.x_px),
-            ("authors.target.y_px", p.target.y_px),
-            ("authors.reward.w_goal", p.reward.w_goal),
-            ("authors.reward.w_collision", p.reward.w_collision),
-            ("authors.reward.w_rotation", p.reward.w_rotation),
-            ("authors.reward.w_distance", p.reward.w_distance),
-            ("authors.reward.goal", p.reward.goal),
-            ("authors.reward.collision", p.reward.collision),
-            ("authors.reward.rotation_offset", p.reward.rotation_offset),
-            (
-                "authors.reward.distance_coefficient",
-                p.reward.distance_coefficient,
-            ),
-        ]
-        .into_iter()
-        .chain(walls)
-        {
-            finite(name, v)?;
-        }
-        let unit = p.push.unit_rotation_deg;
-        let units_per_turn = whole_multiple(360.0, unit)
-            .filter(|n| (1..=360_000).contains(n))
-            .ok_or(WorldError::UnitRotationNotDivisor(unit))? as u32;
-        let start = p.box_.start_heading_deg;
-        let start_units =
-            whole_multiple(start, unit).ok_or(WorldError::StartHeadingNotMultiple {
-                heading_deg: start,
-                unit_deg: unit,
-            })?;
-        let start_units = start_units.rem_euclid(i64::from(units_per_turn)) as u32;
-
         let checkpoints = checkpoint_offsets(
             p.box_.depth_px,
             p.box_.width_px,
@@ -370,33 +382,29 @@ impl AuthorsWorld {
             target_distance: 0.0,
             params,
         };
-        // A start already in collision or at the goal would end every
-        // episode before anyone pushed.
-        let (at_goal, collides) = world.goal_and_collision();
-        let start = |world: &AuthorsWorld| {
-            let m = world.params.metres_per_px;
-            (
-                world.centre[0] * m,
-                world.centre[1] * m,
-                world.heading_deg(),
-            )
-        };
+        world.check_start()?;
+        Ok(world)
+    }
+
+    /// A start already in collision or at the goal would end every episode before anyone
+    /// pushed: both are refused.
+    fn check_start(&mut self) -> Result<(), WorldError> {
+        let (at_goal, collides) = self.goal_and_collision();
+        let m = self.params.metres_per_px;
         if collides {
-            let (x_m, y_m, heading_deg) = start(&world);
             return Err(WorldError::StartPoseCollides {
-                x_m,
-                y_m,
-                heading_deg,
+                x_m: self.centre[0] * m,
+                y_m: self.centre[1] * m,
+                heading_deg: self.heading_deg(),
             });
         }
         if at_goal {
-            let m = world.params.metres_per_px;
             return Err(WorldError::StartsAtFinish {
-                start_x_m: world.centre[0] * m,
-                finish_x_m: (world.target[0] + world.params.target.finish_margin_px) * m,
+                start_x_m: self.centre[0] * m,
+                finish_x_m: (self.target[0] + self.params.target.finish_margin_px) * m,
             });
         }
-        Ok(world)
+        Ok(())
     }
 
     /// Starts an episode from the fixed start and returns its state.
