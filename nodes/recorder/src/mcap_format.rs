@@ -469,324 +469,470 @@ impl Source {
 /// in lenient mode the scan stops at the first incomplete or unreadable record and says where
 /// in [`Scan::ending`]. A file without the MCAP magic is never a bag: [`BagError::NotABag`].
 pub(crate) fn scan(path: &Path, mode: ScanMode) -> Result<Scan> {
-    let mut src = Source::open(path)?;
-    let file_len = src.len();
-    let start = src.read_at(0, file_len.min(16))?;
-    if !start.starts_with(MAGIC) {
-        return Err(BagError::NotABag {
-            path: path.to_path_buf(),
-            reason: describe_foreign_start(&start),
-        });
+    let mut scanner = Scanner::open(path, mode)?;
+    match scanner.walk_records() {
+        Ok(()) => Ok(scanner.scan),
+        Err(halt) => scanner.stop(halt),
     }
-    let mut scan = Scan {
-        path: path.to_path_buf(),
-        file_len,
-        header: None,
-        schemas: BTreeMap::new(),
-        channels: BTreeMap::new(),
-        blocks: Vec::new(),
-        statistics: None,
-        metadata: Vec::new(),
-        data_end: false,
-        ending: Ending::Torn {
-            offset: MAGIC.len() as u64,
-            detail: "the file ends before the MCAP header record".to_owned(),
+}
+
+/// Why a scan stopped before a complete footer.
+enum Halt {
+    /// The file ends (or is cut) at `at`.
+    Torn {
+        at: u64,
+        detail: String,
+        opcode: Option<u8>,
+        torn_chunk: Option<TornChunk>,
+    },
+    /// The record at `at` is not what the format allows.
+    Corrupt { at: u64, detail: String },
+    /// Reading the file failed: an error in either mode.
+    Failed(BagError),
+}
+
+impl From<BagError> for Halt {
+    fn from(err: BagError) -> Self {
+        Halt::Failed(err)
+    }
+}
+
+impl Halt {
+    fn torn(at: u64, detail: String) -> Self {
+        Halt::Torn {
+            at,
+            detail,
             opcode: None,
             torn_chunk: None,
-        },
-    };
-    let mut offset = MAGIC.len() as u64;
-    // A run of loose top-level messages being gathered into a block.
-    let mut loose: Option<Block> = None;
-    // Messages counted by the Message Index records after the latest chunk.
-    let mut after_chunk: Option<usize> = None;
+        }
+    }
+}
 
-    macro_rules! torn {
-        ($at:expr, $detail:expr, $chunk:expr) => {
-            torn!($at, $detail, $chunk, None)
+type Step<T = ()> = std::result::Result<T, Halt>;
+
+/// A top-level record's opcode, length and where it lies, its whole length inside the file.
+struct RecordAt {
+    offset: u64,
+    opcode: u8,
+    len: u64,
+    body_offset: u64,
+    end: u64,
+}
+
+/// The state of a scan in progress: what was found so far and where the next record starts.
+struct Scanner<'p> {
+    path: &'p Path,
+    mode: ScanMode,
+    src: Source,
+    scan: Scan,
+    offset: u64,
+    /// A run of loose top-level messages being gathered into a block.
+    loose: Option<Block>,
+    /// Messages counted by the Message Index records after the latest chunk.
+    after_chunk: Option<usize>,
+}
+
+impl<'p> Scanner<'p> {
+    /// Opens the file and checks its opening magic.
+    fn open(path: &'p Path, mode: ScanMode) -> Result<Self> {
+        let mut src = Source::open(path)?;
+        let file_len = src.len();
+        let start = src.read_at(0, file_len.min(16))?;
+        if !start.starts_with(MAGIC) {
+            return Err(BagError::NotABag {
+                path: path.to_path_buf(),
+                reason: describe_foreign_start(&start),
+            });
+        }
+        let scan = Scan {
+            path: path.to_path_buf(),
+            file_len,
+            header: None,
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+            blocks: Vec::new(),
+            statistics: None,
+            metadata: Vec::new(),
+            data_end: false,
+            ending: Ending::Torn {
+                offset: MAGIC.len() as u64,
+                detail: "the file ends before the MCAP header record".to_owned(),
+                opcode: None,
+                torn_chunk: None,
+            },
         };
-        ($at:expr, $detail:expr, $chunk:expr, $opcode:expr) => {{
-            let detail: String = $detail;
-            if mode == ScanMode::Strict {
-                return Err(BagError::truncated(path, $at, detail));
-            }
-            if let Some(block) = loose.take() {
-                scan.blocks.push(block);
-            }
-            scan.ending = Ending::Torn {
-                offset: $at,
-                detail,
-                opcode: $opcode,
-                torn_chunk: $chunk,
-            };
-            return Ok(scan);
-        }};
-    }
-    macro_rules! bad {
-        ($at:expr, $detail:expr) => {{
-            let detail: String = $detail;
-            if mode == ScanMode::Strict {
-                return Err(BagError::corrupt(path, $at, detail));
-            }
-            torn!($at, format!("unreadable record: {detail}"), None)
-        }};
+        Ok(Self {
+            path,
+            mode,
+            src,
+            scan,
+            offset: MAGIC.len() as u64,
+            loose: None,
+            after_chunk: None,
+        })
     }
 
-    loop {
+    /// Strict mode refuses the file; lenient mode keeps what was found and says where it
+    /// ends.
+    fn stop(mut self, halt: Halt) -> Result<Scan> {
+        let (at, detail, opcode, torn_chunk) = match halt {
+            Halt::Failed(err) => return Err(err),
+            Halt::Corrupt { at, detail } if self.mode == ScanMode::Strict => {
+                return Err(BagError::corrupt(self.path, at, detail));
+            }
+            Halt::Corrupt { at, detail } => {
+                (at, format!("unreadable record: {detail}"), None, None)
+            }
+            Halt::Torn { at, detail, .. } if self.mode == ScanMode::Strict => {
+                return Err(BagError::truncated(self.path, at, detail));
+            }
+            Halt::Torn {
+                at,
+                detail,
+                opcode,
+                torn_chunk,
+            } => (at, detail, opcode, torn_chunk),
+        };
+        self.flush_loose();
+        self.scan.ending = Ending::Torn {
+            offset: at,
+            detail,
+            opcode,
+            torn_chunk,
+        };
+        Ok(self.scan)
+    }
+
+    /// Reads records until the footer and its closing magic.
+    fn walk_records(&mut self) -> Step {
+        loop {
+            let record = self.next_record()?;
+            if record.opcode != op::MESSAGE_INDEX {
+                self.after_chunk = None;
+            }
+            if record.opcode != op::MESSAGE {
+                self.flush_loose();
+            }
+            match record.opcode {
+                op::HEADER => self.read_header(&record)?,
+                op::CHUNK => self.read_chunk(&record)?,
+                op::MESSAGE_INDEX => self.read_message_index(&record)?,
+                op::MESSAGE => self.read_message(&record)?,
+                op::SCHEMA | op::CHANNEL | op::STATISTICS | op::METADATA => {
+                    self.read_small_record(&record)?
+                }
+                op::DATA_END => self.scan.data_end = true,
+                op::FOOTER => return self.read_footer(&record),
+                // Chunk, metadata and attachment indexes, attachments, summary offsets and
+                // unknown records: not needed here, and skipped as the spec asks.
+                _ => {}
+            }
+            self.offset = record.end;
+        }
+    }
+
+    fn flush_loose(&mut self) {
+        if let Some(block) = self.loose.take() {
+            self.scan.blocks.push(block);
+        }
+    }
+
+    /// The prefix of the record at the current offset, checked to lie within the file.
+    fn next_record(&mut self) -> Step<RecordAt> {
+        let (offset, file_len) = (self.offset, self.scan.file_len);
         if offset == file_len {
-            torn!(
+            return Err(Halt::torn(
                 offset,
                 "the file ends without the MCAP footer (its writer never finished it)".to_owned(),
-                None
-            );
+            ));
         }
         if file_len - offset < RECORD_PREFIX {
-            torn!(
+            return Err(Halt::torn(
                 offset,
                 format!(
                     "{} bytes where a record starts (a record needs at least {RECORD_PREFIX})",
                     file_len - offset
                 ),
-                None
-            );
+            ));
         }
-        let prefix = src.read_at(offset, RECORD_PREFIX)?;
+        let prefix = self.src.read_at(offset, RECORD_PREFIX)?;
         let opcode = prefix[0];
         let mut len_bytes = [0u8; 8];
         len_bytes.copy_from_slice(&prefix[1..9]);
         let len = u64::from_le_bytes(len_bytes);
         let body_offset = offset + RECORD_PREFIX;
         let end = body_offset.checked_add(len).filter(|&end| end <= file_len);
-        if scan.header.is_none() && opcode != op::HEADER {
-            bad!(
-                offset,
-                format!("the first record has opcode {opcode:#04x}, not the MCAP header")
-            );
+        if self.scan.header.is_none() && opcode != op::HEADER {
+            return Err(Halt::Corrupt {
+                at: offset,
+                detail: format!("the first record has opcode {opcode:#04x}, not the MCAP header"),
+            });
         }
         let Some(end) = end else {
-            // The record runs past the end of the file.
-            let torn_chunk = if opcode == op::CHUNK {
-                let available = (file_len - body_offset).min(4096);
-                let head = src.read_at(body_offset, available)?;
-                // A torn chunk still has the writer's placeholder sizes: only the
-                // compression name is trustworthy.
-                parse_chunk_header(&head).ok().map(|header| TornChunk {
-                    offset,
-                    compression: header.compression,
-                    data_offset: body_offset + header.header_len,
-                })
-            } else {
-                None
-            };
-            let what = record_name(opcode);
-            torn!(
-                offset,
-                if len == u64::MAX && opcode == op::CHUNK {
-                    "a chunk the writer had started but not finished (its length is still the \
-                     placeholder)"
-                        .to_owned()
-                } else {
-                    format!(
-                        "a {what} record of {len} bytes, but only {} bytes follow",
-                        file_len - body_offset
-                    )
-                },
-                torn_chunk,
-                Some(opcode)
-            );
+            return Err(self.record_past_the_end(offset, opcode, len, body_offset)?);
         };
+        Ok(RecordAt {
+            offset,
+            opcode,
+            len,
+            body_offset,
+            end,
+        })
+    }
 
-        if opcode != op::MESSAGE_INDEX {
-            after_chunk = None;
+    /// Describes a record that runs past the end of the file (and, for a chunk, what of it
+    /// the writer had flushed).
+    fn record_past_the_end(
+        &mut self,
+        offset: u64,
+        opcode: u8,
+        len: u64,
+        body_offset: u64,
+    ) -> Result<Halt> {
+        let file_len = self.scan.file_len;
+        let torn_chunk = if opcode == op::CHUNK {
+            let available = (file_len - body_offset).min(4096);
+            let head = self.src.read_at(body_offset, available)?;
+            // A torn chunk still has the writer's placeholder sizes: only the
+            // compression name is trustworthy.
+            parse_chunk_header(&head).ok().map(|header| TornChunk {
+                offset,
+                compression: header.compression,
+                data_offset: body_offset + header.header_len,
+            })
+        } else {
+            None
+        };
+        let what = record_name(opcode);
+        let detail = if len == u64::MAX && opcode == op::CHUNK {
+            "a chunk the writer had started but not finished (its length is still the \
+             placeholder)"
+                .to_owned()
+        } else {
+            format!(
+                "a {what} record of {len} bytes, but only {} bytes follow",
+                file_len - body_offset
+            )
+        };
+        Ok(Halt::Torn {
+            at: offset,
+            detail,
+            opcode: Some(opcode),
+            torn_chunk,
+        })
+    }
+
+    fn read_header(&mut self, record: &RecordAt) -> Step {
+        if self.scan.header.is_some() {
+            return Err(corrupt(
+                record.offset,
+                "a second MCAP header record".to_owned(),
+            ));
         }
-        if opcode != op::MESSAGE {
-            if let Some(block) = loose.take() {
-                scan.blocks.push(block);
-            }
+        let body = self
+            .src
+            .read_at(record.body_offset, record.len.min(MAX_RECORD_BYTES))?;
+        let header =
+            parse_header(&body).map_err(|err| corrupt(record.offset, err.describe("header")))?;
+        self.scan.header = Some(header);
+        Ok(())
+    }
+
+    fn read_chunk(&mut self, record: &RecordAt) -> Step {
+        let (offset, len) = (record.offset, record.len);
+        let head = self.src.read_at(record.body_offset, len.min(4096))?;
+        let header =
+            parse_chunk_header(&head).map_err(|err| corrupt(offset, err.describe("chunk")))?;
+        if header
+            .header_len
+            .checked_add(header.compressed_size)
+            .is_none_or(|needed| needed > len)
+        {
+            return Err(corrupt(
+                offset,
+                format!(
+                    "chunk claims {} compressed bytes, but its record holds only {}",
+                    header.compressed_size,
+                    len.saturating_sub(header.header_len)
+                ),
+            ));
         }
-        match opcode {
-            op::HEADER => {
-                if scan.header.is_some() {
-                    bad!(offset, "a second MCAP header record".to_owned());
-                }
-                let body = src.read_at(body_offset, len.min(MAX_RECORD_BYTES))?;
-                match parse_header(&body) {
-                    Ok(header) => scan.header = Some(header),
-                    Err(err) => bad!(offset, err.describe("header")),
-                }
+        if header.message_start_time > header.message_end_time {
+            return Err(corrupt(
+                offset,
+                "chunk's message start time is after its end time".to_owned(),
+            ));
+        }
+        self.scan.blocks.push(Block {
+            offset,
+            data_offset: record.body_offset + header.header_len,
+            data_len: header.compressed_size,
+            start_time: header.message_start_time,
+            end_time: header.message_end_time,
+            chunk: Some(header),
+            indexed_messages: None,
+        });
+        self.after_chunk = Some(self.scan.blocks.len() - 1);
+        Ok(())
+    }
+
+    /// Adds the count of a Message Index record to the chunk it follows.
+    fn read_message_index(&mut self, record: &RecordAt) -> Step {
+        let Some(index) = self.after_chunk else {
+            return Ok(());
+        };
+        let body = self
+            .src
+            .read_at(record.body_offset, record.len.min(MAX_RECORD_BYTES))?;
+        let (_, count) = parse_message_index_count(&body)
+            .map_err(|err| corrupt(record.offset, err.describe("message index")))?;
+        let block = &mut self.scan.blocks[index];
+        block.indexed_messages = Some(block.indexed_messages.unwrap_or(0) + count);
+        Ok(())
+    }
+
+    /// Gathers a top-level message into the current loose block, or starts a new one.
+    fn read_message(&mut self, record: &RecordAt) -> Step {
+        let offset = record.offset;
+        let body = self
+            .src
+            .read_at(record.body_offset, record.len.min(2 + 4 + 8 + 8))?;
+        let mut cur = Cur::new(&body);
+        let (Some(_channel), Some(_seq), Some(log_time)) = (cur.u16(), cur.u32(), cur.u64()) else {
+            return Err(corrupt(offset, ParseError::Short.describe("message")));
+        };
+        let record_len = record.end - offset;
+        match &mut self.loose {
+            Some(block) if block.data_len + record_len <= LOOSE_BLOCK_BYTES => {
+                block.data_len += record_len;
+                block.start_time = block.start_time.min(log_time);
+                block.end_time = block.end_time.max(log_time);
             }
-            op::CHUNK => {
-                let head = src.read_at(body_offset, len.min(4096))?;
-                let header = match parse_chunk_header(&head) {
-                    Ok(header) => header,
-                    Err(err) => bad!(offset, err.describe("chunk")),
-                };
-                if header
-                    .header_len
-                    .checked_add(header.compressed_size)
-                    .is_none_or(|needed| needed > len)
-                {
-                    bad!(
-                        offset,
-                        format!(
-                            "chunk claims {} compressed bytes, but its record holds only {}",
-                            header.compressed_size,
-                            len.saturating_sub(header.header_len)
-                        )
-                    );
-                }
-                if header.message_start_time > header.message_end_time {
-                    bad!(
-                        offset,
-                        "chunk's message start time is after its end time".to_owned()
-                    );
-                }
-                scan.blocks.push(Block {
+            _ => {
+                self.flush_loose();
+                self.loose = Some(Block {
                     offset,
-                    data_offset: body_offset + header.header_len,
-                    data_len: header.compressed_size,
-                    start_time: header.message_start_time,
-                    end_time: header.message_end_time,
-                    chunk: Some(header),
+                    data_offset: offset,
+                    data_len: record_len,
+                    chunk: None,
+                    start_time: log_time,
+                    end_time: log_time,
                     indexed_messages: None,
                 });
-                after_chunk = Some(scan.blocks.len() - 1);
             }
-            op::MESSAGE_INDEX => {
-                if let Some(index) = after_chunk {
-                    let body = src.read_at(body_offset, len.min(MAX_RECORD_BYTES))?;
-                    match parse_message_index_count(&body) {
-                        Ok((_, count)) => {
-                            let block = &mut scan.blocks[index];
-                            block.indexed_messages =
-                                Some(block.indexed_messages.unwrap_or(0) + count);
-                        }
-                        Err(err) => bad!(offset, err.describe("message index")),
-                    }
-                }
-            }
-            op::MESSAGE => {
-                let body = src.read_at(body_offset, len.min(2 + 4 + 8 + 8))?;
-                let mut cur = Cur::new(&body);
-                let (Some(_channel), Some(_seq), Some(log_time)) =
-                    (cur.u16(), cur.u32(), cur.u64())
-                else {
-                    bad!(offset, ParseError::Short.describe("message"));
-                };
-                let record_len = end - offset;
-                match &mut loose {
-                    Some(block) if block.data_len + record_len <= LOOSE_BLOCK_BYTES => {
-                        block.data_len += record_len;
-                        block.start_time = block.start_time.min(log_time);
-                        block.end_time = block.end_time.max(log_time);
-                    }
-                    _ => {
-                        if let Some(block) = loose.take() {
-                            scan.blocks.push(block);
-                        }
-                        loose = Some(Block {
-                            offset,
-                            data_offset: offset,
-                            data_len: record_len,
-                            chunk: None,
-                            start_time: log_time,
-                            end_time: log_time,
-                            indexed_messages: None,
-                        });
-                    }
-                }
-            }
-            op::SCHEMA | op::CHANNEL | op::STATISTICS | op::METADATA => {
-                if len > MAX_RECORD_BYTES {
-                    bad!(
-                        offset,
-                        format!("a {} record of {len} bytes", record_name(opcode))
-                    );
-                }
-                let body = src.read_at(body_offset, len)?;
-                let what = record_name(opcode);
-                let parsed = match opcode {
-                    op::SCHEMA => parse_schema(&body).map(|schema| {
-                        scan.schemas.insert(schema.id, schema);
-                    }),
-                    op::CHANNEL => parse_channel(&body).map(|channel| {
-                        scan.channels.insert(channel.id, channel);
-                    }),
-                    op::STATISTICS => parse_statistics(&body).map(|stats| {
-                        scan.statistics = Some(stats);
-                    }),
-                    _ => parse_metadata(&body).map(|metadata| scan.metadata.push(metadata)),
-                };
-                if let Err(err) = parsed {
-                    bad!(offset, err.describe(what));
-                }
-            }
-            op::DATA_END => scan.data_end = true,
-            op::FOOTER => {
-                if len != FOOTER_BODY {
-                    bad!(
-                        offset,
-                        format!("footer record of {len} bytes, not {FOOTER_BODY}")
-                    );
-                }
-                let body = src.read_at(body_offset, len)?;
-                let mut cur = Cur::new(&body);
-                let (Some(summary_start), Some(_summary_offset_start), Some(summary_crc)) =
-                    (cur.u64(), cur.u64(), cur.u32())
-                else {
-                    bad!(offset, ParseError::Short.describe("footer"));
-                };
-                if summary_start != 0 && summary_crc != 0 {
-                    // The summary CRC covers the summary section and the footer up to the
-                    // CRC field.
-                    if summary_start > offset {
-                        bad!(
-                            offset,
-                            "footer's summary start lies after the footer".to_owned()
-                        );
-                    }
-                    let covered = src.read_at(summary_start, end - 4 - summary_start)?;
-                    let calculated = crc32fast::hash(&covered);
-                    if calculated != summary_crc {
-                        bad!(
-                            summary_start,
-                            format!(
-                                "summary section CRC mismatch (stored {summary_crc:#010x}, \
-                                 computed {calculated:#010x})"
-                            )
-                        );
-                    }
-                }
-                let rest = file_len - end;
-                if rest < MAGIC.len() as u64 {
-                    torn!(
-                        end,
-                        "the file ends inside the closing MCAP magic".to_owned(),
-                        None
-                    );
-                }
-                let magic = src.read_at(end, MAGIC.len() as u64)?;
-                if magic != MAGIC {
-                    bad!(
-                        end,
-                        "the footer is not followed by the MCAP magic".to_owned()
-                    );
-                }
-                if rest > MAGIC.len() as u64 && mode == ScanMode::Strict {
-                    bad!(
-                        end + MAGIC.len() as u64,
-                        format!("{} bytes after the closing MCAP magic", rest - 8)
-                    );
-                }
-                scan.ending = Ending::Complete;
-                return Ok(scan);
-            }
-            // Chunk, metadata and attachment indexes, attachments, summary offsets and
-            // unknown records: not needed here, and skipped as the spec asks.
-            _ => {}
         }
-        offset = end;
+        Ok(())
     }
+
+    /// A schema, channel, statistics or metadata record, loaded whole.
+    fn read_small_record(&mut self, record: &RecordAt) -> Step {
+        let (offset, len, opcode) = (record.offset, record.len, record.opcode);
+        if len > MAX_RECORD_BYTES {
+            return Err(corrupt(
+                offset,
+                format!("a {} record of {len} bytes", record_name(opcode)),
+            ));
+        }
+        let body = self.src.read_at(record.body_offset, len)?;
+        let what = record_name(opcode);
+        let scan = &mut self.scan;
+        let parsed = match opcode {
+            op::SCHEMA => parse_schema(&body).map(|schema| {
+                scan.schemas.insert(schema.id, schema);
+            }),
+            op::CHANNEL => parse_channel(&body).map(|channel| {
+                scan.channels.insert(channel.id, channel);
+            }),
+            op::STATISTICS => parse_statistics(&body).map(|stats| {
+                scan.statistics = Some(stats);
+            }),
+            _ => parse_metadata(&body).map(|metadata| scan.metadata.push(metadata)),
+        };
+        parsed.map_err(|err| corrupt(offset, err.describe(what)))
+    }
+
+    /// Checks the footer, the summary CRC and the closing magic; the scan is then complete.
+    fn read_footer(&mut self, record: &RecordAt) -> Step {
+        let (offset, len, end) = (record.offset, record.len, record.end);
+        if len != FOOTER_BODY {
+            return Err(corrupt(
+                offset,
+                format!("footer record of {len} bytes, not {FOOTER_BODY}"),
+            ));
+        }
+        let body = self.src.read_at(record.body_offset, len)?;
+        let mut cur = Cur::new(&body);
+        let (Some(summary_start), Some(_summary_offset_start), Some(summary_crc)) =
+            (cur.u64(), cur.u64(), cur.u32())
+        else {
+            return Err(corrupt(offset, ParseError::Short.describe("footer")));
+        };
+        if summary_start != 0 && summary_crc != 0 {
+            self.check_summary_crc(offset, end, summary_start, summary_crc)?;
+        }
+        self.check_closing_magic(end)?;
+        self.scan.ending = Ending::Complete;
+        Ok(())
+    }
+
+    /// The summary CRC covers the summary section and the footer up to the CRC field.
+    fn check_summary_crc(
+        &mut self,
+        footer_offset: u64,
+        footer_end: u64,
+        summary_start: u64,
+        summary_crc: u32,
+    ) -> Step {
+        if summary_start > footer_offset {
+            return Err(corrupt(
+                footer_offset,
+                "footer's summary start lies after the footer".to_owned(),
+            ));
+        }
+        let covered = self
+            .src
+            .read_at(summary_start, footer_end - 4 - summary_start)?;
+        let calculated = crc32fast::hash(&covered);
+        if calculated != summary_crc {
+            return Err(corrupt(
+                summary_start,
+                format!(
+                    "summary section CRC mismatch (stored {summary_crc:#010x}, \
+                     computed {calculated:#010x})"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The magic after the footer, and (strictly) nothing after it.
+    fn check_closing_magic(&mut self, footer_end: u64) -> Step {
+        let rest = self.scan.file_len - footer_end;
+        if rest < MAGIC.len() as u64 {
+            return Err(Halt::torn(
+                footer_end,
+                "the file ends inside the closing MCAP magic".to_owned(),
+            ));
+        }
+        let magic = self.src.read_at(footer_end, MAGIC.len() as u64)?;
+        if magic != MAGIC {
+            return Err(corrupt(
+                footer_end,
+                "the footer is not followed by the MCAP magic".to_owned(),
+            ));
+        }
+        if rest > MAGIC.len() as u64 && self.mode == ScanMode::Strict {
+            return Err(corrupt(
+                footer_end + MAGIC.len() as u64,
+                format!("{} bytes after the closing MCAP magic", rest - 8),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn corrupt(at: u64, detail: String) -> Halt {
+    Halt::Corrupt { at, detail }
 }
 
 /// A record's name for messages.

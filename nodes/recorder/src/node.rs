@@ -560,6 +560,52 @@ where
     F: Future<Output = StopReason>,
 {
     let plan = recorded_topics();
+    let mut recording = open_recording(&options, &plan)?;
+    let participant = match Participant::join(options.domain_id, &plan).await {
+        Ok(participant) => participant,
+        Err(err) => return Err(abandon(recording, err)),
+    };
+    tracing::info!(
+        bag = %options.bag_dir.display(),
+        domain_id = options.domain_id,
+        "{NODE_NAMESPACE}/{NODE_NAME} recording {} topics",
+        plan.len()
+    );
+
+    let started = tokio::time::Instant::now();
+    let readers = &participant.readers;
+    let outcome = record_until_stopped(&mut recording, readers, &options, stop).await;
+    // What was sent before the stop: record it too (up to the message limit).
+    let outcome = match outcome {
+        Ok(StopReason::Requested) => settle(&mut recording, readers)
+            .await
+            .map(|()| StopReason::Requested),
+        other => other.and_then(|reason| drain_all(&mut recording, readers).map(|()| reason)),
+    };
+    let elapsed = started.elapsed();
+    let topics: Vec<TopicReport> = recording.topics.iter().map(|t| t.report.clone()).collect();
+    // Finish the bag before leaving DDS: the data is safe even if teardown hangs.
+    let finished = outcome.and_then(|reason| recording.bag.finish().map(|bag| (reason, bag)));
+    participant.leave().await;
+    let (stop, bag) = finished?;
+    tracing::info!(
+        bag = %bag.dir.display(),
+        messages = bag.message_count,
+        "recording stopped ({stop})"
+    );
+    Ok(RecordSummary {
+        bag,
+        stop,
+        elapsed,
+        topics,
+    })
+}
+
+/// Creates the bag, with every recorded topic declared, and the per-topic counters.
+fn open_recording(
+    options: &RecorderOptions,
+    plan: &[RecordedTopic],
+) -> Result<Recording, RecorderError> {
     let mut writer_options = options.writer.clone();
     writer_options
         .custom_data
@@ -577,7 +623,7 @@ where
         Image::schema_text(),
         Image::schema_text(),
     ];
-    let mut recording = Recording {
+    Ok(Recording {
         bag,
         topics: plan
             .iter()
@@ -598,97 +644,75 @@ where
         last_log_ns: None,
         written: 0,
         max_messages: options.max_messages,
-    };
+    })
+}
 
-    // A failed start leaves a valid, empty bag behind (finished here rather than by the
-    // writer's Drop, which could only log).
-    let abandon = |recording: Recording, err: RecorderError| {
-        if let Err(bag_err) = recording.bag.finish() {
-            tracing::warn!("finishing the empty bag: {bag_err}");
-        }
-        err
-    };
-    let context = match Context::with_options(ContextOptions::new().domain_id(options.domain_id)) {
-        Ok(context) => context,
-        Err(err) => {
-            let action = format!("joining DDS domain {}", options.domain_id);
-            return Err(abandon(recording, RecorderError::dds(action, err)));
-        }
-    };
-    let node = NodeName::new(NODE_NAMESPACE, NODE_NAME)
-        .map_err(|err| RecorderError::dds("naming the node", err))
-        .and_then(|name| {
-            context
-                .new_node(name, NodeOptions::new())
-                .map_err(|err| RecorderError::dds("creating the node", err))
-        });
-    let mut node = match node {
-        Ok(node) => node,
-        Err(err) => return Err(abandon(recording, err)),
-    };
-    // Started right after the node, as ros2-client's maintainers advise: graph events and
-    // parameter services need it.
-    let spinner = match node.spinner() {
-        Ok(spinner) => spinner,
-        Err(err) => {
-            let err = RecorderError::dds("creating the node's spinner", err);
-            return Err(abandon(recording, err));
-        }
-    };
-    let spin_task = tokio::spawn(spinner.spin());
+/// A failed start leaves a valid, empty bag behind (finished here rather than by the
+/// writer's Drop, which could only log).
+fn abandon(recording: Recording, err: RecorderError) -> RecorderError {
+    if let Err(bag_err) = recording.bag.finish() {
+        tracing::warn!("finishing the empty bag: {bag_err}");
+    }
+    err
+}
 
-    let readers = match (|| {
-        Ok::<_, RecorderError>(Readers {
-            state: subscribe(&mut node, &plan[0])?,
-            push_choice: subscribe(&mut node, &plan[1])?,
-            rotation: subscribe(&mut node, &plan[2])?,
-            entropy_report: subscribe(&mut node, &plan[3])?,
-            diagnostics: subscribe(&mut node, &plan[4])?,
-            markers: subscribe(&mut node, &plan[5])?,
-            tf: subscribe(&mut node, &plan[6])?,
-            action_maps: subscribe(&mut node, &plan[7])?,
-            entropy_image: subscribe(&mut node, &plan[8])?,
-        })
-    })() {
-        Ok(readers) => readers,
-        Err(err) => {
-            leave_domain(node, context, spin_task).await;
-            return Err(abandon(recording, err));
-        }
-    };
-    tracing::info!(
-        bag = %options.bag_dir.display(),
-        domain_id = options.domain_id,
-        "{NODE_NAMESPACE}/{NODE_NAME} recording {} topics",
-        plan.len()
-    );
+/// The recorder's presence in the DDS domain: its node, the node's spinner and the readers.
+struct Participant {
+    context: Context,
+    node: Node,
+    spin_task: tokio::task::JoinHandle<ros2_client::CreateResult<()>>,
+    readers: Readers,
+}
 
-    let started = tokio::time::Instant::now();
-    let outcome = record_until_stopped(&mut recording, &readers, &options, stop).await;
-    // What was sent before the stop: record it too (up to the message limit).
-    let outcome = match outcome {
-        Ok(StopReason::Requested) => settle(&mut recording, &readers)
-            .await
-            .map(|()| StopReason::Requested),
-        other => other.and_then(|reason| drain_all(&mut recording, &readers).map(|()| reason)),
-    };
-    let elapsed = started.elapsed();
-    let topics: Vec<TopicReport> = recording.topics.iter().map(|t| t.report.clone()).collect();
-    // Finish the bag before leaving DDS: the data is safe even if teardown hangs.
-    let finished = outcome.and_then(|reason| recording.bag.finish().map(|bag| (reason, bag)));
-    drop(readers);
-    leave_domain(node, context, spin_task).await;
-    let (stop, bag) = finished?;
-    tracing::info!(
-        bag = %bag.dir.display(),
-        messages = bag.message_count,
-        "recording stopped ({stop})"
-    );
-    Ok(RecordSummary {
-        bag,
-        stop,
-        elapsed,
-        topics,
+impl Participant {
+    /// Joins DDS domain `domain_id` as the recorder node and subscribes to `plan`'s topics.
+    async fn join(domain_id: u16, plan: &[RecordedTopic]) -> Result<Self, RecorderError> {
+        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
+            .map_err(|err| RecorderError::dds(format!("joining DDS domain {domain_id}"), err))?;
+        let mut node = NodeName::new(NODE_NAMESPACE, NODE_NAME)
+            .map_err(|err| RecorderError::dds("naming the node", err))
+            .and_then(|name| {
+                context
+                    .new_node(name, NodeOptions::new())
+                    .map_err(|err| RecorderError::dds("creating the node", err))
+            })?;
+        // Started right after the node, as ros2-client's maintainers advise: graph events and
+        // parameter services need it.
+        let spinner = node
+            .spinner()
+            .map_err(|err| RecorderError::dds("creating the node's spinner", err))?;
+        let spin_task = tokio::spawn(spinner.spin());
+        match subscribe_all(&mut node, plan) {
+            Ok(readers) => Ok(Self {
+                context,
+                node,
+                spin_task,
+                readers,
+            }),
+            Err(err) => {
+                leave_domain(node, context, spin_task).await;
+                Err(err)
+            }
+        }
+    }
+
+    async fn leave(self) {
+        drop(self.readers);
+        leave_domain(self.node, self.context, self.spin_task).await;
+    }
+}
+
+fn subscribe_all(node: &mut Node, plan: &[RecordedTopic]) -> Result<Readers, RecorderError> {
+    Ok(Readers {
+        state: subscribe(node, &plan[0])?,
+        push_choice: subscribe(node, &plan[1])?,
+        rotation: subscribe(node, &plan[2])?,
+        entropy_report: subscribe(node, &plan[3])?,
+        diagnostics: subscribe(node, &plan[4])?,
+        markers: subscribe(node, &plan[5])?,
+        tf: subscribe(node, &plan[6])?,
+        action_maps: subscribe(node, &plan[7])?,
+        entropy_image: subscribe(node, &plan[8])?,
     })
 }
 

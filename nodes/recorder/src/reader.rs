@@ -246,129 +246,14 @@ impl BagReader {
     /// Opens a bag with the given options.
     pub fn open_with(path: impl AsRef<Path>, options: ReadOptions) -> Result<Self> {
         let path = path.as_ref();
-        let file_type =
-            std::fs::metadata(path).map_err(|err| BagError::io(path, "opening", err))?;
-        let (storage, paths, metadata) = if file_type.is_dir() {
-            let metadata_path = path.join(METADATA_FILE);
-            if !metadata_path.exists() {
-                return Err(BagError::NotABag {
-                    path: path.to_path_buf(),
-                    reason: format!(
-                        "the directory has no {METADATA_FILE} (to read a single storage file, \
-                         give its path)"
-                    ),
-                });
-            }
-            let metadata = BagMetadata::read(path)?;
-            if metadata.is_provisional() {
-                return Err(BagError::Unfinished {
-                    path: path.to_path_buf(),
-                });
-            }
-            let storage = match metadata.storage_identifier.as_str() {
-                "mcap" => StorageKind::Mcap,
-                "sqlite3" => StorageKind::Sqlite3,
-                other => {
-                    return Err(BagError::unsupported(
-                        &metadata.path,
-                        format!("storage plugin {other:?} (this reader knows mcap and sqlite3)"),
-                    ))
-                }
-            };
-            let mode = metadata.compression_mode.to_ascii_lowercase();
-            if !(mode.is_empty() || mode == "none") {
-                return Err(BagError::unsupported(
-                    &metadata.path,
-                    format!(
-                        "compression_mode {:?} with format {:?} (decompress the bag with \
-                         `ros2 bag convert` first)",
-                        metadata.compression_mode, metadata.compression_format
-                    ),
-                ));
-            }
-            if metadata.relative_file_paths.is_empty() {
-                return Err(BagError::metadata(
-                    &metadata.path,
-                    "relative_file_paths lists no storage file",
-                ));
-            }
-            let mut paths = Vec::new();
-            for relative in &metadata.relative_file_paths {
-                // Older rosbag2 versions wrote `<bag>/<file>`; the file always lies in the
-                // bag directory, so only its name counts (as rosbag2 and rosbags do).
-                let Some(name) = Path::new(relative).file_name() else {
-                    return Err(BagError::metadata(
-                        &metadata.path,
-                        format!("relative_file_paths has {relative:?}, which names no file"),
-                    ));
-                };
-                paths.push(path.join(name));
-            }
-            (storage, paths, Some(metadata))
-        } else {
-            let start = read_start(path)?;
-            if start.starts_with(b"SQLite format 3\0") {
-                (StorageKind::Sqlite3, vec![path.to_path_buf()], None)
-            } else {
-                (StorageKind::Mcap, vec![path.to_path_buf()], None)
-            }
-        };
-
-        let mut topics: Vec<FoundTopic> = Vec::new();
-        let mut times: (Option<u64>, Option<u64>) = (None, None);
-        let mut files = Vec::new();
-        for file in &paths {
-            match storage {
-                StorageKind::Mcap => {
-                    let (mcap, channels) = open_mcap(file)?;
-                    let mut channel_topics = BTreeMap::new();
-                    for channel in channels {
-                        let index = merge_topic(
-                            &mut topics,
-                            FoundTopic {
-                                name: channel.topic,
-                                type_name: channel.type_name,
-                                serialization_format: channel.encoding,
-                                type_hash: channel.type_hash,
-                                count: channel.count,
-                            },
-                        );
-                        channel_topics.insert(channel.id, index);
-                        times = widen(times, channel.start, channel.end);
-                    }
-                    files.push(StorageFile::Mcap(McapFile {
-                        channel_topics,
-                        ..mcap
-                    }));
-                }
-                StorageKind::Sqlite3 => {
-                    let mut db = SqliteFile::open(file)?;
-                    let mut topic_of_id = BTreeMap::new();
-                    for table_topic in db.take_topics() {
-                        let id = table_topic.id;
-                        let (start, end) = (table_topic.start, table_topic.end);
-                        let index = merge_topic(&mut topics, table_topic.found);
-                        topic_of_id.insert(id, index);
-                        times = widen(times, start, end);
-                    }
-                    db.set_topic_indexes(topic_of_id);
-                    files.push(StorageFile::Sqlite(db));
-                }
-            }
-        }
-
+        let Located {
+            storage,
+            paths,
+            metadata,
+        } = locate_storage_files(path)?;
+        let (mut topics, times, files) = open_storage_files(storage, &paths)?;
         if let Some(metadata) = &metadata {
-            // A storage file may not carry type hashes (Python rosbags' MCAP channels have
-            // none); metadata.yaml lists them per topic.
-            for topic in topics.iter_mut().filter(|t| t.type_hash.is_empty()) {
-                if let Some(listed) = metadata
-                    .topics
-                    .iter()
-                    .find(|m| m.name == topic.name && m.type_name == topic.type_name)
-                {
-                    topic.type_hash = listed.type_description_hash.clone();
-                }
-            }
+            fill_type_hashes_from_metadata(&mut topics, metadata);
         }
         let mut info = BagInfo {
             path: path.to_path_buf(),
@@ -384,40 +269,8 @@ impl BagReader {
             ros_distro: metadata.map(|m| m.ros_distro),
             skipped_topics: Vec::new(),
         };
-        for topic in topics {
-            let check = check_topic(path, &topic);
-            let project_type = match check {
-                Ok(t) => Some(t),
-                Err(err) if options.partial => {
-                    info.skipped_topics.push(SkippedTopic {
-                        topic: topic.name.clone(),
-                        type_name: topic.type_name.clone(),
-                        reason: err.to_string(),
-                    });
-                    None
-                }
-                Err(err) => return Err(err),
-            };
-            info.topics.push(TopicInfo {
-                name: topic.name,
-                type_name: topic.type_name,
-                serialization_format: topic.serialization_format,
-                type_description_hash: topic.type_hash,
-                message_count: topic.count,
-                project_type,
-            });
-        }
-        let has_project_topic = info
-            .topics
-            .iter()
-            .any(|t| t.project_type.is_some() && ProjectType::of_topic(&t.name).is_some());
-        if !has_project_topic && !options.partial {
-            return Err(BagError::NoProjectTopics {
-                path: path.to_path_buf(),
-                found: info.topics.iter().map(|t| t.name.clone()).collect(),
-                expected: ProjectType::project_topics().join(", "),
-            });
-        }
+        add_checked_topics(&mut info, topics, options)?;
+        require_a_project_topic(&info, options)?;
         Ok(Self {
             info,
             files,
@@ -462,6 +315,237 @@ impl BagReader {
     pub fn read_all(&self) -> Result<Vec<(BagMessage, BoxpushMessage)>> {
         self.decoded().collect()
     }
+}
+
+/// A bag's storage files, and its metadata.yaml when it is a bag directory.
+struct Located {
+    storage: StorageKind,
+    paths: Vec<PathBuf>,
+    metadata: Option<BagMetadata>,
+}
+
+/// Which files make up the bag at `path`: those metadata.yaml lists, or the one file given.
+fn locate_storage_files(path: &Path) -> Result<Located> {
+    let file_type = std::fs::metadata(path).map_err(|err| BagError::io(path, "opening", err))?;
+    if file_type.is_dir() {
+        return locate_in_bag_directory(path);
+    }
+    let start = read_start(path)?;
+    let storage = if start.starts_with(b"SQLite format 3\0") {
+        StorageKind::Sqlite3
+    } else {
+        StorageKind::Mcap
+    };
+    Ok(Located {
+        storage,
+        paths: vec![path.to_path_buf()],
+        metadata: None,
+    })
+}
+
+/// Reads a bag directory's metadata.yaml and checks this reader can read what it describes.
+fn locate_in_bag_directory(path: &Path) -> Result<Located> {
+    let metadata_path = path.join(METADATA_FILE);
+    if !metadata_path.exists() {
+        return Err(BagError::NotABag {
+            path: path.to_path_buf(),
+            reason: format!(
+                "the directory has no {METADATA_FILE} (to read a single storage file, give its \
+                 path)"
+            ),
+        });
+    }
+    let metadata = BagMetadata::read(path)?;
+    if metadata.is_provisional() {
+        return Err(BagError::Unfinished {
+            path: path.to_path_buf(),
+        });
+    }
+    let storage = storage_of(&metadata)?;
+    require_uncompressed(&metadata)?;
+    let paths = listed_storage_files(path, &metadata)?;
+    Ok(Located {
+        storage,
+        paths,
+        metadata: Some(metadata),
+    })
+}
+
+fn storage_of(metadata: &BagMetadata) -> Result<StorageKind> {
+    match metadata.storage_identifier.as_str() {
+        "mcap" => Ok(StorageKind::Mcap),
+        "sqlite3" => Ok(StorageKind::Sqlite3),
+        other => Err(BagError::unsupported(
+            &metadata.path,
+            format!("storage plugin {other:?} (this reader knows mcap and sqlite3)"),
+        )),
+    }
+}
+
+/// Whole-file compression is not read here (per-chunk MCAP compression is).
+fn require_uncompressed(metadata: &BagMetadata) -> Result<()> {
+    let mode = metadata.compression_mode.to_ascii_lowercase();
+    if mode.is_empty() || mode == "none" {
+        return Ok(());
+    }
+    Err(BagError::unsupported(
+        &metadata.path,
+        format!(
+            "compression_mode {:?} with format {:?} (decompress the bag with `ros2 bag convert` \
+             first)",
+            metadata.compression_mode, metadata.compression_format
+        ),
+    ))
+}
+
+/// The storage files metadata.yaml lists, as paths in the bag directory `dir`.
+fn listed_storage_files(dir: &Path, metadata: &BagMetadata) -> Result<Vec<PathBuf>> {
+    if metadata.relative_file_paths.is_empty() {
+        return Err(BagError::metadata(
+            &metadata.path,
+            "relative_file_paths lists no storage file",
+        ));
+    }
+    let mut paths = Vec::new();
+    for relative in &metadata.relative_file_paths {
+        // Older rosbag2 versions wrote `<bag>/<file>`; the file always lies in the bag
+        // directory, so only its name counts (as rosbag2 and rosbags do).
+        let Some(name) = Path::new(relative).file_name() else {
+            return Err(BagError::metadata(
+                &metadata.path,
+                format!("relative_file_paths has {relative:?}, which names no file"),
+            ));
+        };
+        paths.push(dir.join(name));
+    }
+    Ok(paths)
+}
+
+/// Earliest and latest log time seen so far.
+type TimeRange = (Option<u64>, Option<u64>);
+
+/// Opens every storage file, gathering their topics (merged across files) and time range.
+fn open_storage_files(
+    storage: StorageKind,
+    paths: &[PathBuf],
+) -> Result<(Vec<FoundTopic>, TimeRange, Vec<StorageFile>)> {
+    let mut topics: Vec<FoundTopic> = Vec::new();
+    let mut times: TimeRange = (None, None);
+    let mut files = Vec::new();
+    for file in paths {
+        files.push(match storage {
+            StorageKind::Mcap => open_mcap_topics(file, &mut topics, &mut times)?,
+            StorageKind::Sqlite3 => open_sqlite_topics(file, &mut topics, &mut times)?,
+        });
+    }
+    Ok((topics, times, files))
+}
+
+fn open_mcap_topics(
+    file: &Path,
+    topics: &mut Vec<FoundTopic>,
+    times: &mut TimeRange,
+) -> Result<StorageFile> {
+    let (mcap, channels) = open_mcap(file)?;
+    let mut channel_topics = BTreeMap::new();
+    for channel in channels {
+        let index = merge_topic(
+            topics,
+            FoundTopic {
+                name: channel.topic,
+                type_name: channel.type_name,
+                serialization_format: channel.encoding,
+                type_hash: channel.type_hash,
+                count: channel.count,
+            },
+        );
+        channel_topics.insert(channel.id, index);
+        *times = widen(*times, channel.start, channel.end);
+    }
+    Ok(StorageFile::Mcap(McapFile {
+        channel_topics,
+        ..mcap
+    }))
+}
+
+fn open_sqlite_topics(
+    file: &Path,
+    topics: &mut Vec<FoundTopic>,
+    times: &mut TimeRange,
+) -> Result<StorageFile> {
+    let mut db = SqliteFile::open(file)?;
+    let mut topic_of_id = BTreeMap::new();
+    for table_topic in db.take_topics() {
+        let id = table_topic.id;
+        let (start, end) = (table_topic.start, table_topic.end);
+        let index = merge_topic(topics, table_topic.found);
+        topic_of_id.insert(id, index);
+        *times = widen(*times, start, end);
+    }
+    db.set_topic_indexes(topic_of_id);
+    Ok(StorageFile::Sqlite(db))
+}
+
+/// A storage file may not carry type hashes (Python rosbags' MCAP channels have none);
+/// metadata.yaml lists them per topic.
+fn fill_type_hashes_from_metadata(topics: &mut [FoundTopic], metadata: &BagMetadata) {
+    for topic in topics.iter_mut().filter(|t| t.type_hash.is_empty()) {
+        if let Some(listed) = metadata
+            .topics
+            .iter()
+            .find(|m| m.name == topic.name && m.type_name == topic.type_name)
+        {
+            topic.type_hash = listed.type_description_hash.clone();
+        }
+    }
+}
+
+/// Adds each topic to `info` with the project type it decodes as; a topic the project cannot
+/// decode fails the open, or in partial mode is listed as skipped.
+fn add_checked_topics(
+    info: &mut BagInfo,
+    topics: Vec<FoundTopic>,
+    options: ReadOptions,
+) -> Result<()> {
+    for topic in topics {
+        let project_type = match check_topic(&info.path, &topic) {
+            Ok(t) => Some(t),
+            Err(err) if options.partial => {
+                info.skipped_topics.push(SkippedTopic {
+                    topic: topic.name.clone(),
+                    type_name: topic.type_name.clone(),
+                    reason: err.to_string(),
+                });
+                None
+            }
+            Err(err) => return Err(err),
+        };
+        info.topics.push(TopicInfo {
+            name: topic.name,
+            type_name: topic.type_name,
+            serialization_format: topic.serialization_format,
+            type_description_hash: topic.type_hash,
+            message_count: topic.count,
+            project_type,
+        });
+    }
+    Ok(())
+}
+
+/// Outside partial mode a bag must hold at least one of the project's topics.
+fn require_a_project_topic(info: &BagInfo, options: ReadOptions) -> Result<()> {
+    let has_project_topic = info
+        .topics
+        .iter()
+        .any(|t| t.project_type.is_some() && ProjectType::of_topic(&t.name).is_some());
+    if has_project_topic || options.partial {
+        return Ok(());
+    }
+    Err(BagError::NoProjectTopics {
+        path: info.path.clone(),
+        found: info.topics.iter().map(|t| t.name.clone()).collect(),
+        expected: ProjectType::project_topics().join(", "),
+    })
 }
 
 /// Reads up to 16 bytes of a file, for telling formats apart.

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{BagError, Result};
 use crate::mcap_format::{
     self, decode_prefix, op, parse_channel, parse_message, parse_schema, ChannelRec, Ending,
-    InnerRecords, ScanMode, SchemaRec, Source,
+    InnerRecords, ScanMode, SchemaRec, Source, TornChunk,
 };
 use crate::metadata::{BagMetadata, METADATA_FILE, RECORDING_MARKER_KEY};
 use crate::reader::read_block_bytes;
@@ -305,10 +305,11 @@ fn recover_file(scan: &mcap_format::Scan, writer: &mut BagWriter) -> Result<File
         unusable_reason: None,
         torn_messages: 0,
     };
-    let mut schemas: BTreeMap<u16, SchemaRec> = scan.schemas.clone();
-    let mut channels: BTreeMap<u16, ChannelRec> = scan.channels.clone();
-    // Channel id → the output topic's name, or why its messages cannot be written.
-    let mut outputs: BTreeMap<u16, std::result::Result<String, String>> = BTreeMap::new();
+    let mut known = KnownChannels {
+        schemas: scan.schemas.clone(),
+        channels: scan.channels.clone(),
+        outputs: BTreeMap::new(),
+    };
     let mut src = Source::open(path)?;
     for block in &scan.blocks {
         let bytes = match read_block_bytes(&mut src, path, block) {
@@ -323,43 +324,7 @@ fn recover_file(scan: &mcap_format::Scan, writer: &mut BagWriter) -> Result<File
             }
             Err(err) => return Err(err),
         };
-        let mut messages = Vec::new();
-        let mut chunk_ok = true;
-        for record in InnerRecords::new(&bytes) {
-            let Ok(record) = record else {
-                chunk_ok = false;
-                break;
-            };
-            match record.opcode {
-                op::SCHEMA => match parse_schema(record.body) {
-                    Ok(schema) => {
-                        schemas.insert(schema.id, schema);
-                    }
-                    Err(_) => chunk_ok = false,
-                },
-                op::CHANNEL => match parse_channel(record.body) {
-                    Ok(channel) => {
-                        outputs.remove(&channel.id);
-                        channels.insert(channel.id, channel);
-                    }
-                    Err(_) => chunk_ok = false,
-                },
-                op::MESSAGE => match parse_message(record.body) {
-                    Ok(message) => messages.push((
-                        message.channel_id,
-                        message.log_time,
-                        message.publish_time,
-                        message.data.to_vec(),
-                    )),
-                    Err(_) => chunk_ok = false,
-                },
-                _ => {}
-            }
-            if !chunk_ok {
-                break;
-            }
-        }
-        if !chunk_ok {
+        let Some(messages) = known.read_block_records(&bytes) else {
             // A chunk that passed its CRC but whose records do not parse: written wrongly.
             report.damaged_chunks.push(DamagedChunk {
                 offset: block.offset,
@@ -367,47 +332,12 @@ fn recover_file(scan: &mcap_format::Scan, writer: &mut BagWriter) -> Result<File
                 messages_lost: block.indexed_messages,
             });
             continue;
-        }
+        };
         if block.chunk.is_some() {
             report.chunks_kept += 1;
         }
-        for (channel_id, log_time, publish_time, data) in messages {
-            let target = match outputs.get(&channel_id) {
-                Some(target) => target.clone(),
-                None => {
-                    let target = declare(writer, &schemas, channels.get(&channel_id), channel_id)?;
-                    outputs.insert(channel_id, target.clone());
-                    target
-                }
-            };
-            let topic = match target {
-                Ok(topic) => topic,
-                Err(reason) => {
-                    report.messages_unusable += 1;
-                    report.unusable_reason.get_or_insert(reason);
-                    continue;
-                }
-            };
-            let (type_name, schema) = channels
-                .get(&channel_id)
-                .and_then(|c| schemas.get(&c.schema_id))
-                .map(|s| {
-                    (
-                        s.name.clone(),
-                        String::from_utf8_lossy(&s.data).into_owned(),
-                    )
-                })
-                .unwrap_or_default();
-            match writer.write_raw_timed(&topic, &type_name, &schema, &data, log_time, publish_time)
-            {
-                Ok(()) => report.messages_recovered += 1,
-                // The message itself is bad (e.g. no CDR header): skip it, keep going.
-                Err(BagError::InvalidInput { detail, .. }) => {
-                    report.messages_unusable += 1;
-                    report.unusable_reason.get_or_insert(detail);
-                }
-                Err(err) => return Err(err),
-            }
+        for message in messages {
+            known.rewrite(writer, message, &mut report)?;
         }
     }
     if let Ending::Torn {
@@ -424,13 +354,7 @@ fn recover_file(scan: &mcap_format::Scan, writer: &mut BagWriter) -> Result<File
             is_chunk: *opcode == Some(op::CHUNK),
         };
         if let Some(chunk) = torn_chunk {
-            let on_disk = src.read_at(chunk.data_offset, scan.file_len - chunk.data_offset)?;
-            let decoded = decode_prefix(&chunk.compression, &on_disk);
-            let complete = InnerRecords::new(&decoded)
-                .map_while(std::result::Result::ok)
-                .filter(|r| r.opcode == op::MESSAGE && parse_message(r.body).is_ok())
-                .count() as u64;
-            tail.messages_in_torn_chunk = (!decoded.is_empty()).then_some(complete);
+            tail.messages_in_torn_chunk = count_torn_chunk_messages(&mut src, scan, chunk)?;
         }
         if *opcode == Some(op::MESSAGE) {
             report.torn_messages = 1;
@@ -438,6 +362,134 @@ fn recover_file(scan: &mcap_format::Scan, writer: &mut BagWriter) -> Result<File
         report.torn_tail = Some(tail);
     }
     Ok(report)
+}
+
+/// A message read from a block, to be rewritten.
+struct ReadMessage {
+    channel_id: u16,
+    log_time: u64,
+    publish_time: u64,
+    data: Vec<u8>,
+}
+
+/// The schemas and channels one file has defined so far, and what became of each channel in
+/// the output.
+struct KnownChannels {
+    schemas: BTreeMap<u16, SchemaRec>,
+    channels: BTreeMap<u16, ChannelRec>,
+    /// Channel id → the output topic's name, or why its messages cannot be written.
+    outputs: BTreeMap<u16, std::result::Result<String, String>>,
+}
+
+impl KnownChannels {
+    /// Reads a block's records: schemas and channels are learnt (even from a block that
+    /// turns out damaged, as far as it parses), messages returned. `None` when a record does
+    /// not parse.
+    fn read_block_records(&mut self, bytes: &[u8]) -> Option<Vec<ReadMessage>> {
+        let mut messages = Vec::new();
+        for record in InnerRecords::new(bytes) {
+            let record = record.ok()?;
+            match record.opcode {
+                op::SCHEMA => {
+                    let schema = parse_schema(record.body).ok()?;
+                    self.schemas.insert(schema.id, schema);
+                }
+                op::CHANNEL => {
+                    let channel = parse_channel(record.body).ok()?;
+                    self.outputs.remove(&channel.id);
+                    self.channels.insert(channel.id, channel);
+                }
+                op::MESSAGE => {
+                    let message = parse_message(record.body).ok()?;
+                    messages.push(ReadMessage {
+                        channel_id: message.channel_id,
+                        log_time: message.log_time,
+                        publish_time: message.publish_time,
+                        data: message.data.to_vec(),
+                    });
+                }
+                _ => {}
+            }
+        }
+        Some(messages)
+    }
+
+    /// Writes one message to its channel's output topic (declared on its first message), or
+    /// counts it unusable.
+    fn rewrite(
+        &mut self,
+        writer: &mut BagWriter,
+        message: ReadMessage,
+        report: &mut FileRecovery,
+    ) -> Result<()> {
+        let channel_id = message.channel_id;
+        let target = match self.outputs.get(&channel_id) {
+            Some(target) => target.clone(),
+            None => {
+                let target = declare(
+                    writer,
+                    &self.schemas,
+                    self.channels.get(&channel_id),
+                    channel_id,
+                )?;
+                self.outputs.insert(channel_id, target.clone());
+                target
+            }
+        };
+        let topic = match target {
+            Ok(topic) => topic,
+            Err(reason) => {
+                report.messages_unusable += 1;
+                report.unusable_reason.get_or_insert(reason);
+                return Ok(());
+            }
+        };
+        let (type_name, schema) = self
+            .channels
+            .get(&channel_id)
+            .and_then(|c| self.schemas.get(&c.schema_id))
+            .map(|s| {
+                (
+                    s.name.clone(),
+                    String::from_utf8_lossy(&s.data).into_owned(),
+                )
+            })
+            .unwrap_or_default();
+        let written = writer.write_raw_timed(
+            &topic,
+            &type_name,
+            &schema,
+            &message.data,
+            message.log_time,
+            message.publish_time,
+        );
+        match written {
+            Ok(()) => report.messages_recovered += 1,
+            // The message itself is bad (e.g. no CDR header): skip it, keep going.
+            Err(BagError::InvalidInput { detail, .. }) => {
+                report.messages_unusable += 1;
+                report.unusable_reason.get_or_insert(detail);
+            }
+            Err(err) => return Err(err),
+        }
+        Ok(())
+    }
+}
+
+/// How many complete message records the on-disk part of a torn chunk holds; `None` when
+/// none of it decodes.
+fn count_torn_chunk_messages(
+    src: &mut Source,
+    scan: &mcap_format::Scan,
+    chunk: &TornChunk,
+) -> Result<Option<u64>> {
+    let on_disk = src.read_at(chunk.data_offset, scan.file_len - chunk.data_offset)?;
+    let decoded = decode_prefix(&chunk.compression, &on_disk);
+    let complete = InnerRecords::new(&decoded)
+        .map_while(std::result::Result::ok)
+        .filter(|r| r.opcode == op::MESSAGE && parse_message(r.body).is_ok())
+        .count() as u64;
+    Ok((!decoded.is_empty()).then_some(complete))
 }
 
 /// Declares the output topic for a source channel. `Ok(Err(reason))` says why its messages

@@ -320,15 +320,7 @@ fn metadata_yaml_has_exactly_jazzys_v9_keys() {
     let mut bag = BagWriter::create(&dir, options.clone()).unwrap();
     bag.add_topic::<BoxState>(STATE_TOPIC, &[QosProfile::reliable_keep_last(10)])
         .unwrap();
-    // Provisional metadata: present from the start, valid, and marked.
-    let provisional: Value =
-        serde_yaml_ng::from_str(&std::fs::read_to_string(dir.join("metadata.yaml")).unwrap())
-            .unwrap();
-    let info = &provisional["rosbag2_bagfile_information"];
-    assert_eq!(keys(info), set(&JAZZY_KEYS));
-    assert_eq!(info["custom_data"][RECORDING_MARKER_KEY], "recording");
-    let err = BagReader::open(&dir).unwrap_err();
-    assert!(matches!(err, BagError::Unfinished { .. }), "{err}");
+    assert_provisional_metadata_is_marked(&dir);
     for (t, msg) in &messages {
         write_one(&mut bag, *t, msg);
     }
@@ -338,6 +330,26 @@ fn metadata_yaml_has_exactly_jazzys_v9_keys() {
     let root: Value = serde_yaml_ng::from_str(&text).unwrap();
     assert_eq!(keys(&root), set(&["rosbag2_bagfile_information"]));
     let info = &root["rosbag2_bagfile_information"];
+    assert_bag_information_has_jazzys_keys(info, &messages);
+    let topics = info["topics_with_message_count"].as_sequence().unwrap();
+    assert_topics_have_jazzys_keys(topics);
+    assert_offered_qos_has_jazzys_keys(topics);
+    assert_only_the_bag_files_are_left(&dir);
+}
+
+/// Provisional metadata: present from the start, valid, and marked.
+fn assert_provisional_metadata_is_marked(dir: &Path) {
+    let provisional: Value =
+        serde_yaml_ng::from_str(&std::fs::read_to_string(dir.join("metadata.yaml")).unwrap())
+            .unwrap();
+    let info = &provisional["rosbag2_bagfile_information"];
+    assert_eq!(keys(info), set(&JAZZY_KEYS));
+    assert_eq!(info["custom_data"][RECORDING_MARKER_KEY], "recording");
+    let err = BagReader::open(dir).unwrap_err();
+    assert!(matches!(err, BagError::Unfinished { .. }), "{err}");
+}
+
+fn assert_bag_information_has_jazzys_keys(info: &Value, messages: &[(u64, BoxpushMessage)]) {
     assert_eq!(keys(info), set(&JAZZY_KEYS));
     assert_eq!(info["version"], 9);
     assert_eq!(info["storage_identifier"], "mcap");
@@ -367,7 +379,9 @@ fn metadata_yaml_has_exactly_jazzys_v9_keys() {
     );
     assert_eq!(file["path"], "run_7_0.mcap");
     assert_eq!(file["message_count"], messages.len() as u64);
-    let topics = info["topics_with_message_count"].as_sequence().unwrap();
+}
+
+fn assert_topics_have_jazzys_keys(topics: &[Value]) {
     assert_eq!(topics.len(), 6);
     for topic in topics {
         assert_eq!(keys(topic), set(&["topic_metadata", "message_count"]));
@@ -391,6 +405,9 @@ fn metadata_yaml_has_exactly_jazzys_v9_keys() {
         // v9: a sequence, not a string.
         assert!(meta["offered_qos_profiles"].is_sequence(), "{meta:?}");
     }
+}
+
+fn assert_offered_qos_has_jazzys_keys(topics: &[Value]) {
     let state = &topics[0]["topic_metadata"];
     assert_eq!(state["name"], STATE_TOPIC);
     let qos = &state["offered_qos_profiles"][0];
@@ -419,8 +436,11 @@ fn metadata_yaml_has_exactly_jazzys_v9_keys() {
         topics[2]["topic_metadata"]["offered_qos_profiles"],
         Value::Sequence(vec![])
     );
-    // The temporary file of the atomic write is gone.
-    let names: Vec<String> = std::fs::read_dir(&dir)
+}
+
+/// The temporary file of the atomic write is gone.
+fn assert_only_the_bag_files_are_left(dir: &Path) {
+    let names: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();

@@ -788,19 +788,37 @@ const DOMAIN: u16 = 160;
 /// box_world and the analyst use) on the four visualization topics.
 #[test]
 fn record_takes_every_visualization_topic_over_dds_latched_ones_from_before_it_started() {
-    use boxpush_node::topic::{publish, publisher};
-    use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
-
     let tmp = tempfile::tempdir().unwrap();
     let bag = tmp.path().join("bag");
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
-    let t = T0;
-    // Before the recorder: the scenery (one writer), the first moving parts (a second
-    // writer) and both images, all latched. After it: more moving parts and the transforms.
-    let early = [
+    let early = published_before_the_recorder(T0);
+    let late = published_after_the_recorder(T0);
+    let total = (early.len() + late.len()) as u64;
+
+    let summary = publish_while_recording(&bag, &early, &late, total);
+    assert_eq!(
+        summary.stop,
+        boxpush_recorder::node::StopReason::MaxMessages,
+        "{summary:?}"
+    );
+    assert_eq!(summary.rejected(), 0, "{summary:?}");
+
+    let reader = BagReader::open(&bag).unwrap();
+    let got = reader.read_all().unwrap();
+    assert_bag_holds_what_was_published(&reader, &got, &early, &late, total);
+
+    // Foxglove decodes every message the recorder wrote, to the values published.
+    let report = read_with_foxglove(&reader.info().files[0], tmp.path());
+    let recorded: Vec<(u64, &str, BoxpushMessage)> = got
+        .iter()
+        .map(|(m, d)| (m.log_time_ns, &*m.topic, d.clone()))
+        .collect();
+    check_foxglove_report(&report, &recorded);
+}
+
+/// Published before the recorder starts, all latched: the scenery (one writer), the first
+/// moving parts (a second writer) and both images.
+fn published_before_the_recorder(t: u64) -> [(&'static str, BoxpushMessage); 4] {
+    [
         (MARKERS_TOPIC, BoxpushMessage::MarkerArray(scenery(t))),
         (
             MARKERS_TOPIC,
@@ -814,8 +832,12 @@ fn record_takes_every_visualization_topic_over_dds_latched_ones_from_before_it_s
             ENTROPY_IMAGE_TOPIC,
             BoxpushMessage::Image(image(160, 120, 2, t)),
         ),
-    ];
-    let late: Vec<(&str, BoxpushMessage)> = (1..=STEPS)
+    ]
+}
+
+/// Published once the recorder's readers matched: more moving parts and the transforms.
+fn published_after_the_recorder(t: u64) -> Vec<(&'static str, BoxpushMessage)> {
+    (1..=STEPS)
         .flat_map(|i| {
             [
                 (
@@ -825,10 +847,25 @@ fn record_takes_every_visualization_topic_over_dds_latched_ones_from_before_it_s
                 (TF_TOPIC, BoxpushMessage::TFMessage(transform(i, t))),
             ]
         })
-        .collect();
-    let total = (early.len() + late.len()) as u64;
+        .collect()
+}
 
-    let summary = runtime.block_on(async {
+/// Publishes `early`, then records into `bag` while publishing `late`, until the recorder
+/// holds `total` messages.
+fn publish_while_recording(
+    bag: &Path,
+    early: &[(&str, BoxpushMessage); 4],
+    late: &[(&str, BoxpushMessage)],
+    total: u64,
+) -> boxpush_recorder::node::RecordSummary {
+    use boxpush_node::topic::publisher;
+    use ros2_client::{Context, ContextOptions, NodeName, NodeOptions};
+
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    runtime.block_on(async {
         let context =
             Context::with_options(ContextOptions::new().domain_id(DOMAIN)).expect("DDS domain");
         let mut node = context
@@ -861,30 +898,11 @@ fn record_takes_every_visualization_topic_over_dds_latched_ones_from_before_it_s
             // A backstop: the recorder stops by itself once it holds every message.
             duration: Some(Duration::from_secs(30)),
             max_messages: Some(total),
-            ..RecorderOptions::new(&bag, DOMAIN)
+            ..RecorderOptions::new(bag, DOMAIN)
         };
         let recording = record(options, std::future::pending());
         let publishing = async {
-            // The volatile /tf needs the recorder's reader matched first.
-            tokio::time::timeout(
-                Duration::from_secs(30),
-                futures::future::join(
-                    moving_writer.wait_for_subscription(&node),
-                    tf_writer.wait_for_subscription(&node),
-                ),
-            )
-            .await
-            .expect("the recorder's readers match within 30 s");
-            for (topic, message) in &late {
-                let sent = match message {
-                    BoxpushMessage::MarkerArray(m) => {
-                        publish(&moving_writer, topic, m.clone()).await
-                    }
-                    BoxpushMessage::TFMessage(m) => publish(&tf_writer, topic, m.clone()).await,
-                    other => panic!("{other:?}"),
-                };
-                assert!(sent.unwrap(), "{topic}: not taken");
-            }
+            publish_once_matched(&node, &moving_writer, &tf_writer, late).await;
             std::future::pending::<()>().await;
         };
         let summary = tokio::select! {
@@ -901,18 +919,47 @@ fn record_takes_every_visualization_topic_over_dds_latched_ones_from_before_it_s
         drop(node);
         let _ = tokio::time::timeout(Duration::from_secs(2), spinner).await;
         summary
-    });
-    assert_eq!(
-        summary.stop,
-        boxpush_recorder::node::StopReason::MaxMessages,
-        "{summary:?}"
-    );
-    assert_eq!(summary.rejected(), 0, "{summary:?}");
+    })
+}
 
-    // The bag holds exactly what was published: latched samples first, then the rest in
-    // order on each topic (the recorder's log time is its order of arrival).
-    let reader = BagReader::open(&bag).unwrap();
-    let got = reader.read_all().unwrap();
+/// Waits for the recorder's readers, then publishes `late` in order.
+async fn publish_once_matched(
+    node: &ros2_client::Node,
+    moving_writer: &ros2_client::Publisher<MarkerArray>,
+    tf_writer: &ros2_client::Publisher<TFMessage>,
+    late: &[(&str, BoxpushMessage)],
+) {
+    use boxpush_node::topic::publish;
+
+    // The volatile /tf needs the recorder's reader matched first.
+    tokio::time::timeout(
+        Duration::from_secs(30),
+        futures::future::join(
+            moving_writer.wait_for_subscription(node),
+            tf_writer.wait_for_subscription(node),
+        ),
+    )
+    .await
+    .expect("the recorder's readers match within 30 s");
+    for (topic, message) in late {
+        let sent = match message {
+            BoxpushMessage::MarkerArray(m) => publish(moving_writer, topic, m.clone()).await,
+            BoxpushMessage::TFMessage(m) => publish(tf_writer, topic, m.clone()).await,
+            other => panic!("{other:?}"),
+        };
+        assert!(sent.unwrap(), "{topic}: not taken");
+    }
+}
+
+/// The bag holds exactly what was published: latched samples first, then the rest in order
+/// on each topic (the recorder's log time is its order of arrival).
+fn assert_bag_holds_what_was_published(
+    reader: &BagReader,
+    got: &[(boxpush_recorder::BagMessage, BoxpushMessage)],
+    early: &[(&str, BoxpushMessage); 4],
+    late: &[(&str, BoxpushMessage)],
+    total: u64,
+) {
     assert_eq!(got.len() as u64, total);
     let on = |topic: &str| -> Vec<BoxpushMessage> {
         got.iter()
@@ -944,12 +991,4 @@ fn record_takes_every_visualization_topic_over_dds_latched_ones_from_before_it_s
         let project_type = ProjectType::of_topic(&topic.name).unwrap();
         assert_eq!(topic.type_description_hash, project_type.type_hash());
     }
-
-    // Foxglove decodes every message the recorder wrote, to the values published.
-    let report = read_with_foxglove(&reader.info().files[0], tmp.path());
-    let recorded: Vec<(u64, &str, BoxpushMessage)> = got
-        .iter()
-        .map(|(m, d)| (m.log_time_ns, &*m.topic, d.clone()))
-        .collect();
-    check_foxglove_report(&report, &recorded);
 }
