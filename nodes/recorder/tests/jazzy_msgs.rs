@@ -114,6 +114,7 @@ fn case<T: RosMessage + PartialEq + Debug + 'static>(dir: &Path, label: &str, ms
     }
 }
 
+// fn-length: table
 fn cases(d: &Path) -> Vec<Case> {
     vec![
         case(
