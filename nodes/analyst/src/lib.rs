@@ -13,6 +13,10 @@
 //!   entropy table, optimum and the `EntropyReport` message) and
 //!   [`write_analysis`] (maps, counts, tables, report.json): the one
 //!   analysis the live node and `boxpush analyze` share.
+//! - [`feed`]: [`feed::feed`], the one way a rotation event or state goes into the maps,
+//!   live and offline (what is a repeat, what is refused).
+//! - [`offline`]: offline bag analysis, `boxpush analyze`: bags read into the maps, then
+//!   the same analysis, files and bootstrap.
 //! - `node` (with the `ros` feature, the crate's one dependency on DDS and tokio): the
 //!   analyst ROS 2 node, which feeds [`ActionMaps`] live and publishes [`analyse`]'s
 //!   report after every batch of episodes.
@@ -31,9 +35,11 @@ pub mod action_map;
 pub mod analysis;
 pub mod bootstrap;
 pub mod entropy;
+pub mod feed;
 pub mod images;
 #[cfg(feature = "ros")]
 pub mod node;
+pub mod offline;
 pub mod params;
 pub mod plot;
 pub mod render;
@@ -63,4 +69,4 @@ pub use plot::{
     LEARNING_CURVE_WINDOW,
 };
 pub use render::{render_gif, BoxShape, FrameLayout, RenderOptions, RenderStep};
-pub use report::{write_entropy_csv, OutputError, ENTROPY_CSV_HEADER};
+pub use report::{write_entropy_csv, EntropyCsvRow, OutputError, ENTROPY_CSV, ENTROPY_CSV_HEADER};
