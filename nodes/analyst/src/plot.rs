@@ -684,13 +684,22 @@ pub(crate) fn draw_scenery(
     px_per_m: f64,
     with_box: bool,
 ) -> Result<(), WriteFailure> {
-    let (w, h) = (field.width_m, field.height_m);
     let label_font = TextStyle::from((FONT, 15).into_font());
-    let centred = Pos::new(HPos::Center, VPos::Center);
-    let left_centred = Pos::new(HPos::Left, VPos::Center);
+    draw_walls(chart, field)?;
+    draw_gaps(chart, field, px_per_m, &label_font)?;
+    draw_disc(chart, field)?;
+    draw_finish_line(chart, field, px_per_m, &label_font)?;
+    draw_goal(chart, field, px_per_m, &label_font)?;
+    if with_box {
+        draw_box(chart, &field.box_corners_m, BOX_RGB.mix(0.8).filled())?;
+    }
+    draw_extra_polygons(chart, field, &label_font)
+}
 
-    // Walls: the side walls are what the gaps are measured against, so they
-    // are drawn heavier than the end walls.
+/// The side walls are what the gaps are measured against, so they are drawn
+/// heavier than the end walls.
+fn draw_walls(chart: &mut FieldChart<'_, '_>, field: &FieldDrawing) -> Result<(), WriteFailure> {
+    let (w, h) = (field.width_m, field.height_m);
     let side_wall = ShapeStyle::from(&BLACK).stroke_width(5);
     let end_wall = ShapeStyle::from(&BLACK).stroke_width(2);
     chart
@@ -701,14 +710,26 @@ pub(crate) fn draw_scenery(
             PathElement::new([(w, 0.0), (w, h)], end_wall),
         ])
         .map_err(plot_failure)?;
+    Ok(())
+}
 
-    // Gaps: a shaded band from the disc to each side wall, with its width.
+/// A shaded band from the disc to each side wall, with its width.
+fn draw_gaps(
+    chart: &mut FieldChart<'_, '_>,
+    field: &FieldDrawing,
+    px_per_m: f64,
+    label_font: &TextStyle<'_>,
+) -> Result<(), WriteFailure> {
+    let left_centred = Pos::new(HPos::Left, VPos::Center);
     let (cx, cy) = field.disc_centre_m;
     let r = field.disc_radius_m;
     let (lower_gap, upper_gap) = field.gap_widths_m();
     let band_half_m = 6.0 / px_per_m;
     let gap_fill = RGBColor(255, 165, 0).mix(0.35).filled();
-    for (gap, y0, y1) in [(lower_gap, 0.0, cy - r), (upper_gap, cy + r, h)] {
+    for (gap, y0, y1) in [
+        (lower_gap, 0.0, cy - r),
+        (upper_gap, cy + r, field.height_m),
+    ] {
         if gap <= 0.0 {
             continue;
         }
@@ -734,10 +755,15 @@ pub(crate) fn draw_scenery(
             )])
             .map_err(plot_failure)?;
     }
+    Ok(())
+}
 
-    // The disc, as a polygon in field coordinates so it stays a circle of
-    // the right size in metres whatever the pixel scale.
+/// The disc, as a polygon in field coordinates so it stays a circle of the
+/// right size in metres whatever the pixel scale.
+fn draw_disc(chart: &mut FieldChart<'_, '_>, field: &FieldDrawing) -> Result<(), WriteFailure> {
     const DISC_VERTICES: usize = 96;
+    let (cx, cy) = field.disc_centre_m;
+    let r = field.disc_radius_m;
     let disc: Vec<(f64, f64)> = (0..DISC_VERTICES)
         .map(|i| {
             let a = std::f64::consts::TAU * i as f64 / DISC_VERTICES as f64;
@@ -750,8 +776,16 @@ pub(crate) fn draw_scenery(
     chart
         .draw_series([PathElement::new(closed(&disc), BLACK.stroke_width(2))])
         .map_err(plot_failure)?;
+    Ok(())
+}
 
-    // Finish line.
+fn draw_finish_line(
+    chart: &mut FieldChart<'_, '_>,
+    field: &FieldDrawing,
+    px_per_m: f64,
+    label_font: &TextStyle<'_>,
+) -> Result<(), WriteFailure> {
+    let h = field.height_m;
     let finish_style = ShapeStyle::from(&BLUE).stroke_width(2);
     chart
         .draw_series(DashedLineSeries::new(
@@ -768,8 +802,16 @@ pub(crate) fn draw_scenery(
             label_font.clone().color(&BLUE),
         )])
         .map_err(plot_failure)?;
+    Ok(())
+}
 
-    // Goal '+': two strokes a fixed number of pixels long.
+/// The goal's '+': two strokes a fixed number of pixels long.
+fn draw_goal(
+    chart: &mut FieldChart<'_, '_>,
+    field: &FieldDrawing,
+    px_per_m: f64,
+    label_font: &TextStyle<'_>,
+) -> Result<(), WriteFailure> {
     let (gx, gy) = field.goal_m;
     let arm_m = 10.0 / px_per_m;
     let goal_style = ShapeStyle::from(&RED).stroke_width(3);
@@ -786,12 +828,16 @@ pub(crate) fn draw_scenery(
             label_font.clone().color(&RED),
         )])
         .map_err(plot_failure)?;
+    Ok(())
+}
 
-    if with_box {
-        draw_box(chart, &field.box_corners_m, BOX_RGB.mix(0.8).filled())?;
-    }
-
-    // Extra polygons, each in its own colour, labelled at the centroid.
+/// Extra polygons, each in its own colour, labelled at the centroid.
+fn draw_extra_polygons(
+    chart: &mut FieldChart<'_, '_>,
+    field: &FieldDrawing,
+    label_font: &TextStyle<'_>,
+) -> Result<(), WriteFailure> {
+    let centred = Pos::new(HPos::Center, VPos::Center);
     for (i, polygon) in field.extra_polygons.iter().enumerate() {
         let colour = Palette99::pick(i);
         chart
