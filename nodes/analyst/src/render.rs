@@ -399,9 +399,30 @@ fn draw_step(
     let root = BitMapBackend::with_buffer(buffer, layout.size_px).into_drawing_area();
     let (title_area, body) = root.split_vertically(FIELD_TITLE_PX);
     let mut chart: FieldChart<'_, '_> = field_chart(&body, layout.field_m)?;
-    let px = 1.0 / layout.px_per_m;
-
     // The trace under the box, so the box covers where it is now.
+    draw_trace(&mut chart, episode)?;
+    draw_posed_box(&mut chart, step, options.box_shape)?;
+    if let Some(counts) = step.agents_per_region {
+        let px = 1.0 / layout.px_per_m;
+        draw_regions(&mut chart, step, options.box_shape, &counts, px)?;
+    }
+    let font = TextStyle::from((FONT, 17).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    title_area
+        .draw_text(
+            &step_caption(step),
+            &font,
+            (FIELD_MARGIN_PX as i32, FIELD_TITLE_PX as i32 / 2),
+        )
+        .map_err(plot_failure)?;
+    root.present().map_err(plot_failure)?;
+    Ok(())
+}
+
+/// The path of the box's centre so far, and a dot per earlier step in the
+/// colour of what that step did.
+fn draw_trace(chart: &mut FieldChart<'_, '_>, episode: &[RenderStep]) -> Result<(), WriteFailure> {
     let centres: Vec<(f64, f64)> = episode.iter().map(|s| s.centre_m).collect();
     if centres.len() > 1 {
         chart
@@ -411,7 +432,7 @@ fn draw_step(
             )])
             .map_err(plot_failure)?;
     }
-    let before = &episode[..episode.len() - 1];
+    let before = &episode[..episode.len().saturating_sub(1)];
     chart
         .draw_series(before.iter().map(|s| {
             let colour = if s.collided {
@@ -426,11 +447,18 @@ fn draw_step(
             Circle::new(s.centre_m, 3, rgb(colour).filled())
         }))
         .map_err(plot_failure)?;
+    Ok(())
+}
 
-    let shape = options.box_shape;
+/// The box at the step's pose, with its heading.
+fn draw_posed_box(
+    chart: &mut FieldChart<'_, '_>,
+    step: &RenderStep,
+    shape: BoxShape,
+) -> Result<(), WriteFailure> {
     let (hx, hy) = (shape.half_x_m, shape.half_y_m);
     let corners = [(hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)].map(|p| to_field(step, p));
-    draw_box(&mut chart, &corners, rgb(BOX_RGB).filled())?;
+    draw_box(chart, &corners, rgb(BOX_RGB).filled())?;
     // The heading, as a stroke inside the box that leaves its centre free.
     chart
         .draw_series([PathElement::new(
@@ -441,53 +469,67 @@ fn draw_step(
             BOX_EDGE_RGB.stroke_width(2),
         )])
         .map_err(plot_failure)?;
+    Ok(())
+}
 
-    if let Some(counts) = step.agents_per_region {
-        let depth = (0.35 * hx.min(hy)).max(7.0 * px);
-        let gap = 2.0 * px;
-        let label = TextStyle::from((FONT, 14).into_font())
-            .color(&BLACK)
-            .pos(Pos::new(HPos::Center, VPos::Center));
-        for (rect, &count) in region_rects(shape, depth, gap).iter().zip(&counts) {
-            let [u0, u1, v0, v1] = *rect;
-            let outline = [(u0, v0), (u1, v0), (u1, v1), (u0, v1)].map(|p| to_field(step, p));
-            if count > 0 {
-                chart
-                    .draw_series([Polygon::new(
-                        outline.to_vec(),
-                        rgb(CHOSEN_REGION_RGB).filled(),
-                    )])
-                    .map_err(plot_failure)?;
-                // The count just outside the strip, away from the box.
-                let (cu, cv) = ((u0 + u1) / 2.0, (v0 + v1) / 2.0);
-                let out = 9.0 * px;
-                let (lu, lv) = if u0 >= hx {
-                    (u1 + out, cv)
-                } else if u1 <= -hx {
-                    (u0 - out, cv)
-                } else if v0 >= hy {
-                    (cu, v1 + out)
-                } else {
-                    (cu, v0 - out)
-                };
-                chart
-                    .draw_series([Text::new(
-                        count.to_string(),
-                        to_field(step, (lu, lv)),
-                        label.clone(),
-                    )])
-                    .map_err(plot_failure)?;
-            } else {
-                chart
-                    .draw_series([PathElement::new(
-                        closed(&outline),
-                        rgb(REGION_OUTLINE_RGB).stroke_width(1),
-                    )])
-                    .map_err(plot_failure)?;
-            }
+/// The six regions round the box: a chosen one filled, with its agent count
+/// beside it; the others outlined. `px` is one pixel in metres.
+fn draw_regions(
+    chart: &mut FieldChart<'_, '_>,
+    step: &RenderStep,
+    shape: BoxShape,
+    counts: &[u32; 6],
+    px: f64,
+) -> Result<(), WriteFailure> {
+    let (hx, hy) = (shape.half_x_m, shape.half_y_m);
+    let depth = (0.35 * hx.min(hy)).max(7.0 * px);
+    let gap = 2.0 * px;
+    let label = TextStyle::from((FONT, 14).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    for (rect, &count) in region_rects(shape, depth, gap).iter().zip(counts) {
+        let [u0, u1, v0, v1] = *rect;
+        let outline = [(u0, v0), (u1, v0), (u1, v1), (u0, v1)].map(|p| to_field(step, p));
+        if count == 0 {
+            chart
+                .draw_series([PathElement::new(
+                    closed(&outline),
+                    rgb(REGION_OUTLINE_RGB).stroke_width(1),
+                )])
+                .map_err(plot_failure)?;
+            continue;
         }
+        chart
+            .draw_series([Polygon::new(
+                outline.to_vec(),
+                rgb(CHOSEN_REGION_RGB).filled(),
+            )])
+            .map_err(plot_failure)?;
+        // The count just outside the strip, away from the box.
+        let (cu, cv) = ((u0 + u1) / 2.0, (v0 + v1) / 2.0);
+        let out = 9.0 * px;
+        let (lu, lv) = if u0 >= hx {
+            (u1 + out, cv)
+        } else if u1 <= -hx {
+            (u0 - out, cv)
+        } else if v0 >= hy {
+            (cu, v1 + out)
+        } else {
+            (cu, v0 - out)
+        };
+        chart
+            .draw_series([Text::new(
+                count.to_string(),
+                to_field(step, (lu, lv)),
+                label.clone(),
+            )])
+            .map_err(plot_failure)?;
     }
+    Ok(())
+}
 
+/// The title strip's text: which step, its rotation, and whether it collided.
+fn step_caption(step: &RenderStep) -> String {
     let rotation = if step.rotation_deg == 0.0 {
         "0".to_owned()
     } else {
@@ -500,18 +542,7 @@ fn draw_step(
     if step.collided {
         text.push_str(", collided");
     }
-    let font = TextStyle::from((FONT, 17).into_font())
-        .color(&BLACK)
-        .pos(Pos::new(HPos::Left, VPos::Center));
-    title_area
-        .draw_text(
-            &text,
-            &font,
-            (FIELD_MARGIN_PX as i32, FIELD_TITLE_PX as i32 / 2),
-        )
-        .map_err(plot_failure)?;
-    root.present().map_err(plot_failure)?;
-    Ok(())
+    text
 }
 
 /// Index of the transparent entry: pixels a frame leaves as they were.
