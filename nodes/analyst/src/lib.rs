@@ -17,6 +17,8 @@
 //!   live and offline (what is a repeat, what is refused).
 //! - [`offline`]: offline bag analysis, `boxpush analyze`: bags read into the maps, then
 //!   the same analysis, files and bootstrap.
+//! - [`live`]: [`live::LiveAnalyst`], the analyst node's body without DDS (when a batch
+//!   is due, what to do with each analysis).
 //! - `node` (with the `ros` feature, the crate's one dependency on DDS and tokio): the
 //!   analyst ROS 2 node, which feeds [`ActionMaps`] live and publishes [`analyse`]'s
 //!   report after every batch of episodes.
@@ -37,6 +39,7 @@ pub mod bootstrap;
 pub mod entropy;
 pub mod feed;
 pub mod images;
+pub mod live;
 #[cfg(feature = "ros")]
 pub mod node;
 pub mod offline;
