@@ -72,7 +72,26 @@ fn rosbags_decodes_our_bytes_and_schemas() {
     let python = python();
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let cases = vec![
+    let cases = cases(d);
+    write_manifest(d, &cases);
+    let stdout = run_rosbags_check(&python, d);
+    for c in &cases {
+        for line in [format!("ok {}", c.name), format!("ok schema {}", c.name)] {
+            assert!(
+                stdout
+                    .lines()
+                    .any(|l| l == line || l.starts_with(&format!("{line} "))),
+                "rosbags_check.py did not report `{line}`:\n{stdout}"
+            );
+        }
+        (c.check_back)();
+    }
+}
+
+/// One value of every boxpush_msgs type, written under `d`.
+// fn-length: table
+fn cases(d: &Path) -> Vec<Case> {
+    vec![
         case(
             d,
             BoxState {
@@ -179,7 +198,11 @@ fn rosbags_decodes_our_bytes_and_schemas() {
                 episode: 42,
             },
         ),
-    ];
+    ]
+}
+
+/// What rosbags_check.py reads: each case's name, type and files.
+fn write_manifest(d: &Path, cases: &[Case]) {
     let manifest: Vec<serde_json::Value> = cases
         .iter()
         .map(|c| {
@@ -197,9 +220,12 @@ fn rosbags_decodes_our_bytes_and_schemas() {
         serde_json::to_string_pretty(&manifest).unwrap(),
     )
     .unwrap();
+}
 
+/// Runs rosbags_check.py on `d`, which must succeed; returns what it printed.
+fn run_rosbags_check(python: &Path, d: &Path) -> String {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/rosbags_check.py");
-    let output = Command::new(&python)
+    let output = Command::new(python)
         .arg(&script)
         .arg(d)
         .output()
@@ -213,15 +239,5 @@ fn rosbags_decodes_our_bytes_and_schemas() {
         "rosbags_check.py failed ({}):\n{stderr}",
         output.status
     );
-    for c in &cases {
-        for line in [format!("ok {}", c.name), format!("ok schema {}", c.name)] {
-            assert!(
-                stdout
-                    .lines()
-                    .any(|l| l == line || l.starts_with(&format!("{line} "))),
-                "rosbags_check.py did not report `{line}`:\n{stdout}"
-            );
-        }
-        (c.check_back)();
-    }
+    stdout.into_owned()
 }
