@@ -204,8 +204,7 @@ struct UpdateCase {
 }
 
 fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
-    use boxpush_agent::learner::MemberUpdate;
-    use boxpush_agent::{layer_specs, rng::team_rngs, TeamLearner, TeamQNetwork};
+    use boxpush_agent::{layer_specs, rng::team_rngs, Learner, TeamWeights};
 
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
@@ -281,36 +280,22 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
     let mut cases = Vec::new();
     for &team in &args.teams {
         for &stack in &stacks {
-            let networks: Vec<TeamQNetwork> = (0..stack)
+            let members: Vec<(TeamWeights, Vec<ChaCha8Rng>)> = (0..stack)
                 .map(|m| {
                     let seed = args.seed.wrapping_add(m as u64);
-                    TeamQNetwork::new_random(&dqn, &mut team_rngs(seed, team))
+                    let weights = TeamWeights::new_random(&dqn, &mut team_rngs(seed, team));
+                    (weights, team_rngs(seed, team))
                 })
                 .collect();
-            let mut learner = TeamLearner::stacked(&dqn, &networks);
-            drop(networks);
-            let replays: Vec<_> = (0..stack)
-                .map(|m| {
-                    let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
-                    rng.set_stream(m as u64);
-                    random_replay(team, dqn.replay_capacity, &mut rng)
-                })
-                .collect();
-            let mut rngs: Vec<Vec<ChaCha8Rng>> = (0..stack)
-                .map(|m| team_rngs(args.seed.wrapping_add(m as u64), team))
-                .collect();
-            let mut step = |learner: &mut TeamLearner| {
-                let mut work: Vec<MemberUpdate<'_>> = replays
-                    .iter()
-                    .zip(rngs.iter_mut())
-                    .enumerate()
-                    .map(|(member, (replay, rngs))| MemberUpdate {
-                        member,
-                        replay,
-                        rngs,
-                    })
-                    .collect();
-                let _ = black_box(learner.update_members(&mut work));
+            let mut learner = Learner::stacked(&dqn, members);
+            for m in 0..stack {
+                let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
+                rng.set_stream(m as u64);
+                *learner.replay_mut(m) = random_replay(team, dqn.replay_capacity, &mut rng);
+            }
+            let everyone: Vec<usize> = (0..stack).collect();
+            let mut step = |learner: &mut Learner| {
+                let _ = black_box(learner.update(&everyone));
             };
             let per_update = (team * stack) as u64;
             let updates = args.agent_updates.div_ceil(per_update);

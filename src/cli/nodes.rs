@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, Context as _};
 use boxpush_agent::node::{AgentNodeOptions, Mode};
 use boxpush_agent::weights::{agent_file_name, load_agent};
-use boxpush_agent::{LoneAgent, StepRecord};
+use boxpush_agent::{Learner, StepRecord};
 use boxpush_box_world::node::{WorldNodeOptions, WorldStop};
 use boxpush_msgs::RotationEvent;
 use boxpush_node::{domain_id_from_env, parse_domain_id, ShutdownSignal, ShutdownSignals};
@@ -342,7 +342,7 @@ pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
                     Failure::from(anyhow::Error::new(err))
                 }
             })?;
-            LoneAgent::from_params(config.dqn(), &params, args.seed, args.id as usize)
+            Learner::from_params(config.dqn(), &params, args.seed, args.id as usize)
         }
         None if mode == Mode::Greedy => {
             return Err(Failure::bad_input(anyhow!(
@@ -350,7 +350,7 @@ pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
                  train to learn from a fresh network"
             )))
         }
-        None => LoneAgent::new_random(config.dqn(), args.seed, args.id as usize),
+        None => Learner::new_random(config.dqn(), args.seed, args.id as usize),
     };
     let options = AgentNodeOptions {
         id: args.id,

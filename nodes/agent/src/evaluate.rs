@@ -17,8 +17,8 @@
 use boxpush_box_world::{random_regions, BoxWorld, Region, WorldParams};
 
 use crate::error::AgentError;
-use crate::network::TeamQNetwork;
-use crate::policy::GreedyPolicy;
+use crate::network::TeamWeights;
+use crate::policy::Policy;
 use crate::rng::stream_rng;
 
 /// The random team's region choices use this stream of the evaluation
@@ -156,7 +156,7 @@ pub fn greedy_runs(world_params: &WorldParams, runs: u32) -> u32 {
 /// same run, so it runs one: the authors' own test, and no interval that
 /// counts one run `runs` times.
 pub fn evaluate_greedy(
-    team: &TeamQNetwork,
+    team: &TeamWeights,
     world_params: &WorldParams,
     runs: u32,
     seed: u64,
@@ -165,8 +165,8 @@ pub fn evaluate_greedy(
     let mut state = [0.0f32; 9];
     // The agents' greedy forward pass in plain Rust, as the agent nodes run it, so the
     // node set and this evaluator act identically (see `policy`).
-    let policies: Vec<GreedyPolicy> = (0..team.team_size())
-        .map(|agent| GreedyPolicy::of_team_member(team, agent))
+    let policies: Vec<Policy> = (0..team.team_size())
+        .map(|agent| Policy::of_team_member(team, agent))
         .collect();
     let runs = greedy_runs(world_params, runs);
     evaluate(
@@ -253,7 +253,7 @@ mod tests {
         let mut world = strong_world();
         world.episode.max_steps = 9;
         let team =
-            crate::network::TeamQNetwork::new_random(&tiny_config(true), &mut team_rngs(0, 4));
+            crate::network::TeamWeights::new_random(&tiny_config(true), &mut team_rngs(0, 4));
         let mut log = Vec::new();
         let score = evaluate_greedy(&team, &world, 3, 0, &mut |r| log.push(*r)).expect("eval");
         assert_eq!(score.runs, 3);

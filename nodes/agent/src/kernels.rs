@@ -10,9 +10,9 @@
 //! its terms, bias first), loops are vectorised only across independent
 //! outputs, and no multiply-add is fused, so the baseline x86-64 build and
 //! the AVX2 build ([`crate::cpu::simd_level`]) give the same bits on any
-//! CPU. The forward pass is, term for term, [`crate::policy::GreedyPolicy`]'s.
+//! CPU. The forward pass is, term for term, [`crate::policy::Policy`]'s (tested there).
 //!
-//! Layout: the stacked flat buffer of [`crate::network::TeamQNetwork`]:
+//! Layout: the stacked flat buffer of [`crate::network::TeamWeights`]:
 //! layer by layer, every agent's weight `[in, out]` row-major, then every
 //! agent's bias `[out]`.
 
@@ -270,7 +270,7 @@ fn gemm_tn<L: Level>(x: &[f32], rows: usize, m: usize, d: &[f32], n: usize, out:
 
 /// `out[i][j] = init[j] + sum_k x[i][k] w[k][j]` for `x` `[rows, kdim]`, `w`
 /// `[kdim, n]`, `init` `[n]` (or zero), summed in the order init, then k
-/// ascending: GreedyPolicy's order.
+/// ascending: Policy's order.
 #[inline(always)]
 fn gemm_rows_blocked<const C: usize>(
     x: &[f32],
@@ -867,6 +867,21 @@ multiversion! {
     ) -> () = forward
 }
 
+/// The Q-values `[rows, 6]` of `agent` for `rows` states, through the learner's batch
+/// path (for the frozen policy's equivalence test).
+#[cfg(test)]
+pub(crate) fn batch_q_values(
+    shape: &StackShape,
+    params: &[f32],
+    agent: usize,
+    states: &[f32],
+    rows: usize,
+) -> Vec<f32> {
+    let mut ws = Workspace::default();
+    forward_dispatch(shape, params, agent, states, rows, &mut ws);
+    ws.q
+}
+
 /// The TD loss a gradient is taken of (see [`crate::TdLoss`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LossFn {
@@ -914,46 +929,11 @@ multiversion! {
 mod tests {
     use super::*;
     use crate::network::reference::LibtorchTeam;
-    use crate::network::{layer_specs, TeamQNetwork};
+    use crate::network::{layer_specs, TeamWeights};
     use crate::rng::{stream_rng, team_rngs};
     use crate::test_support::tiny_config;
     use rand::Rng;
     use tch::{Kind, Reduction, Tensor};
-
-    /// The trainer's greedy forward pass is GreedyPolicy's, bit for bit,
-    /// so training, evaluation and the agent nodes act alike.
-    #[test]
-    fn the_forward_pass_is_the_greedy_policys_bit_for_bit() {
-        use crate::policy::GreedyPolicy;
-        for (dueling, hidden) in [(true, vec![16, 8]), (false, vec![12]), (true, vec![64, 64])] {
-            let mut config = tiny_config(dueling);
-            config.hidden_sizes = hidden;
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(7, 3));
-            let specs = layer_specs(&config);
-            let shape = StackShape::new(&specs, config.hidden_sizes.len(), dueling, 3);
-            let mut rng = stream_rng(2, 3);
-            let rows = 13;
-            let states: Vec<f32> = (0..rows * STATE)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            let mut ws = Workspace::default();
-            for agent in 0..3 {
-                forward_dispatch(&shape, team.flat_slice(), agent, &states, rows, &mut ws);
-                let policy = GreedyPolicy::new(&config, &team.agent_params(agent));
-                for i in 0..rows {
-                    let state: [f32; STATE] =
-                        states[i * STATE..(i + 1) * STATE].try_into().expect("row");
-                    let q = policy.q_values(&state);
-                    let ours = &ws.q[i * ACTIONS..(i + 1) * ACTIONS];
-                    assert_eq!(
-                        ours.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                        q.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                        "agent {agent} row {i}"
-                    );
-                }
-            }
-        }
-    }
 
     /// The gradient from the hand-written backward pass equals libtorch
     /// autograd's on the same network and batch, to rounding.
@@ -961,8 +941,8 @@ mod tests {
     fn the_gradient_is_autograds() {
         for dueling in [true, false] {
             let config = tiny_config(dueling);
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(3, 2));
-            let target = TeamQNetwork::new_random(&config, &mut team_rngs(4, 2));
+            let team = TeamWeights::new_random(&config, &mut team_rngs(3, 2));
+            let target = TeamWeights::new_random(&config, &mut team_rngs(4, 2));
             let specs = layer_specs(&config);
             let shape = StackShape::new(&specs, config.hidden_sizes.len(), dueling, 2);
             let rows = 5;
@@ -1044,8 +1024,8 @@ mod tests {
     #[test]
     fn the_squared_loss_gradient_is_autograds() {
         let config = tiny_config(true);
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(5, 1));
-        let target = TeamQNetwork::new_random(&config, &mut team_rngs(6, 1));
+        let team = TeamWeights::new_random(&config, &mut team_rngs(5, 1));
+        let target = TeamWeights::new_random(&config, &mut team_rngs(6, 1));
         let specs = layer_specs(&config);
         let shape = StackShape::new(&specs, config.hidden_sizes.len(), true, 1);
         let rows = 7;

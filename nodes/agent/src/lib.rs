@@ -7,20 +7,20 @@
 //! Every agent is an independent learner (paper, Sec. 3): it sees the
 //! shared state and the team reward, and owns its Q-network, its target
 //! network, its replay memory, its epsilon-greedy exploration and its Adam
-//! optimiser; it shares no parameters with its teammates. For speed, a
-//! team's networks are stacked on an agent axis so that one pass of the
-//! kernels serves all agents, and the modules below say, each for its part,
-//! why the stacking changes nothing about who learns what.
+//! optimiser; it shares no parameters with its teammates.
 //!
-//! - [`network`]: the stacked team network. [`kernels`]: its arithmetic.
-//! - [`replay`]: the replay memories. [`epsilon`]: exploration.
-//! - [`learner`]: the DQN update, in one function. [`adam`]: the optimiser.
-//! - [`trainer`]: training one seed in E worlds side by side.
+//! - [`dqn`]: the algorithm, top to bottom in CleanRL's order (act, store, update, sync
+//!   the target), and the agent's two names: the learner, [`Learner`], and the frozen
+//!   policy, [`Policy`]. Its parts: [`epsilon`] (exploration), [`replay`] (the memories),
+//!   [`adam`] (the optimiser).
+//! - Its optimisations, each with its equivalence tests: agents stacked on an agent axis
+//!   ([`network`]: the stacked weights; [`kernels`]: their arithmetic), and the frozen
+//!   policy's plain-Rust greedy pass ([`policy`]).
+//! - [`trainer`]: training one seed in E worlds side by side, seeds stacked.
 //! - [`evaluate`]: greedy score (its Wilson interval is the analysis' `wilson_interval`), random baseline.
-//! - [`lone`]: one agent alone, as its ROS 2 node runs it; `node`: that node, built
-//!   only with the `ros` feature (the crate's one dependency on DDS and tokio).
-//! - [`policy`]: a greedy agent's forward pass in plain Rust, which the evaluator
-//!   and the agent nodes share.
+//! - [`protocol`]: the agent node's side of the lockstep protocol, without DDS; `node`:
+//!   that node over DDS, built only with the `ros` feature (the crate's one dependency on
+//!   DDS and tokio).
 //! - [`weights`], [`checkpoint`]: the files. [`rng`]: the seed streams.
 //! - [`cpu`]: the allocator and subnormal settings that make updates cheaper.
 //!
@@ -35,16 +35,16 @@ pub mod adam;
 pub mod checkpoint;
 mod config;
 pub mod cpu;
+pub mod dqn;
 pub mod epsilon;
 pub mod error;
 pub mod evaluate;
 pub mod kernels;
-pub mod learner;
-pub mod lone;
 pub mod network;
 #[cfg(feature = "ros")]
 pub mod node;
 pub mod policy;
+pub mod protocol;
 pub mod replay;
 pub mod rng;
 pub mod trainer;
@@ -58,14 +58,13 @@ pub use config::{
     DqnConfig, LayerDraw, TdLoss, TerminalTarget, TrainerParams, WeightInit, TF1_BIAS,
     TF1_WEIGHT_STD,
 };
+pub use dqn::Learner;
 pub use error::AgentError;
 pub use evaluate::{
     evaluate_greedy, evaluate_random, GreedyScoreFile, Score, StepRecord, GREEDY_SCORE_JSON,
 };
-pub use learner::TeamLearner;
-pub use lone::{Decision, LoneAgent};
-pub use network::{layer_specs, LayerSpec, TeamQNetwork, NUM_ACTIONS, STATE_DIM};
-pub use policy::GreedyPolicy;
+pub use network::{layer_specs, LayerSpec, TeamWeights, NUM_ACTIONS, STATE_DIM};
+pub use policy::Policy;
 pub use replay::TeamReplay;
 pub use trainer::{train_run, write_episodes_csv, RunOutcome, RunSpec, EPISODES_CSV};
 pub use weights::{agent_file_name, load_team, save_team};

@@ -1,7 +1,7 @@
 //! The agents' Q-networks: for each agent an MLP from the 9-element state to
 //! one Q-value per push region, with an optional dueling head.
 //!
-//! [`TeamQNetwork`] holds a whole team's networks stacked on an agent axis, all
+//! [`TeamWeights`] holds a whole team's networks stacked on an agent axis, all
 //! parameters in one flat `f32` buffer: layer `l` of agent `i` is slice `i` of
 //! that layer's `[A, in, out]` weights and `[A, out]` biases. The slices never
 //! mix: [`crate::kernels`] multiplies each agent's inputs by that agent's
@@ -104,7 +104,7 @@ fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
 
 /// A team's Q-networks stacked on an agent axis (see the module docs).
 #[derive(Debug)]
-pub struct TeamQNetwork {
+pub struct TeamWeights {
     team_size: i64,
     specs: Vec<LayerSpec>,
     hidden_layers: usize,
@@ -114,7 +114,7 @@ pub struct TeamQNetwork {
     flat: Vec<f32>,
 }
 
-impl TeamQNetwork {
+impl TeamWeights {
     /// A team of `rngs.len()` freshly initialised networks: agent `i`'s
     /// weights are drawn from `rngs[i]` as `config.init` says, weight then
     /// bias, layer by layer.
@@ -184,7 +184,7 @@ impl TeamQNetwork {
     /// A stack of several teams of one size: `members[m]`'s agent `i` is
     /// agent `m * n + i` of the result. Each member's parameters occupy the
     /// ranges [`Self::member_ranges`] gives, in its own flat order.
-    pub fn stack(config: &DqnConfig, members: &[&TeamQNetwork]) -> Self {
+    pub fn stack(config: &DqnConfig, members: &[&TeamWeights]) -> Self {
         let specs = layer_specs(config);
         let team: i64 = members.iter().map(|m| m.team_size).sum();
         let total: usize = members.iter().map(|m| m.numel() as usize).sum();
@@ -273,7 +273,7 @@ impl TeamQNetwork {
     }
 
     /// Overwrites every parameter with `other`'s (the target-network sync).
-    pub fn copy_from(&mut self, other: &TeamQNetwork) {
+    pub fn copy_from(&mut self, other: &TeamWeights) {
         self.flat.copy_from_slice(&other.flat);
     }
 
@@ -347,7 +347,7 @@ mod tests {
     fn outputs_one_q_value_per_region() {
         for dueling in [false, true] {
             let config = tiny_config(dueling);
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(0, 3));
+            let team = TeamWeights::new_random(&config, &mut team_rngs(0, 3));
             let x = random_states(5)
                 .unsqueeze(0)
                 .expand([3, 5, STATE_DIM], false);
@@ -369,7 +369,7 @@ mod tests {
                 init,
                 ..tiny_config(true)
             };
-            let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 4));
+            let team = TeamWeights::new_random(&config, &mut team_rngs(2, 4));
             let specs = team.specs().to_vec();
             (0..4)
                 .flat_map(|agent| {
@@ -409,7 +409,7 @@ mod tests {
             init: crate::WeightInit::Tf1Normal,
             ..tiny_config(true)
         };
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(2, 40));
+        let team = TeamWeights::new_random(&config, &mut team_rngs(2, 40));
         let mut weights = Vec::new();
         for agent in 0..40 {
             for (w, b) in team.agent_params(agent).layers {
@@ -437,9 +437,9 @@ mod tests {
     #[test]
     fn the_files_layout_round_trips_through_the_stacked_one() {
         let config = tiny_config(true);
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(4, 3));
+        let team = TeamWeights::new_random(&config, &mut team_rngs(4, 3));
         let agents: Vec<AgentParams> = (0..3).map(|i| team.agent_params(i)).collect();
-        let again = TeamQNetwork::from_agents(&config, &agents);
+        let again = TeamWeights::from_agents(&config, &agents);
         assert_eq!(team.flat_values(), again.flat_values());
         assert_ne!(agents[0], agents[1], "agents of one team start alike");
     }
@@ -449,7 +449,7 @@ mod tests {
         // Agent i's Q-values from the stack equal those of a lone QNetwork
         // holding agent i's parameters, whatever the other agents hold.
         let config = tiny_config(true);
-        let team = TeamQNetwork::new_random(&config, &mut team_rngs(1, 3));
+        let team = TeamWeights::new_random(&config, &mut team_rngs(1, 3));
         let states = random_states(7);
         let stacked =
             LibtorchTeam::of(&team).q_values(&states.unsqueeze(0).expand([3, 7, STATE_DIM], false));

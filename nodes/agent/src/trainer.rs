@@ -10,7 +10,7 @@
 //! goes to the member's replay memories. Gradient steps follow the
 //! transitions: one per `train_every_steps` transitions, over the member's
 //! worlds, once its memories hold `learning_starts`, at the learning rate
-//! of the round's first episode (see [`crate::learner::learning_rate`]);
+//! of the round's first episode (see [`crate::dqn::learning_rate`]);
 //! exploration uses each episode's own epsilon. The round ends when its
 //! last episode ends. Between its rounds, when the member's episode count
 //! has reached the next multiple of `checkpoint_every_episodes` (or the
@@ -21,7 +21,7 @@
 //! the j-th update of a tick serving every member that owes at least j + 1.
 //! Each member sees exactly the sequence of draws, transitions and updates
 //! it would see alone, and the learner keeps members' arithmetic apart (see
-//! [`crate::learner`]), so a seed's files are the same bits whichever seeds
+//! [`crate::dqn`]), so a seed's files are the same bits whichever seeds
 //! share its stack, and however many (tested below and in
 //! `tests/train_cli.rs`). A member that finishes leaves the stack's work;
 //! the others go on.
@@ -43,10 +43,10 @@ use crate::checkpoint::{
     read_checkpoint, write_checkpoint, Checkpoint, CheckpointCounters, EpisodeRecord,
     CHECKPOINT_FILE,
 };
-use crate::epsilon::{epsilon, epsilon_at_step, epsilon_greedy};
+use crate::dqn::{learning_rate, Learner, MemberState};
+use crate::epsilon::{epsilon, epsilon_at_step};
 use crate::error::AgentError;
-use crate::learner::{learning_rate, MemberState, MemberUpdate, TeamLearner};
-use crate::network::{layer_specs, TeamQNetwork, STATE_DIM};
+use crate::network::{layer_specs, TeamWeights, STATE_DIM};
 use crate::replay::TeamReplay;
 use crate::rng::{stream_rng, team_rngs, REGIONS_STREAM};
 use crate::weights::save_team;
@@ -84,7 +84,7 @@ pub struct RunOutcome {
     /// Every episode of the run, in order (resumed ones included).
     pub episodes: Vec<EpisodeRecord>,
     /// The trained team.
-    pub team: TeamQNetwork,
+    pub team: TeamWeights,
     /// The episode count the run resumed from, if it resumed.
     pub resumed_from: Option<u32>,
     /// Seconds of training in this session: the seed's share of its
@@ -144,12 +144,11 @@ pub fn estimate_stack_bytes(dqn: &DqnConfig, trainer: &TrainerParams, members: u
     members as u64 * (team * per_agent + per_member)
 }
 
-/// Everything that evolves during one member's run; what its checkpoint
-/// saves, with its share of the learner.
+/// Everything that evolves during one member's run but its learner's share
+/// (networks, optimiser, memory, agents' generators); what its checkpoint saves,
+/// with that share.
 struct Member<'s, 'a> {
     spec: &'s RunSpec<'a>,
-    replay: TeamReplay,
-    agent_rngs: Vec<ChaCha8Rng>,
     regions_rng: ChaCha8Rng,
     episodes: Vec<EpisodeRecord>,
     env_steps: u64,
@@ -183,9 +182,9 @@ fn parse_word(path: &Path, text: &str) -> Result<u128, AgentError> {
 }
 
 /// A member's fresh start: its agents' initial networks and generators.
-fn fresh_network(spec: &RunSpec<'_>) -> (TeamQNetwork, Vec<ChaCha8Rng>) {
+fn fresh_network(spec: &RunSpec<'_>) -> (TeamWeights, Vec<ChaCha8Rng>) {
     let mut agent_rngs = team_rngs(spec.seed, spec.trainer.team_size as usize);
-    let online = TeamQNetwork::new_random(spec.dqn, &mut agent_rngs);
+    let online = TeamWeights::new_random(spec.dqn, &mut agent_rngs);
     (online, agent_rngs)
 }
 
@@ -232,19 +231,25 @@ fn read_member_checkpoint(spec: &RunSpec<'_>, path: &Path) -> Result<Checkpoint,
     Ok(saved)
 }
 
+/// A member's share of the learner when it opens: its weights and generators to
+/// stack and, when it resumes, what its checkpoint restores.
+struct LearnerShare {
+    weights: TeamWeights,
+    rngs: Vec<ChaCha8Rng>,
+    restored: Option<(MemberState, TeamReplay)>,
+}
+
 impl<'s, 'a> Member<'s, 'a> {
-    /// The member's state and its network to stack: fresh, or from its
+    /// The member's state and its share of the learner: fresh, or from its
     /// checkpoint when resuming.
-    fn open(
-        spec: &'s RunSpec<'a>,
-    ) -> Result<(Self, TeamQNetwork, Option<MemberState>), AgentError> {
+    fn open(spec: &'s RunSpec<'a>) -> Result<(Self, LearnerShare), AgentError> {
         let team = spec.trainer.team_size as usize;
         std::fs::create_dir_all(spec.run_dir).map_err(|source| AgentError::Read {
             path: spec.run_dir.to_path_buf(),
             source,
         })?;
         remove_stale_temporaries(spec.run_dir)?;
-        let (online, agent_rngs) = fresh_network(spec);
+        let (weights, mut rngs) = fresh_network(spec);
         let envs = spec.trainer.envs_per_seed.get() as usize;
         let mut slots = Vec::with_capacity(envs);
         for _ in 0..envs {
@@ -262,8 +267,6 @@ impl<'s, 'a> Member<'s, 'a> {
         }
         let mut member = Self {
             spec,
-            replay: TeamReplay::new(spec.dqn.replay_capacity, team),
-            agent_rngs,
             regions_rng: stream_rng(spec.seed, REGIONS_STREAM),
             episodes: Vec::new(),
             env_steps: 0,
@@ -280,14 +283,14 @@ impl<'s, 'a> Member<'s, 'a> {
         if spec.resume && path.exists() {
             let saved = read_member_checkpoint(spec, &path)?;
             let c = &saved.counters;
-            member
-                .replay
+            let mut replay = TeamReplay::new(spec.dqn.replay_capacity, team);
+            replay
                 .restore(&saved.replay)
                 .map_err(|reason| AgentError::Mismatch {
                     path: path.clone(),
                     reason,
                 })?;
-            for (rng, word) in member.agent_rngs.iter_mut().zip(&c.agent_rng_words) {
+            for (rng, word) in rngs.iter_mut().zip(&c.agent_rng_words) {
                 rng.set_word_pos(parse_word(&path, word)?);
             }
             member
@@ -297,38 +300,44 @@ impl<'s, 'a> Member<'s, 'a> {
             member.steps_owed = c.steps_owed;
             member.train_secs_before = c.train_secs;
             member.resumed_from = Some(saved.episodes.len() as u32);
-            restored = Some(MemberState {
+            let state = MemberState {
                 online: saved.online,
                 target: saved.target,
                 adam_m: saved.adam_m,
                 adam_v: saved.adam_v,
                 adam_steps: c.adam_steps,
                 gradient_steps: c.gradient_steps,
-            });
+            };
+            restored = Some((state, replay));
             member.episodes = saved.episodes;
         }
         let every = u64::from(spec.trainer.checkpoint_every_episodes.max(1));
         member.next_checkpoint = (member.episodes.len() as u64 / every + 1) * every;
-        Ok((member, online, restored))
+        let share = LearnerShare {
+            weights,
+            rngs,
+            restored,
+        };
+        Ok((member, share))
     }
 
     fn planned(&self) -> u32 {
         self.spec.trainer.episodes
     }
 
-    fn checkpoint(&self, learner: &TeamLearner, index: usize, train_secs: f64) -> Checkpoint {
+    fn checkpoint(&self, learner: &Learner, index: usize, train_secs: f64) -> Checkpoint {
         let state = learner.member_state(index);
         Checkpoint {
             counters: CheckpointCounters {
                 seed: self.spec.seed,
-                team_size: self.agent_rngs.len(),
+                team_size: learner.team_size(),
                 episodes_done: self.episodes.len() as u32,
                 env_steps: self.env_steps,
                 steps_owed: self.steps_owed,
                 gradient_steps: state.gradient_steps,
                 adam_steps: state.adam_steps,
-                agent_rng_words: self
-                    .agent_rngs
+                agent_rng_words: learner
+                    .rngs(index)
                     .iter()
                     .map(|r| r.get_word_pos().to_string())
                     .collect(),
@@ -339,14 +348,14 @@ impl<'s, 'a> Member<'s, 'a> {
             target: state.target,
             adam_m: state.adam_m,
             adam_v: state.adam_v,
-            replay: self.replay.contents(),
+            replay: learner.replay(index).contents(),
             episodes: self.episodes.clone(),
             config_yaml: self.spec.config_yaml.to_owned(),
         }
     }
 
     /// Starts the member's next round (ALGO LOGIC), or marks it finished.
-    fn start_round(&mut self, learner: &mut TeamLearner, index: usize) -> Result<(), AgentError> {
+    fn start_round(&mut self, learner: &mut Learner, index: usize) -> Result<(), AgentError> {
         let done = self.episodes.len();
         let planned = self.planned() as usize;
         if done >= planned {
@@ -354,7 +363,7 @@ impl<'s, 'a> Member<'s, 'a> {
             return Ok(());
         }
         let dqn = self.spec.dqn;
-        let team = self.agent_rngs.len();
+        let team = learner.team_size();
         let first = done as u64;
         let round = (planned - done).min(self.slots.len());
         let mut regions = vec![Region::R1; team];
@@ -375,44 +384,40 @@ impl<'s, 'a> Member<'s, 'a> {
         Ok(())
     }
 
-    /// Steps every running world of the member once; returns the gradient
-    /// steps it now owes.
+    /// Steps every running world of the member once (act, step, store); returns the
+    /// gradient steps it now owes.
     fn step_worlds(
         &mut self,
-        learner: &mut TeamLearner,
+        learner: &mut Learner,
         index: usize,
         on_episode: &dyn Fn(),
     ) -> Result<u64, AgentError> {
         let running: Vec<usize> = (0..self.round).filter(|&k| self.slots[k].running).collect();
-        // One forward pass: greedy actions [A][running worlds].
-        let mut states = Vec::with_capacity(running.len() * STATE_DIM as usize);
-        for &k in &running {
-            states.extend_from_slice(&self.slots[k].state);
-        }
-        let greedy = learner.greedy_actions(index, &states);
         let width = running.len();
-        let team = self.agent_rngs.len();
-        let mut actions = vec![0u8; team];
-        let mut regions = vec![Region::R1; team];
+        let mut states = Vec::with_capacity(width * STATE_DIM as usize);
+        let mut epsilons = Vec::with_capacity(width);
         for (j, &k) in running.iter().enumerate() {
             let slot = &mut self.slots[k];
             if let Some(e) = epsilon_at_step(self.spec.dqn, self.env_steps + j as u64) {
                 slot.epsilon = e;
             }
-            for (agent, rng) in self.agent_rngs.iter_mut().enumerate() {
-                let a = epsilon_greedy(rng, slot.epsilon, greedy[agent * width + j]);
-                actions[agent] = a as u8;
-                regions[agent] = Region::ALL[a as usize];
+            states.extend_from_slice(&slot.state);
+            epsilons.push(slot.epsilon);
+        }
+        // Act: one forward pass of the member's agents over its running worlds.
+        let actions = learner.act(index, &states, &epsilons);
+        let team = learner.team_size();
+        let mut regions = vec![Region::R1; team];
+        for (j, &k) in running.iter().enumerate() {
+            let slot = &mut self.slots[k];
+            let actions = &actions[j * team..(j + 1) * team];
+            for (region, &a) in regions.iter_mut().zip(actions) {
+                *region = Region::ALL[a as usize];
             }
             let outcome = slot.world.step(&regions)?;
             let next = to_f32(&outcome.observation);
-            self.replay.push(
-                &slot.state,
-                &actions,
-                outcome.reward.total as f32,
-                &next,
-                outcome.terminal,
-            );
+            let reward = outcome.reward.total as f32;
+            learner.store(index, &slot.state, actions, reward, &next, outcome.terminal);
             slot.state = next;
             slot.episode_return += outcome.reward.total;
             if outcome.done {
@@ -442,7 +447,7 @@ impl<'s, 'a> Member<'s, 'a> {
     /// rounds).
     fn end_round_if_over(
         &mut self,
-        learner: &TeamLearner,
+        learner: &Learner,
         index: usize,
         secs_now: f64,
     ) -> Result<bool, AgentError> {
@@ -551,9 +556,6 @@ pub fn train_stack(
     let Some(first) = specs.first() else {
         return Vec::new();
     };
-    let dqn = first.dqn;
-    let mut results: Vec<Option<Result<RunOutcome, AgentError>>> =
-        (0..specs.len()).map(|_| None).collect();
     let mismatched = specs
         .iter()
         .any(|s| s.dqn != first.dqn || s.trainer != first.trainer || s.world != first.world);
@@ -568,119 +570,144 @@ pub fn train_stack(
             })
             .collect();
     }
-
-    // Open every member; one that cannot open is reported and left out.
-    let mut members = Vec::with_capacity(specs.len());
-    let mut networks = Vec::with_capacity(specs.len());
-    let mut restored = Vec::with_capacity(specs.len());
-    let mut spec_of = Vec::with_capacity(specs.len());
-    for (i, spec) in specs.iter().enumerate() {
-        match Member::open(spec) {
-            Ok((member, network, state)) => {
-                members.push(member);
-                networks.push(network);
-                restored.push(state);
-                spec_of.push(i);
-            }
-            Err(error) => results[i] = Some(Err(error)),
-        }
-    }
-    let mut learner = TeamLearner::stacked(dqn, &networks);
-    drop(networks);
-    for (index, state) in restored.iter().enumerate() {
-        if let Some(state) = state {
-            learner.restore_member(index, state);
-        }
-    }
-    drop(restored);
+    let mut results: Vec<Option<Result<RunOutcome, AgentError>>> =
+        (0..specs.len()).map(|_| None).collect();
+    let (mut members, spec_of, mut learner) = open_stack(specs, &mut results);
 
     // Lockstep ticks until every member has finished. Each member is
     // charged an equal share of the stack's time.
-    let stack_size = members.len().max(1);
-    let mut owed = vec![0u64; members.len()];
-    loop {
-        let live = members.iter().filter(|m| m.finished.is_none()).count();
-        if live == 0 {
-            break;
-        }
-        for (index, member) in members.iter_mut().enumerate() {
-            owed[index] = 0;
-            if member.finished.is_some() {
-                continue;
-            }
-            if member.round == 0 {
-                if let Err(error) = member.start_round(&mut learner, index) {
-                    member.finished = Some(Err(error));
-                }
-                if member.finished.is_some() {
-                    continue;
-                }
-            }
-            match member.step_worlds(&mut learner, index, on_episode) {
-                Ok(n) => owed[index] = n,
-                Err(error) => member.finished = Some(Err(error)),
-            }
-        }
-        // The tick's gradient steps: update j serves every member owing > j.
-        let most = owed.iter().copied().max().unwrap_or(0);
-        for j in 0..most {
-            let mut work: Vec<MemberUpdate<'_>> = members
-                .iter_mut()
-                .enumerate()
-                .filter(|(index, _)| owed[*index] > j)
-                .map(|(index, m)| MemberUpdate {
-                    member: index,
-                    replay: &m.replay,
-                    rngs: &mut m.agent_rngs,
-                })
-                .collect();
-            let _losses = learner.update_members(&mut work);
-        }
-        // Rounds that ended: checkpoints, and each member's share of time.
-        let secs_now = started.elapsed().as_secs_f64() / stack_size as f64;
-        for (index, member) in members.iter_mut().enumerate() {
-            if member.finished.is_some() || member.round == 0 {
-                continue;
-            }
-            if let Err(error) = member.end_round_if_over(&learner, index, secs_now) {
-                member.finished = Some(Err(error));
-            }
-        }
-    }
-
-    // Outputs of each member.
-    let elapsed = started.elapsed().as_secs_f64();
-    for (index, mut member) in members.into_iter().enumerate() {
-        let spec = member.spec;
-        let finished = member.finished.take().unwrap_or(Ok(()));
-        let result = finished.and_then(|()| {
-            let planned = member.planned();
-            if member.resumed_from == Some(planned) {
-                // Already complete: rewrite the outputs from the checkpoint.
-                write_episodes_csv(&spec.run_dir.join(EPISODES_CSV), &member.episodes)?;
-            }
-            let team = learner.member_network(index);
-            save_team(spec.run_dir, &team)?;
-            let session_secs = if member.resumed_from == Some(planned) {
-                0.0
-            } else {
-                elapsed / stack_size as f64
-            };
-            Ok(RunOutcome {
-                episodes: member.episodes,
-                team,
-                resumed_from: member.resumed_from,
-                session_secs,
-                total_train_secs: member.train_secs_before + session_secs,
-                gradient_steps: learner.member_gradient_steps(index),
-            })
+    let stack_size = members.len().max(1) as f64;
+    while members.iter().any(|m| m.finished.is_none()) {
+        tick(&mut members, &mut learner, on_episode, || {
+            started.elapsed().as_secs_f64() / stack_size
         });
-        results[spec_of[index]] = Some(result);
+    }
+    let share = started.elapsed().as_secs_f64() / stack_size;
+    for (index, member) in members.into_iter().enumerate() {
+        let spec = spec_of[index];
+        results[spec] = Some(member.outcome(&learner, index, share));
     }
     results
         .into_iter()
         .map(|r| r.unwrap_or_else(|| Err(AgentError::Stack("run not trained".to_owned()))))
         .collect()
+}
+
+/// Opens every member of `specs` and stacks their shares in one learner; a member that
+/// cannot open is reported in `results` and left out. Returns the members, the index in
+/// `specs` of each, and the learner.
+fn open_stack<'s, 'a>(
+    specs: &'s [RunSpec<'a>],
+    results: &mut [Option<Result<RunOutcome, AgentError>>],
+) -> (Vec<Member<'s, 'a>>, Vec<usize>, Learner) {
+    let mut members = Vec::with_capacity(specs.len());
+    let mut shares = Vec::with_capacity(specs.len());
+    let mut restored = Vec::with_capacity(specs.len());
+    let mut spec_of = Vec::with_capacity(specs.len());
+    for (i, spec) in specs.iter().enumerate() {
+        match Member::open(spec) {
+            Ok((member, share)) => {
+                members.push(member);
+                shares.push((share.weights, share.rngs));
+                restored.push(share.restored);
+                spec_of.push(i);
+            }
+            Err(error) => results[i] = Some(Err(error)),
+        }
+    }
+    let mut learner = Learner::stacked(specs[0].dqn, shares);
+    for (index, restored) in restored.into_iter().enumerate() {
+        if let Some((state, replay)) = restored {
+            learner.restore_member(index, &state);
+            *learner.replay_mut(index) = replay;
+        }
+    }
+    (members, spec_of, learner)
+}
+
+/// One lockstep tick of the stack: every running member steps its worlds, then the
+/// gradient steps they owe run as stacked updates (the j-th serving every member that
+/// owes more than j), then rounds that ended write their checkpoints. `secs_now` is
+/// each member's share of the stack's time so far.
+fn tick(
+    members: &mut [Member<'_, '_>],
+    learner: &mut Learner,
+    on_episode: &dyn Fn(),
+    secs_now: impl Fn() -> f64,
+) {
+    let owed: Vec<u64> = members
+        .iter_mut()
+        .enumerate()
+        .map(|(index, member)| member.step(learner, index, on_episode))
+        .collect();
+    let most = owed.iter().copied().max().unwrap_or(0);
+    for j in 0..most {
+        let work: Vec<usize> = (0..members.len()).filter(|&m| owed[m] > j).collect();
+        let _losses = learner.update(&work);
+    }
+    let secs_now = secs_now();
+    for (index, member) in members.iter_mut().enumerate() {
+        if member.finished.is_some() || member.round == 0 {
+            continue;
+        }
+        if let Err(error) = member.end_round_if_over(learner, index, secs_now) {
+            member.finished = Some(Err(error));
+        }
+    }
+}
+
+impl Member<'_, '_> {
+    /// The member's part of a tick: its next round if it is between rounds, then a step
+    /// of its worlds. Returns the gradient steps it owes (none once finished).
+    fn step(&mut self, learner: &mut Learner, index: usize, on_episode: &dyn Fn()) -> u64 {
+        if self.finished.is_some() {
+            return 0;
+        }
+        if self.round == 0 {
+            if let Err(error) = self.start_round(learner, index) {
+                self.finished = Some(Err(error));
+            }
+            if self.finished.is_some() {
+                return 0;
+            }
+        }
+        match self.step_worlds(learner, index, on_episode) {
+            Ok(owed) => owed,
+            Err(error) => {
+                self.finished = Some(Err(error));
+                0
+            }
+        }
+    }
+
+    /// The finished member's outputs: its weights saved, its episodes and times;
+    /// `share` is its share of the stack's time in this session.
+    fn outcome(
+        mut self,
+        learner: &Learner,
+        index: usize,
+        share: f64,
+    ) -> Result<RunOutcome, AgentError> {
+        let spec = self.spec;
+        self.finished.take().unwrap_or(Ok(()))?;
+        let planned = self.planned();
+        let complete_before = self.resumed_from == Some(planned);
+        if complete_before {
+            // Already complete: rewrite the outputs from the checkpoint.
+            write_episodes_csv(&spec.run_dir.join(EPISODES_CSV), &self.episodes)?;
+        }
+        let team = learner.member_network(index);
+        save_team(spec.run_dir, &team)?;
+        let session_secs = if complete_before { 0.0 } else { share };
+        Ok(RunOutcome {
+            episodes: self.episodes,
+            team,
+            resumed_from: self.resumed_from,
+            session_secs,
+            total_train_secs: self.train_secs_before + session_secs,
+            gradient_steps: learner.member_gradient_steps(index),
+        })
+    }
 }
 
 /// The run folder of `seed`: `<root>/<config stem>__team<N>__seed<S>`.

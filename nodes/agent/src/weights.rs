@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::error::AgentError;
-use crate::network::{layer_specs, AgentParams, TeamQNetwork};
+use crate::network::{layer_specs, AgentParams, TeamWeights};
 use crate::DqnConfig;
 
 /// The weights file of agent `agent`.
@@ -153,7 +153,7 @@ pub(crate) fn f32_tensor(
 }
 
 /// Writes agent `agent` of `team` to `path`.
-pub fn save_agent(path: &Path, team: &TeamQNetwork, agent: usize) -> Result<(), AgentError> {
+pub fn save_agent(path: &Path, team: &TeamWeights, agent: usize) -> Result<(), AgentError> {
     let params = team.agent_params(agent);
     let mut tensors = Vec::with_capacity(2 * team.specs().len());
     for (spec, (weight, bias)) in team.specs().iter().zip(&params.layers) {
@@ -179,7 +179,7 @@ pub fn save_agent(path: &Path, team: &TeamQNetwork, agent: usize) -> Result<(), 
 }
 
 /// Writes every agent of `team` to `dir/agent_<i>.safetensors`.
-pub fn save_team(dir: &Path, team: &TeamQNetwork) -> Result<(), AgentError> {
+pub fn save_team(dir: &Path, team: &TeamWeights) -> Result<(), AgentError> {
     for agent in 0..team.team_size() {
         save_agent(&dir.join(agent_file_name(agent)), team, agent)?;
     }
@@ -243,7 +243,7 @@ pub fn load_team(
     config: &DqnConfig,
     team_size: usize,
     config_source: &Path,
-) -> Result<TeamQNetwork, AgentError> {
+) -> Result<TeamWeights, AgentError> {
     let entries = std::fs::read_dir(dir).map_err(|source| AgentError::Read {
         path: dir.to_path_buf(),
         source,
@@ -291,7 +291,7 @@ pub fn load_team(
         }
         agents.push(load_agent(&path, config, config_source)?);
     }
-    Ok(TeamQNetwork::from_agents(config, &agents))
+    Ok(TeamWeights::from_agents(config, &agents))
 }
 
 #[cfg(test)]
@@ -300,8 +300,8 @@ mod tests {
     use crate::rng::team_rngs;
     use crate::test_support::tiny_config;
 
-    fn saved_team(dir: &Path, config: &DqnConfig, team: usize) -> TeamQNetwork {
-        let net = TeamQNetwork::new_random(config, &mut team_rngs(3, team));
+    fn saved_team(dir: &Path, config: &DqnConfig, team: usize) -> TeamWeights {
+        let net = TeamWeights::new_random(config, &mut team_rngs(3, team));
         save_team(dir, &net).expect("save");
         net
     }
@@ -370,7 +370,7 @@ mod tests {
                 let other = tiny_config(true);
                 let mut other = other;
                 other.hidden_sizes = vec![16, 5];
-                let net = TeamQNetwork::new_random(&other, &mut team_rngs(0, 3));
+                let net = TeamWeights::new_random(&other, &mut team_rngs(0, 3));
                 save_agent(&d.join("agent_0.safetensors"), &net, 0).expect("save");
             },
             3,
@@ -380,7 +380,7 @@ mod tests {
         check(
             &|d| {
                 let lone = tiny_config(false);
-                let net = TeamQNetwork::new_random(&lone, &mut team_rngs(0, 3));
+                let net = TeamWeights::new_random(&lone, &mut team_rngs(0, 3));
                 save_agent(&d.join("agent_2.safetensors"), &net, 2).expect("save");
             },
             3,

@@ -273,7 +273,7 @@ async fn follower(
                 dueling: config.dqn().dueling,
             });
             Some((
-                boxpush_agent::LoneAgent::from_params(config.dqn(), &params, 0, args.id as usize),
+                boxpush_agent::Learner::from_params(config.dqn(), &params, 0, args.id as usize),
                 plain,
             ))
         }
@@ -315,16 +315,16 @@ async fn follower(
                     checked += 1;
                     if checked % 16 == 0 {
                         // Now and then, the learner's own forward pass on the same state.
-                        let (_, torch) = agent
+                        let torch = agent
                             .as_ref()
-                            .map(|(a, _)| a.q_values(&observation))
+                            .map(|(a, _)| a.greedy_action(0, &observation))
                             .unwrap_or_default();
                         mismatches += u32::from(torch != action);
                         compared += 1;
                     }
                     action + 1
                 }
-                Some((lone, None)) => lone.q_values(&observation).1 + 1,
+                Some((learner, None)) => learner.greedy_action(0, &observation) + 1,
                 None => 1,
             };
             let choice = PushChoice {

@@ -1,7 +1,7 @@
 //! The networks in libtorch, for the tests only: the yardstick that the plain-Rust kernels,
 //! the greedy policy and the weight files are held to.
 //!
-//! [`LibtorchTeam`] is a [`TeamQNetwork`] as libtorch tensors, one `baddbmm` per layer on
+//! [`LibtorchTeam`] is a [`TeamWeights`] as libtorch tensors, one `baddbmm` per layer on
 //! `[A, in, out]` weights and `[A, 1, out]` biases, whose parameters autograd can
 //! differentiate. [`QNetwork`] is one agent's network as a `tch::nn` module whose variables
 //! are named like the trainer's agent files, so `VarStore::load("agent_<i>.safetensors")`
@@ -10,7 +10,7 @@
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
 
-use super::{layer_specs, LayerSpec, TeamQNetwork, STATE_DIM};
+use super::{layer_specs, LayerSpec, TeamWeights, STATE_DIM};
 use crate::DqnConfig;
 
 /// Q-values from the last hidden features: the advantage head, plus the value head minus
@@ -32,7 +32,7 @@ pub struct LibtorchTeam {
 
 impl LibtorchTeam {
     /// `team`'s parameters as it holds them now; each a leaf that requires grad.
-    pub fn of(team: &TeamQNetwork) -> Self {
+    pub fn of(team: &TeamWeights) -> Self {
         let agents = team.team_size() as i64;
         let flat = team.flat_slice();
         let mut params = Vec::new();
