@@ -398,28 +398,8 @@ pub fn decide_threshold(
 ) -> Result<ThresholdDecision, AnalysisError> {
     let runs = counts.episodes_counted;
     let limit = min_count_per_run * runs as f64;
-    let below = |count: u64| (count as f64) < limit;
     if counts.largest_applied_units == 0 {
-        let collided = counts
-            .rows
-            .iter()
-            .map(|r| r.collided_inside + r.collided_outside)
-            .sum();
-        let hint = if counts.events_counted == 0 && counts.events_excluded > 0 {
-            " (only episodes whose last state says success count; set \
-             analyst.action_map.successful_episodes_only to false to count every episode)"
-                .to_string()
-        } else {
-            String::new()
-        };
-        return Err(AnalysisError::NoRotations {
-            events: counts.events_counted,
-            zero: counts.zero_rotation_events,
-            collided,
-            excluded: counts.events_excluded,
-            episodes_excluded: counts.episodes_excluded,
-            hint,
-        });
+        return Err(no_rotations(counts));
     }
     let runs_needed = min_runs_for_threshold(min_count_per_run);
     let determined = runs >= runs_needed;
@@ -427,68 +407,13 @@ pub fn decide_threshold(
     // is 0 < L.
     let threshold_units = (1..=counts.largest_applied_units)
         .rev()
-        .find(|&m| !below(counts.inside(m)))
+        .find(|&m| !below_limit(counts.inside(m), limit))
         .unwrap_or(0);
     if determined && threshold_units == 0 {
-        let listed: Vec<String> = counts
-            .rows
-            .iter()
-            .map(|r| {
-                let unit = if r.magnitude_units == 1 {
-                    "unit"
-                } else {
-                    "units"
-                };
-                format!("{} {unit}: {}", r.magnitude_units, r.inside)
-            })
-            .collect();
-        return Err(AnalysisError::NoMagnitudeMeetsLimit {
-            limit,
-            min_count_per_run,
-            runs,
-            counts: listed.join(", "),
-        });
+        return Err(no_magnitude_meets_limit(counts, limit, min_count_per_run));
     }
-    let per_run = |n: u64| {
-        if runs == 0 {
-            0.0
-        } else {
-            n as f64 / runs as f64
-        }
-    };
     let rates: Vec<MagnitudeRate> = (1..=counts.largest_applied_units)
-        .map(|m| {
-            let (inside, runs_inside) = counts
-                .row(m)
-                .map_or((0, 0), |r| (r.inside, r.runs_inside.min(r.inside)));
-            let rate_low = if runs == 0 {
-                0.0
-            } else {
-                wilson_interval(runs_inside.min(runs) as f64 / runs as f64, runs).0
-            };
-            let rate_high = if runs == 0 {
-                f64::INFINITY
-            } else {
-                garwood_upper(inside) / runs as f64
-            };
-            let verdict = if rate_low >= min_count_per_run {
-                RateVerdict::SurelyWithin
-            } else if rate_high < min_count_per_run {
-                RateVerdict::SurelyBeyond
-            } else {
-                RateVerdict::Uncertain
-            };
-            MagnitudeRate {
-                magnitude_units: m,
-                inside,
-                runs_inside,
-                rate_per_run: per_run(inside),
-                rate_low,
-                rate_high,
-                meets_limit: !below(inside),
-                verdict,
-            }
-        })
+        .map(|m| magnitude_rate(counts, m, min_count_per_run, limit))
         .collect();
     let unseen_rate_high = if runs == 0 {
         f64::INFINITY
@@ -531,6 +456,106 @@ pub fn decide_threshold(
         unseen_rate_high,
         rates,
     })
+}
+
+/// Whether `count` falls short of the limit L.
+fn below_limit(count: u64, limit: f64) -> bool {
+    (count as f64) < limit
+}
+
+/// No event rotated the box: how many there were, and why they did not count.
+fn no_rotations(counts: &MagnitudeCounts) -> AnalysisError {
+    let collided = counts
+        .rows
+        .iter()
+        .map(|r| r.collided_inside + r.collided_outside)
+        .sum();
+    let hint = if counts.events_counted == 0 && counts.events_excluded > 0 {
+        " (only episodes whose last state says success count; set \
+         analyst.action_map.successful_episodes_only to false to count every episode)"
+            .to_string()
+    } else {
+        String::new()
+    };
+    AnalysisError::NoRotations {
+        events: counts.events_counted,
+        zero: counts.zero_rotation_events,
+        collided,
+        excluded: counts.events_excluded,
+        episodes_excluded: counts.episodes_excluded,
+        hint,
+    }
+}
+
+/// Enough runs, yet no magnitude was inside `limit` times: lists each one's count.
+fn no_magnitude_meets_limit(
+    counts: &MagnitudeCounts,
+    limit: f64,
+    min_count_per_run: f64,
+) -> AnalysisError {
+    let listed: Vec<String> = counts
+        .rows
+        .iter()
+        .map(|r| {
+            let unit = if r.magnitude_units == 1 {
+                "unit"
+            } else {
+                "units"
+            };
+            format!("{} {unit}: {}", r.magnitude_units, r.inside)
+        })
+        .collect();
+    AnalysisError::NoMagnitudeMeetsLimit {
+        limit,
+        min_count_per_run,
+        runs: counts.episodes_counted,
+        counts: listed.join(", "),
+    }
+}
+
+/// Magnitude `m`'s per-run rate inside the action map, its 95 % interval and
+/// what the interval says about the limit.
+fn magnitude_rate(
+    counts: &MagnitudeCounts,
+    m: u32,
+    min_count_per_run: f64,
+    limit: f64,
+) -> MagnitudeRate {
+    let runs = counts.episodes_counted;
+    let (inside, runs_inside) = counts
+        .row(m)
+        .map_or((0, 0), |r| (r.inside, r.runs_inside.min(r.inside)));
+    let rate_low = if runs == 0 {
+        0.0
+    } else {
+        wilson_interval(runs_inside.min(runs) as f64 / runs as f64, runs).0
+    };
+    let rate_high = if runs == 0 {
+        f64::INFINITY
+    } else {
+        garwood_upper(inside) / runs as f64
+    };
+    let verdict = if rate_low >= min_count_per_run {
+        RateVerdict::SurelyWithin
+    } else if rate_high < min_count_per_run {
+        RateVerdict::SurelyBeyond
+    } else {
+        RateVerdict::Uncertain
+    };
+    MagnitudeRate {
+        magnitude_units: m,
+        inside,
+        runs_inside,
+        rate_per_run: if runs == 0 {
+            0.0
+        } else {
+            inside as f64 / runs as f64
+        },
+        rate_low,
+        rate_high,
+        meets_limit: !below_limit(inside, limit),
+        verdict,
+    }
 }
 
 /// What an analysis found; [`AnalysisReport::message`] is what the analyst
