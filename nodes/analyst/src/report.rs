@@ -1,20 +1,59 @@
-//! Files the analyst writes: the entropy CSV here, and the shared way every
-//! output (CSV or PNG) reaches disk.
+//! Files the analyst writes: the entropy CSV here (one row type, [`EntropyCsvRow`],
+//! which `boxpush sweep` reads back), and the shared way every output (CSV or PNG)
+//! reaches disk.
 //!
 //! Outputs go through `boxpush_files`: a reader (or a crashed run) only ever
 //! sees the old file or the complete new one, never half a table.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use boxpush_files::AtomicWriteError;
+use serde::{Deserialize, Serialize};
 
-use crate::entropy::EntropyTable;
+use crate::entropy::{EntropyRow, EntropyTable};
 
-/// Header line of the entropy CSV.
+/// Header line of the entropy CSV: the field names of [`EntropyCsvRow`].
 pub const ENTROPY_CSV_HEADER: &str = "team_size,total_entropy_bits,effective_entropy_bits,\
                                       mc_effective_entropy_bits,mc_standard_error_bits";
+
+/// The entropy CSV's file name.
+pub const ENTROPY_CSV: &str = "entropy.csv";
+
+/// One row of `entropy.csv`: one team size's entropies, in bits. The analyst writes it
+/// ([`write_entropy_csv`]); `boxpush sweep --predict-report` reads it back
+/// (`boxpush_files::csv::read_csv`), so a renamed column fails naming the file and column.
+///
+/// Numbers are written in Rust's shortest round-trip form, so reading a field back as
+/// `f64` gives exactly the value in the table.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EntropyCsvRow {
+    /// Team size n.
+    pub team_size: usize,
+    /// Exact total entropy H(n).
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
+    pub total_entropy_bits: f64,
+    /// Exact effective entropy EE(n).
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
+    pub effective_entropy_bits: f64,
+    /// Monte Carlo plug-in estimate of EE(n).
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
+    pub mc_effective_entropy_bits: f64,
+    /// Delta-method standard error of the Monte Carlo estimate.
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
+    pub mc_standard_error_bits: f64,
+}
+
+impl From<&EntropyRow> for EntropyCsvRow {
+    fn from(row: &EntropyRow) -> Self {
+        Self {
+            team_size: row.team_size,
+            total_entropy_bits: row.total_entropy_bits,
+            effective_entropy_bits: row.effective_entropy_bits,
+            mc_effective_entropy_bits: row.mc_effective_entropy_bits,
+            mc_standard_error_bits: row.mc_standard_error_bits,
+        }
+    }
+}
 
 /// Why an output file could not be written. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -100,28 +139,18 @@ pub(crate) fn write_bytes_atomically(path: &Path, bytes: &[u8]) -> Result<(), Ou
     })
 }
 
-/// Writes `table` as CSV with the columns of `ENTROPY_CSV_HEADER`, one row
-/// per team size in ascending order, atomically (see the module docs).
-///
-/// Numbers are written with Rust's shortest round-trip formatting, so
-/// parsing a field back as `f64` gives exactly the value in the table.
+/// Writes `table` as CSV, one [`EntropyCsvRow`] per team size in ascending order,
+/// atomically (see the module docs).
 pub fn write_entropy_csv(table: &EntropyTable, path: &Path) -> Result<(), OutputError> {
-    write_atomically(path, "", |temp| {
-        let mut out = BufWriter::new(File::create(temp)?);
-        writeln!(out, "{ENTROPY_CSV_HEADER}")?;
-        for row in table.rows() {
-            writeln!(
-                out,
-                "{},{},{},{},{}",
-                row.team_size,
-                row.total_entropy_bits,
-                row.effective_entropy_bits,
-                row.mc_effective_entropy_bits,
-                row.mc_standard_error_bits
-            )?;
-        }
-        out.flush()?;
-        Ok(())
+    let rows: Vec<EntropyCsvRow> = table.rows().iter().map(EntropyCsvRow::from).collect();
+    boxpush_files::csv::write_csv(path, &rows).map_err(|err| match err {
+        AtomicWriteError::NoFileName { path } => OutputError::NoFileName { path },
+        AtomicWriteError::Io { path, source } => OutputError::Io { path, source },
+        // Rows of numbers always serialize; should one not, say so as a write failure.
+        AtomicWriteError::Write { path, source } => OutputError::Io {
+            path,
+            source: std::io::Error::other(source),
+        },
     })
 }
 
@@ -181,6 +210,44 @@ mod tests {
         // Overwriting replaces the file rather than appending to it.
         write_entropy_csv(&table, &path).unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
+    }
+
+    #[test]
+    fn the_header_is_the_row_types_and_the_rows_read_back_to_the_same_bits() {
+        let header = boxpush_files::csv::header_line::<EntropyCsvRow>().unwrap();
+        assert_eq!(header, format!("{ENTROPY_CSV_HEADER}\n").into_bytes());
+        let table = EntropyTable::compute(&EntropyTableParams {
+            samples: 500,
+            max_team: 6,
+            ..EntropyTableParams::default()
+        })
+        .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(ENTROPY_CSV);
+        write_entropy_csv(&table, &path).unwrap();
+        let rows: Vec<EntropyCsvRow> = boxpush_files::csv::read_csv(&path).unwrap();
+        let want: Vec<EntropyCsvRow> = table.rows().iter().map(EntropyCsvRow::from).collect();
+        assert_eq!(rows, want);
+    }
+
+    #[test]
+    fn a_renamed_column_fails_naming_the_file_and_the_column() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(ENTROPY_CSV);
+        std::fs::write(
+            &path,
+            "team_size,total_entropy_bits,effective_entropy,mc_effective_entropy_bits,\
+             mc_standard_error_bits\n1,1,1,1,0\n",
+        )
+        .unwrap();
+        let err = boxpush_files::csv::read_csv::<EntropyCsvRow>(&path)
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with(&path.display().to_string()), "{err}");
+        assert!(
+            err.contains("missing field `effective_entropy_bits`"),
+            "{err}"
+        );
     }
 
     #[test]
