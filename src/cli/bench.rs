@@ -294,7 +294,7 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
                 *learner.replay_mut(m) = random_replay(team, dqn.replay_capacity, &mut rng);
             }
             let everyone: Vec<usize> = (0..stack).collect();
-            let mut step = |learner: &mut Learner| {
+            let step = |learner: &mut Learner| {
                 let _ = black_box(learner.update(&everyone));
             };
             let per_update = (team * stack) as u64;

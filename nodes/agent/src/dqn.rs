@@ -38,7 +38,7 @@
 //!   gradient is that of its own loss; Adam is elementwise, with each member's own step
 //!   count and learning rate. Members step on their own schedules: an update names the
 //!   members that take a step, and only those draw and move. Equivalence tests: in
-//!   [`stacking_tests`] (`a_stacked_agent_learns_what_it_would_learn_alone`,
+//!   `stacking_tests` (`a_stacked_agent_learns_what_it_would_learn_alone`,
 //!   `an_update_of_one_agent_never_changes_another`), the trainer's
 //!   `a_seed_learns_the_same_bits_whichever_seeds_share_its_stack`, and the kernels'
 //!   gradients against libtorch autograd (`kernels::tests::the_gradient_is_autograds`).

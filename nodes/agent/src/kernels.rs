@@ -589,6 +589,9 @@ pub fn greedy_actions(
     }
 }
 
+/// The gradient of `agent`'s mean TD loss (see [`agent_gradient`]): the TD targets, the
+/// online forward pass, the loss's gradient at Q(s, a), then backpropagation through
+/// the heads and the hidden layers.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn agent_gradient_body<L: Level>(
@@ -603,7 +606,26 @@ fn agent_gradient_body<L: Level>(
     grads: &mut [f32],
 ) -> f32 {
     let rows = batch.rewards.len();
-    // TD targets from the target network.
+    td_targets::<L>(shape, target, agent, &batch, gamma, ws);
+    forward::<L>(shape, online, agent, batch.states, rows, ws);
+    let loss = loss_at_taken(&batch, rows, loss_fn, ws);
+    head_gradients::<L>(shape, online, agent, rows, ws, grads);
+    hidden_gradients::<L>(shape, online, agent, rows, ws, grads);
+    loss
+}
+
+/// `ws.td`: the TD target `r + max_a' Q_target(s', a') * continue * gamma` of each row,
+/// from the target network.
+#[inline(always)]
+fn td_targets<L: Level>(
+    shape: &StackShape,
+    target: &[f32],
+    agent: usize,
+    batch: &AgentBatch<'_>,
+    gamma: f32,
+    ws: &mut Workspace,
+) {
+    let rows = batch.rewards.len();
     forward::<L>(shape, target, agent, batch.next_states, rows, ws);
     ws.td.clear();
     ws.td
@@ -611,9 +633,12 @@ fn agent_gradient_body<L: Level>(
             let best = q.iter().copied().fold(f32::NEG_INFINITY, f32::max);
             batch.rewards[i] + best * batch.continues[i] * gamma
         }));
+}
 
-    // Online pass, and the loss's gradient at Q(s, a) of the action taken.
-    forward::<L>(shape, online, agent, batch.states, rows, ws);
+/// The mean loss over the rows of the online Q-values in `ws.q` against `ws.td`, and
+/// its gradient at Q(s, a) of the action taken (`ws.grad_q`, `ws.taken`).
+#[inline(always)]
+fn loss_at_taken(batch: &AgentBatch<'_>, rows: usize, loss_fn: LossFn, ws: &mut Workspace) -> f32 {
     let scale = 1.0 / rows as f32;
     let mut loss = 0.0f32;
     ws.taken.clear();
@@ -641,8 +666,20 @@ fn agent_gradient_body<L: Level>(
             }
         }
     }
-    loss *= scale;
+    loss * scale
+}
 
+/// The heads' weight and bias gradients into `grads`, and the gradient at the last
+/// hidden layer's outputs into `ws.grad_in`.
+#[inline(always)]
+fn head_gradients<L: Level>(
+    shape: &StackShape,
+    online: &[f32],
+    agent: usize,
+    rows: usize,
+    ws: &mut Workspace,
+    grads: &mut [f32],
+) {
     // Heads: dQ is one-hot at the action taken. Dueling: dA_j = dQ_j -
     // mean(dQ), dV = sum(dQ). As in the forward pass, the heads are one
     // padded layer: [dA | dV | 0] against [W_A | W_V | 0].
@@ -708,7 +745,19 @@ fn agent_gradient_body<L: Level>(
         None,
         &mut ws.grad_in,
     );
+}
 
+/// The hidden layers' weight and bias gradients into `grads`, last layer first, from
+/// the gradient at the last one's outputs in `ws.grad_in`.
+#[inline(always)]
+fn hidden_gradients<L: Level>(
+    shape: &StackShape,
+    online: &[f32],
+    agent: usize,
+    rows: usize,
+    ws: &mut Workspace,
+    grads: &mut [f32],
+) {
     // Hidden layers, last first: through the ReLU, then the affine map.
     for l in (0..shape.hidden).rev() {
         let (fi, fo) = shape.layers[l];
@@ -745,7 +794,6 @@ fn agent_gradient_body<L: Level>(
             );
         }
     }
-    loss
 }
 
 /// `out` `[cols, rows]` = `m` `[rows, cols]` transposed, through an 8 by 8

@@ -1,7 +1,8 @@
 //! The agents' Q-networks: for each agent an MLP from the 9-element state to
 //! one Q-value per push region, with an optional dueling head.
 //!
-//! [`TeamWeights`] holds a whole team's networks stacked on an agent axis, all
+//! [`TeamWeights`] (an optimisation of the learner's loop, see [`crate::dqn`]) holds a
+//! whole team's networks stacked on an agent axis, all
 //! parameters in one flat `f32` buffer: layer `l` of agent `i` is slice `i` of
 //! that layer's `[A, in, out]` weights and `[A, out]` biases. The slices never
 //! mix: [`crate::kernels`] multiplies each agent's inputs by that agent's
@@ -329,7 +330,7 @@ pub(crate) mod reference;
 
 #[cfg(test)]
 mod tests {
-    use super::reference::{LibtorchTeam, QNetwork};
+    use super::reference::{LibtorchAgent, LibtorchTeam};
     use super::*;
     use crate::rng::team_rngs;
     use crate::test_support::tiny_config;
@@ -356,7 +357,7 @@ mod tests {
                 vec![3, 5, NUM_ACTIONS]
             );
             let vs = nn::VarStore::new(Device::Cpu);
-            let net = QNetwork::new(&vs.root(), &config);
+            let net = LibtorchAgent::new(&vs.root(), &config);
             assert_eq!(net.q_values(&random_states(5)).size(), vec![5, NUM_ACTIONS]);
         }
     }
@@ -446,7 +447,7 @@ mod tests {
 
     #[test]
     fn each_slice_is_that_agents_own_network() {
-        // Agent i's Q-values from the stack equal those of a lone QNetwork
+        // Agent i's Q-values from the stack equal those of a lone LibtorchAgent (libtorch)
         // holding agent i's parameters, whatever the other agents hold.
         let config = tiny_config(true);
         let team = TeamWeights::new_random(&config, &mut team_rngs(1, 3));
@@ -455,7 +456,7 @@ mod tests {
             LibtorchTeam::of(&team).q_values(&states.unsqueeze(0).expand([3, 7, STATE_DIM], false));
         for agent in 0..3 {
             let mut vs = nn::VarStore::new(Device::Cpu);
-            let net = QNetwork::new(&vs.root(), &config);
+            let net = LibtorchAgent::new(&vs.root(), &config);
             let params = team.agent_params(agent);
             let mut named = vs.variables();
             for (spec, (weight, bias)) in team.specs().iter().zip(&params.layers) {
@@ -487,8 +488,8 @@ mod tests {
         tch::manual_seed(7);
         let vs_a = nn::VarStore::new(Device::Cpu);
         let vs_b = nn::VarStore::new(Device::Cpu);
-        let net_a = QNetwork::new(&vs_a.root(), &config);
-        let net_b = QNetwork::new(&vs_b.root(), &config);
+        let net_a = LibtorchAgent::new(&vs_a.root(), &config);
+        let net_b = LibtorchAgent::new(&vs_b.root(), &config);
         let copy = |vs: &nn::VarStore| -> Vec<Tensor> {
             vs.trainable_variables().iter().map(|t| t.copy()).collect()
         };

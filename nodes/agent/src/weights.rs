@@ -316,12 +316,12 @@ mod tests {
     }
 
     #[test]
-    fn the_files_load_into_a_lone_qnetwork() {
+    fn the_files_load_into_a_libtorch_module() {
         let dir = tempfile::tempdir().expect("tempdir");
         let config = tiny_config(false);
         let net = saved_team(dir.path(), &config, 2);
         let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
-        let lone = crate::network::reference::QNetwork::new(&vs.root(), &config);
+        let lone = crate::network::reference::LibtorchAgent::new(&vs.root(), &config);
         vs.load(dir.path().join(agent_file_name(1)))
             .expect("VarStore::load");
         let states = tch::Tensor::ones([1, 9], (tch::Kind::Float, tch::Device::Cpu));

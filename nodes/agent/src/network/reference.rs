@@ -3,7 +3,7 @@
 //!
 //! [`LibtorchTeam`] is a [`TeamWeights`] as libtorch tensors, one `baddbmm` per layer on
 //! `[A, in, out]` weights and `[A, 1, out]` biases, whose parameters autograd can
-//! differentiate. [`QNetwork`] is one agent's network as a `tch::nn` module whose variables
+//! differentiate. [`LibtorchAgent`] is one agent's network as a `tch::nn` module whose variables
 //! are named like the trainer's agent files, so `VarStore::load("agent_<i>.safetensors")`
 //! fills it.
 
@@ -92,13 +92,13 @@ impl LibtorchTeam {
 
 /// One agent's network on its own (a `tch::nn` module).
 #[derive(Debug)]
-pub struct QNetwork {
+pub struct LibtorchAgent {
     trunk: nn::Sequential,
     advantage: nn::Linear,
     value: Option<nn::Linear>,
 }
 
-impl QNetwork {
+impl LibtorchAgent {
     /// Builds the network's variables under `path`.
     pub fn new(path: &nn::Path, config: &DqnConfig) -> Self {
         let specs = layer_specs(config);
