@@ -21,8 +21,8 @@ use boxpush_msgs::{
     agent_decision_topic, agent_node_name, AgentDecision, BoxState, PushChoice, PUSH_CHOICE_TOPIC,
     STATE_TOPIC, TEAM_NAMESPACE,
 };
-use boxpush_node::ros2_client::ParameterValue;
-use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
+use boxpush_node::ros2_client::{Node, ParameterValue, Publisher, Subscription};
+use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosLogger, RosNode};
 use futures::StreamExt;
 use tokio::signal::unix::Signal;
 
@@ -212,7 +212,7 @@ async fn session<F: Future<Output = ()>>(
     options: &AgentNodeOptions,
     settings: &Arc<Mutex<Settings>>,
     protocol: &mut Protocol,
-    mut stop: Pin<&mut F>,
+    stop: Pin<&mut F>,
     resumed: &mut Signal,
 ) -> Result<bool, AgentNodeError> {
     let mut ros = RosNode::start(
@@ -222,13 +222,7 @@ async fn session<F: Future<Output = ()>>(
         node_options(options, settings),
     )?;
     let log = ros.logger();
-    let node = ros.node_mut();
-    // The state subscription first: once box_world sees our choice publisher, it can
-    // count on our state reader too (docs/lockstep.md, start-up).
-    let states = topic::subscription::<BoxState>(node, STATE_TOPIC)?;
-    let decision_topic = agent_decision_topic(options.id);
-    let decisions = topic::publisher::<AgentDecision>(node, &decision_topic)?;
-    let choices = topic::publisher::<PushChoice>(node, PUSH_CHOICE_TOPIC)?;
+    let topics = Topics::open(ros.node_mut(), options.id)?;
     ros_log!(
         log,
         Info,
@@ -243,55 +237,90 @@ async fn session<F: Future<Output = ()>>(
                 .display()
                 .to_string())
     );
-    let outcome: Result<bool, AgentNodeError> = async {
-        let mut stream = Box::pin(states.async_stream());
-        loop {
-            let sample = tokio::select! {
-                biased;
-                () = stop.as_mut() => return Ok(false),
-                Some(()) = resumed.recv() => return Ok(true),
-                sample = stream.next() => sample,
-            };
-            let Some(sample) = sample else {
-                return Ok(false);
-            };
-            let Ok((state, _)) = sample else {
-                tracing::debug!("an undecodable state");
-                continue;
-            };
-            // Several states waiting: the protocol learns from each, answers the newest.
-            let mut waiting = vec![state];
-            while let Ok(Some((newer, _))) = states.take() {
-                waiting.push(newer);
-            }
-            let now = settings.lock().map(|s| s.clone()).unwrap_or(Settings {
-                mode: Mode::Greedy,
-                epsilon: 0.0,
-                publish_decisions: false,
-            });
-            let reply = protocol.on_states(waiting, &now);
-            if let Some(mode) = reply.mode_changed {
-                ros_log!(log, Info, "mode is now {}", mode.as_str());
-            }
-            let Some(answer) = reply.answer else {
-                continue;
-            };
-            match topic::publish(&choices, PUSH_CHOICE_TOPIC, answer.choice.clone()).await {
-                Ok(true) => protocol.published(&answer),
-                Ok(false) => tracing::warn!("DDS did not take a choice in time; dropped it"),
-                Err(err) => return Err(AgentNodeError::from(err)),
-            }
-            if let Some(decision) = answer.decision {
-                topic::publish(&decisions, &decision_topic, decision).await?;
-            }
-        }
-    }
-    .await;
+    let outcome = serve(&topics, &log, settings, protocol, stop, resumed).await;
     // Entities before the participant, or RustDDS complains about orphaned writers.
-    drop((states, decisions, choices));
+    drop(topics);
     drop(log);
     ros.shutdown().await;
     outcome
+}
+
+/// The agent's topics.
+struct Topics {
+    states: Subscription<BoxState>,
+    choices: Publisher<PushChoice>,
+    decisions: Publisher<AgentDecision>,
+    decision_topic: String,
+}
+
+impl Topics {
+    fn open(node: &mut Node, id: u32) -> Result<Self, NodeError> {
+        // The state subscription first: once box_world sees our choice publisher, it can
+        // count on our state reader too (docs/lockstep.md, start-up).
+        let states = topic::subscription::<BoxState>(node, STATE_TOPIC)?;
+        let decision_topic = agent_decision_topic(id);
+        let decisions = topic::publisher::<AgentDecision>(node, &decision_topic)?;
+        let choices = topic::publisher::<PushChoice>(node, PUSH_CHOICE_TOPIC)?;
+        Ok(Self {
+            states,
+            choices,
+            decisions,
+            decision_topic,
+        })
+    }
+}
+
+/// The select loop: each state, with any newer ones already waiting, goes to the
+/// protocol, and its answer out on the topics; until `stop` (`false`) or SIGCONT
+/// (`true`).
+async fn serve<F: Future<Output = ()>>(
+    topics: &Topics,
+    log: &RosLogger,
+    settings: &Arc<Mutex<Settings>>,
+    protocol: &mut Protocol,
+    mut stop: Pin<&mut F>,
+    resumed: &mut Signal,
+) -> Result<bool, AgentNodeError> {
+    let mut stream = Box::pin(topics.states.async_stream());
+    loop {
+        let sample = tokio::select! {
+            biased;
+            () = stop.as_mut() => return Ok(false),
+            Some(()) = resumed.recv() => return Ok(true),
+            sample = stream.next() => sample,
+        };
+        let Some(sample) = sample else {
+            return Ok(false);
+        };
+        let Ok((state, _)) = sample else {
+            tracing::debug!("an undecodable state");
+            continue;
+        };
+        let mut waiting = vec![state];
+        while let Ok(Some((newer, _))) = topics.states.take() {
+            waiting.push(newer);
+        }
+        let now = settings.lock().map(|s| s.clone()).unwrap_or(Settings {
+            mode: Mode::Greedy,
+            epsilon: 0.0,
+            publish_decisions: false,
+        });
+        let reply = protocol.on_states(waiting, &now);
+        if let Some(mode) = reply.mode_changed {
+            ros_log!(log, Info, "mode is now {}", mode.as_str());
+        }
+        let Some(answer) = reply.answer else {
+            continue;
+        };
+        match topic::publish(&topics.choices, PUSH_CHOICE_TOPIC, answer.choice.clone()).await {
+            Ok(true) => protocol.published(&answer),
+            Ok(false) => tracing::warn!("DDS did not take a choice in time; dropped it"),
+            Err(err) => return Err(err.into()),
+        }
+        if let Some(decision) = answer.decision {
+            topic::publish(&topics.decisions, &topics.decision_topic, decision).await?;
+        }
+    }
 }
 
 /// SIGCONT's number (18 on every Linux architecture boxpush runs on, 19 on the BSDs and
