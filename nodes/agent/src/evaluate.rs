@@ -82,23 +82,30 @@ impl Score {
     }
 }
 
-/// One step of an evaluation run, for the action maps.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One step of an evaluation run, for the action maps; one row of the step log
+/// (`steps.csv`: written by `eval --step-log`, `baseline --step-log` and the world node's
+/// `--step-log`, read by `render`) through `boxpush_files::csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct StepRecord {
     /// Run index, from 0.
     pub run: u32,
     /// Steps taken in the run before this one (0 for the first).
     pub step: u32,
     /// Box centre x where the team pushed from (the pose before the step), m.
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
     pub box_x_m: f64,
     /// Box centre y before the step, m.
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
     pub box_y_m: f64,
     /// Box heading before the step, degrees in [0, 360).
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
     pub heading_deg: f64,
     /// Team rotation the pushes produced this step, degrees (signed; applied
     /// unless the move collided).
+    #[serde(serialize_with = "boxpush_files::csv::shortest")]
     pub rotation_deg: f64,
-    /// The move collided and was rejected.
+    /// The move collided and was rejected (`0` or `1` in the step log).
+    #[serde(with = "boxpush_files::csv::digit")]
     pub collided: bool,
 }
 

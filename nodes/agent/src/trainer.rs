@@ -3,11 +3,12 @@
 //!
 //! Each seed (a *member* of the stack) goes in rounds. A round starts
 //! `min(E, episodes left)` episodes together, one per world, each from
-//! initial regions drawn from the seed's regions stream; every step, a
-//! forward pass of the member's slice of the stacked networks gives the
-//! greedy actions of its agents in every world still running, each agent
-//! explores with its own generator, each world steps, and each transition
-//! goes to the member's replay memories. Gradient steps follow the
+//! initial regions drawn from the seed's regions stream; every step, the
+//! member's agents act in every world still running ([`Learner::act`]: one
+//! forward pass of the member's slice of the stacked networks, each agent
+//! exploring with its own generator), each world steps, and each transition
+//! is stored in the member's replay memories ([`Learner::store`]). Gradient
+//! steps ([`Learner::update`]) follow the
 //! transitions: one per `train_every_steps` transitions, over the member's
 //! worlds, once its memories hold `learning_starts`, at the learning rate
 //! of the round's first episode (see [`crate::dqn::learning_rate`]);
@@ -28,8 +29,8 @@
 //!
 //! Episodes end at the goal (a terminal transition: no bootstrap) or at
 //! the step limit (a truncation: the state has no clock, so the target
-//! still bootstraps). With libtorch on one thread and its kernels pinned
-//! (see [`crate::cpu`]), the same inputs give the same bits.
+//! still bootstraps). The kernels sum in one fixed order (see
+//! [`crate::kernels`]), so the same inputs give the same bits.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
