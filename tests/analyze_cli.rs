@@ -757,50 +757,81 @@ fn assert_refused(output: &Output, out: &Path, needles: &[&str]) {
 #[test]
 fn bad_input_is_refused_with_file_and_place() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let cfg = config_with(tmp.path(), "quick.yaml", &[]);
-    let out = tmp.path().join("out");
+    let dir = tmp.path().to_path_buf();
+    let cfg = config_with(&dir, "quick.yaml", &[]);
+    let out = dir.join("out");
     let messages = synthetic_run();
-    let good = tmp.path().join("good");
+    let good = dir.join("good");
     write_bag(&good, &messages);
     let mcap = std::fs::read(good.join("good_0.mcap")).expect("mcap");
+    let c = BadInputs {
+        dir,
+        cfg,
+        out,
+        messages,
+        mcap,
+    };
+    refuses_what_is_no_bag_and_what_is_missing(&c);
+    refuses_a_cut_bag_and_reads_its_start_with_partial(&c);
+    refuses_a_chunk_whose_crc_fails(&c);
+    refuses_a_bag_without_the_rotation_topic(&c);
+    refuses_an_unknown_type_and_skips_it_with_partial(&c);
+    refuses_an_off_grid_rotation_and_skips_it_with_partial(&c);
+    refuses_a_bag_without_a_successful_episode(&c);
+}
 
-    // Not a bag at all.
-    let junk = tmp.path().join("junk.mcap");
+/// What every bad-input case starts from: the folder, the config, where a report would
+/// go (each case leaves it absent), the good run's messages and its bag file's bytes.
+struct BadInputs {
+    dir: PathBuf,
+    cfg: PathBuf,
+    out: PathBuf,
+    messages: Vec<Msg>,
+    mcap: Vec<u8>,
+}
+
+/// Not a bag at all.
+fn refuses_what_is_no_bag_and_what_is_missing(c: &BadInputs) {
+    let junk = c.dir.join("junk.mcap");
     std::fs::write(&junk, b"this is not a bag, just some text\n").expect("write");
     assert_refused(
-        &analyze(tmp.path(), &junk, &cfg, &out, &[]),
-        &out,
+        &analyze(&c.dir, &junk, &c.cfg, &c.out, &[]),
+        &c.out,
         &["junk.mcap"],
     );
     assert_refused(
-        &analyze(tmp.path(), &tmp.path().join("missing"), &cfg, &out, &[]),
-        &out,
+        &analyze(&c.dir, &c.dir.join("missing"), &c.cfg, &c.out, &[]),
+        &c.out,
         &["missing"],
     );
+}
 
-    // Cut short: refused with the offset; --partial analyses the part
-    // before the cut and says so.
-    let cut = tmp.path().join("cut.mcap");
-    std::fs::write(&cut, &mcap[..mcap.len() * 2 / 3]).expect("write");
-    let output = analyze(tmp.path(), &cut, &cfg, &out, &[]);
-    assert_refused(&output, &out, &["cut.mcap", "byte"]);
-    let output = analyze(tmp.path(), &cut, &cfg, &out, &["--partial"]);
+/// Cut short: refused with the offset; --partial analyses the part
+/// before the cut and says so.
+fn refuses_a_cut_bag_and_reads_its_start_with_partial(c: &BadInputs) {
+    let cut = c.dir.join("cut.mcap");
+    std::fs::write(&cut, &c.mcap[..c.mcap.len() * 2 / 3]).expect("write");
+    let output = analyze(&c.dir, &cut, &c.cfg, &c.out, &[]);
+    assert_refused(&output, &c.out, &["cut.mcap", "byte"]);
+    let output = analyze(&c.dir, &cut, &c.cfg, &c.out, &["--partial"]);
     let stderr = text(&output.stderr);
     assert!(output.status.success(), "--partial: {stderr}");
     assert!(stderr.contains("partial results"), "{stderr}");
-    let report = json(&out.join("report.json"));
+    let report = json(&c.out.join("report.json"));
     assert!(report["source"]["partial"].is_string(), "{report}");
-    std::fs::remove_dir_all(&out).expect("clean");
+    std::fs::remove_dir_all(&c.out).expect("clean");
+}
 
-    // A flipped byte inside the second chunk's data: its CRC no longer
-    // matches. MCAP records are opcode (1 byte), length (u64 LE), body,
-    // after the 8-byte magic; 0x06 is a chunk.
-    let mut flipped = mcap.clone();
+/// A flipped byte inside the second chunk's data: its CRC no longer
+/// matches. MCAP records are opcode (1 byte), length (u64 LE), body,
+/// after the 8-byte magic; 0x06 is a chunk.
+fn refuses_a_chunk_whose_crc_fails(c: &BadInputs) {
+    let mut flipped = c.mcap.clone();
     let mut at = 8;
     let mut chunks_seen = 0;
     let target = loop {
-        let len = u64::from_le_bytes(mcap[at + 1..at + 9].try_into().expect("8 bytes")) as usize;
-        if mcap[at] == 0x06 {
+        let len = u64::from_le_bytes(c.mcap[at + 1..at + 9].try_into().expect("8 bytes")) as usize;
+        if c.mcap[at] == 0x06 {
             chunks_seen += 1;
             if chunks_seen == 2 {
                 break at + 9 + len - 8;
@@ -809,16 +840,18 @@ fn bad_input_is_refused_with_file_and_place() {
         at += 9 + len;
     };
     flipped[target] ^= 0xff;
-    let corrupt = tmp.path().join("corrupt.mcap");
+    let corrupt = c.dir.join("corrupt.mcap");
     std::fs::write(&corrupt, &flipped).expect("write");
     assert_refused(
-        &analyze(tmp.path(), &corrupt, &cfg, &out, &[]),
-        &out,
+        &analyze(&c.dir, &corrupt, &c.cfg, &c.out, &[]),
+        &c.out,
         &["corrupt.mcap"],
     );
+}
 
-    // A bag of the project without the rotation topic.
-    let choices = tmp.path().join("choices");
+/// A bag of the project without the rotation topic.
+fn refuses_a_bag_without_the_rotation_topic(c: &BadInputs) {
+    let choices = c.dir.join("choices");
     let mut bag = BagWriter::create(&choices, WriterOptions::default()).expect("create");
     for step in 0..5 {
         let choice = PushChoice {
@@ -832,14 +865,16 @@ fn bad_input_is_refused_with_file_and_place() {
     }
     bag.finish().expect("finish");
     assert_refused(
-        &analyze(tmp.path(), &choices, &cfg, &out, &[]),
-        &out,
+        &analyze(&c.dir, &choices, &c.cfg, &c.out, &[]),
+        &c.out,
         &["choices", ROTATION_TOPIC, PUSH_CHOICE_TOPIC],
     );
+}
 
-    // An unknown message type: refused naming the topic; --partial skips
-    // the topic and analyses the rest.
-    let foreign = tmp.path().join("foreign");
+/// An unknown message type: refused naming the topic; --partial skips
+/// the topic and analyses the rest.
+fn refuses_an_unknown_type_and_skips_it_with_partial(c: &BadInputs) {
+    let foreign = c.dir.join("foreign");
     let mut bag = BagWriter::create(&foreign, WriterOptions::default()).expect("create");
     bag.write_raw(
         "/chatter",
@@ -849,7 +884,7 @@ fn bad_input_is_refused_with_file_and_place() {
         T0,
     )
     .expect("write raw");
-    for (i, m) in messages.iter().enumerate() {
+    for (i, m) in c.messages.iter().enumerate() {
         let t = T0 + 1 + i as u64;
         match m {
             Msg::Rotation(e) => bag.write(ROTATION_TOPIC, t, e),
@@ -859,42 +894,47 @@ fn bad_input_is_refused_with_file_and_place() {
     }
     bag.finish().expect("finish");
     assert_refused(
-        &analyze(tmp.path(), &foreign, &cfg, &out, &[]),
-        &out,
+        &analyze(&c.dir, &foreign, &c.cfg, &c.out, &[]),
+        &c.out,
         &["/chatter", "std_msgs/msg/String"],
     );
-    let output = analyze(tmp.path(), &foreign, &cfg, &out, &["--partial"]);
+    let output = analyze(&c.dir, &foreign, &c.cfg, &c.out, &["--partial"]);
     assert!(output.status.success(), "stderr: {}", text(&output.stderr));
     check_outputs(
-        &out,
-        &expected(&messages, true, in_default_region, 20),
+        &c.out,
+        &expected(&c.messages, true, in_default_region, 20),
         &text(&output.stdout),
     );
-    std::fs::remove_dir_all(&out).expect("clean");
+    std::fs::remove_dir_all(&c.out).expect("clean");
+}
 
-    // A rotation that is not a whole number of units: refused naming the
-    // topic and the message; --partial skips it.
-    let mut damaged = messages.clone();
+/// A rotation that is not a whole number of units: refused naming the
+/// topic and the message; --partial skips it.
+fn refuses_an_off_grid_rotation_and_skips_it_with_partial(c: &BadInputs) {
+    let mut damaged = c.messages.clone();
     if let Some(Msg::Rotation(e)) = damaged.get_mut(40) {
         e.rotation_deg = 7.0;
     }
-    let off_grid = tmp.path().join("off_grid");
+    let off_grid = c.dir.join("off_grid");
     write_bag(&off_grid, &damaged);
     assert_refused(
-        &analyze(tmp.path(), &off_grid, &cfg, &out, &[]),
-        &out,
+        &analyze(&c.dir, &off_grid, &c.cfg, &c.out, &[]),
+        &c.out,
         &["off_grid_0.mcap", ROTATION_TOPIC, "message 40", "7 deg"],
     );
-    let output = analyze(tmp.path(), &off_grid, &cfg, &out, &["--partial"]);
+    let output = analyze(&c.dir, &off_grid, &c.cfg, &c.out, &["--partial"]);
     assert!(output.status.success(), "stderr: {}", text(&output.stderr));
     assert_eq!(
-        json(&out.join("report.json"))["source"]["skipped_messages"],
+        json(&c.out.join("report.json"))["source"]["skipped_messages"],
         1
     );
-    std::fs::remove_dir_all(&out).expect("clean");
+    std::fs::remove_dir_all(&c.out).expect("clean");
+}
 
-    // No successful episode: nothing to measure, and no made-up threshold.
-    let failed: Vec<Msg> = messages
+/// No successful episode: nothing to measure, and no made-up threshold.
+fn refuses_a_bag_without_a_successful_episode(c: &BadInputs) {
+    let failed: Vec<Msg> = c
+        .messages
         .iter()
         .cloned()
         .map(|m| match m {
@@ -905,11 +945,11 @@ fn bad_input_is_refused_with_file_and_place() {
             other => other,
         })
         .collect();
-    let unsuccessful = tmp.path().join("unsuccessful");
+    let unsuccessful = c.dir.join("unsuccessful");
     write_bag(&unsuccessful, &failed);
     assert_refused(
-        &analyze(tmp.path(), &unsuccessful, &cfg, &out, &[]),
-        &out,
+        &analyze(&c.dir, &unsuccessful, &c.cfg, &c.out, &[]),
+        &c.out,
         &[
             "unsuccessful",
             "no rotation to measure",

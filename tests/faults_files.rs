@@ -1,4 +1,4 @@
-//! The file part of the fault suite (issue 8, docs/faults.md): a corpus of corrupt and
+//! The file part of the fault suite (docs/faults.md): a corpus of corrupt and
 //! truncated bags, weight files and configs, generated here from good ones, each fed to the
 //! real `boxpush` command that reads it. Every case must end in either a complete success or
 //! a clear refusal: exit status 1 or 2, one message naming the damaged file, no panic, and
@@ -175,12 +175,275 @@ fn run_cases(cwd: &Path, cases: &[Case]) -> (Vec<String>, usize, usize) {
 fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
-    let corpus = d.join("corpus");
-    let outs = d.join("outs");
-    std::fs::create_dir_all(&corpus).expect("mkdir");
-    std::fs::create_dir_all(&outs).expect("mkdir");
-    // Every rotation counts wherever it happens, so the good bag analyses to a threshold.
-    let analysis = strong_config_edited(
+    let mut corpus = Corpus::new(d);
+    let good = good_bag(d);
+    let mcap = std::fs::read(good.join("good_0.mcap")).expect("mcap");
+    let metadata = std::fs::read_to_string(good.join("metadata.yaml")).expect("metadata");
+    corpus.assert_the_good_bag_analyses(&good);
+    corpus.add_damaged_bags(&mcap, &metadata);
+    corpus.add_damaged_metadata(&mcap, &metadata);
+    corpus.add_cut_bare_mcaps(&mcap);
+    let recovered = corpus.add_cut_bags_to_recover(&mcap, &metadata);
+    let weights = greedy_weights(d, 2);
+    corpus.add_damaged_weights(&weights);
+    corpus.add_damaged_run_configs(&weights);
+    corpus.add_damaged_task_configs();
+
+    let cases = &corpus.cases;
+    let total = cases.len();
+    let (failures, refused, succeeded) = run_cases(d, cases);
+    eprintln!("file corpus: {total} cases, {refused} refused, {succeeded} complete successes, {} failures", failures.len());
+    assert!(total >= 200, "only {total} cases");
+    assert!(
+        failures.is_empty(),
+        "{} of {total} cases failed:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    assert_recovered_bags_open(&recovered);
+    assert_nothing_half_written(&corpus.outs);
+}
+
+/// The cases being gathered, the folders they live in, and the analysis config the bag cases
+/// use.
+struct Corpus {
+    /// The damaged inputs.
+    dir: PathBuf,
+    /// Where the commands would write; each case its own path.
+    outs: PathBuf,
+    analysis: PathBuf,
+    outputs_named: usize,
+    cases: Vec<Case>,
+}
+
+impl Corpus {
+    fn new(d: &Path) -> Self {
+        let dir = d.join("corpus");
+        let outs = d.join("outs");
+        std::fs::create_dir_all(&dir).expect("mkdir");
+        std::fs::create_dir_all(&outs).expect("mkdir");
+        Self {
+            dir,
+            outs,
+            analysis: whole_field_analysis(d),
+            outputs_named: 0,
+            cases: Vec::new(),
+        }
+    }
+
+    /// A fresh output path, numbered in the order cases are made.
+    fn out_path(&mut self, kind: &str) -> PathBuf {
+        self.outputs_named += 1;
+        self.outs.join(format!("{kind}_{:03}", self.outputs_named))
+    }
+
+    fn analyze(&self, bag: &Path, out: &Path) -> Vec<String> {
+        [
+            "analyze",
+            &s(bag),
+            "--config",
+            &s(&self.analysis),
+            "--out-dir",
+            &s(out),
+        ]
+        .map(str::to_owned)
+        .to_vec()
+    }
+
+    /// The good bag analyses: the corpus starts from something that works.
+    fn assert_the_good_bag_analyses(&mut self, good: &Path) {
+        let out = self.out_path("good");
+        let ok = Command::new(exe())
+            .args(self.analyze(good, &out))
+            .env("RUST_LOG", "warn")
+            .output()
+            .expect("runs");
+        assert!(ok.status.success(), "{}", text(&ok.stderr));
+        assert!(out.join("report.json").exists());
+    }
+
+    /// Bags cut short, and with bytes overwritten.
+    fn add_damaged_bags(&mut self, mcap: &[u8], metadata: &str) {
+        for (kind, damage) in [("cut", 0u8), ("overwritten", 1)] {
+            for at in offsets(mcap.len(), 32) {
+                let bag = self.dir.join(format!("bag_{kind}_{at}"));
+                std::fs::create_dir_all(&bag).expect("mkdir");
+                std::fs::write(bag.join("metadata.yaml"), metadata).expect("write");
+                let mut bytes = mcap.to_vec();
+                if damage == 0 {
+                    bytes.truncate(at);
+                } else {
+                    for b in bytes.iter_mut().skip(at).take(4) {
+                        *b ^= 0xa5;
+                    }
+                }
+                // The bag's file keeps its name (metadata.yaml lists it).
+                std::fs::write(bag.join("good_0.mcap"), bytes).expect("write");
+                let out = self.out_path("analyze");
+                self.cases.push(Case {
+                    name: format!("bag {kind} at byte {at}"),
+                    args: self.analyze(&bag, &out),
+                    output: out,
+                    names: vec!["good_0.mcap".into(), "metadata.yaml".into()],
+                    expect: if damage == 0 {
+                        Expect::Refused
+                    } else {
+                        Expect::RefusedOrComplete
+                    },
+                });
+            }
+        }
+    }
+
+    /// The good bag's file beside each damaged metadata.yaml.
+    fn add_damaged_metadata(&mut self, mcap: &[u8], metadata: &str) {
+        for (what, body, expect) in metadata_variants(metadata) {
+            let bag = self
+                .dir
+                .join(format!("metadata_{}", what.replace(' ', "_")));
+            std::fs::create_dir_all(&bag).expect("mkdir");
+            std::fs::write(bag.join("good_0.mcap"), mcap).expect("write");
+            std::fs::write(bag.join("metadata.yaml"), body).expect("write");
+            let out = self.out_path("analyze");
+            self.cases.push(Case {
+                name: format!("metadata.yaml {what}"),
+                args: self.analyze(&bag, &out),
+                output: out,
+                names: vec![
+                    "metadata.yaml".into(),
+                    "gone_0.mcap".into(),
+                    "good_0.mcap".into(),
+                ],
+                expect,
+            });
+        }
+    }
+
+    /// The bare .mcap, cut: `bag info` must say where.
+    fn add_cut_bare_mcaps(&mut self, mcap: &[u8]) {
+        for at in offsets(mcap.len(), 8) {
+            let file = self.dir.join(format!("bare_{at}.mcap"));
+            std::fs::write(&file, &mcap[..at]).expect("write");
+            self.cases.push(Case {
+                name: format!("bare mcap cut at {at}"),
+                args: vec!["bag".into(), "info".into(), s(&file)],
+                output: self.outs.join("never"),
+                names: vec![format!("bare_{at}.mcap")],
+                expect: Expect::Refused,
+            });
+        }
+    }
+
+    /// Cut bags recovered: refused, or recovered into a bag that opens (checked after the
+    /// run, on the paths returned).
+    fn add_cut_bags_to_recover(&mut self, mcap: &[u8], metadata: &str) -> Vec<PathBuf> {
+        let mut recovered = Vec::new();
+        for at in offsets(mcap.len(), 8) {
+            let bag = self.dir.join(format!("recover_{at}"));
+            std::fs::create_dir_all(&bag).expect("mkdir");
+            std::fs::write(bag.join("metadata.yaml"), metadata).expect("write");
+            std::fs::write(bag.join("good_0.mcap"), &mcap[..at]).expect("write");
+            let out = self.out_path("recovered");
+            recovered.push(out.clone());
+            self.cases.push(Case {
+                name: format!("bag recover of a bag cut at {at}"),
+                args: vec![
+                    "bag".into(),
+                    "recover".into(),
+                    s(&bag),
+                    "--out".into(),
+                    s(&out),
+                ],
+                output: out,
+                names: vec!["good_0.mcap".into()],
+                expect: Expect::RefusedOrComplete,
+            });
+        }
+        recovered
+    }
+
+    /// Copies of the good run folder `weights` (a team of 2), each with a damaged
+    /// `agent_0.safetensors`.
+    fn add_damaged_weights(&mut self, weights: &Path) {
+        let agent_file = std::fs::read(weights.join("agent_0.safetensors")).expect("weights");
+        for (what, bytes, expect) in weight_variants(&agent_file) {
+            let run = self.dir.join(format!(
+                "weights_{}",
+                what.replace([' ', '"', ':', '[', '>'], "_")
+            ));
+            copy_dir(weights, &run);
+            std::fs::write(run.join("agent_0.safetensors"), bytes).expect("write");
+            let out = self.out_path("steps");
+            self.cases.push(Case {
+                name: format!("agent_0.safetensors {what}"),
+                args: eval_args(&run, &out),
+                output: out,
+                names: vec!["agent_0.safetensors".into()],
+                expect,
+            });
+        }
+    }
+
+    /// The run folder's config.yaml, cut.
+    fn add_damaged_run_configs(&mut self, weights: &Path) {
+        let run_config = std::fs::read_to_string(weights.join("config.yaml")).expect("config");
+        for at in offsets(run_config.len(), 6) {
+            let run = self.dir.join(format!("run_config_cut_{at}"));
+            copy_dir(weights, &run);
+            std::fs::write(run.join("config.yaml"), &run_config[..at]).expect("write");
+            let out = self.out_path("steps");
+            self.cases.push(Case {
+                name: format!("run config.yaml cut at {at}"),
+                args: eval_args(&run, &out),
+                output: out,
+                names: vec!["config.yaml".into()],
+                expect: Expect::RefusedOrComplete,
+            });
+        }
+    }
+
+    /// Task configs: cut, with bytes changed, and mangled.
+    fn add_damaged_task_configs(&mut self) {
+        let task =
+            std::fs::read_to_string(config("reconstruction.yaml")).expect("reconstruction.yaml");
+        for (what, body, expect) in task_config_variants(&task) {
+            let file = self
+                .dir
+                .join(format!("config_{}.yaml", what.replace(' ', "_")));
+            std::fs::write(&file, body).expect("write");
+            let out = self.out_path("entropy");
+            let name = file
+                .file_name()
+                .expect("name")
+                .to_string_lossy()
+                .into_owned();
+            self.cases.push(Case {
+                name: format!("task config {what}"),
+                args: [
+                    "entropy",
+                    "--config",
+                    &s(&file),
+                    "--max-team",
+                    "3",
+                    "--samples",
+                    "100",
+                    "--out-dir",
+                    &s(&out),
+                ]
+                .map(str::to_owned)
+                .to_vec(),
+                output: out,
+                names: vec![name],
+                expect,
+            });
+        }
+    }
+}
+
+/// The strong config with every rotation counting wherever it happens, so the good bag
+/// analyses to a threshold.
+fn whole_field_analysis(d: &Path) -> PathBuf {
+    strong_config_edited(
         d,
         "whole_field.yaml",
         &[
@@ -200,85 +463,39 @@ fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
             ("distinct_runs_only: true", "distinct_runs_only: false"),
             ("monte_carlo_samples: 200000", "monte_carlo_samples: 2000"),
         ],
-    );
-    let good = good_bag(d);
-    let mcap = std::fs::read(good.join("good_0.mcap")).expect("mcap");
-    let metadata = std::fs::read_to_string(good.join("metadata.yaml")).expect("metadata");
-    let mut cases: Vec<Case> = Vec::new();
-    let mut n = 0usize;
-    let mut out_path = |kind: &str| {
-        n += 1;
-        outs.join(format!("{kind}_{n:03}"))
-    };
-    let analyze = |bag: &Path, out: &Path| -> Vec<String> {
-        [
-            "analyze",
-            &s(bag),
-            "--config",
-            &s(&analysis),
-            "--out-dir",
-            &s(out),
-        ]
-        .map(str::to_owned)
-        .to_vec()
-    };
-    // The good bag analyses: the corpus starts from something that works.
-    {
-        let out = out_path("good");
-        let ok = Command::new(exe())
-            .args(analyze(&good, &out))
-            .env("RUST_LOG", "warn")
-            .output()
-            .expect("runs");
-        assert!(ok.status.success(), "{}", text(&ok.stderr));
-        assert!(out.join("report.json").exists());
-    }
+    )
+}
 
-    // Bags cut short, and with bytes overwritten.
-    for (kind, damage) in [("cut", 0u8), ("overwritten", 1)] {
-        for at in offsets(mcap.len(), 32) {
-            let bag = corpus.join(format!("bag_{kind}_{at}"));
-            std::fs::create_dir_all(&bag).expect("mkdir");
-            std::fs::write(bag.join("metadata.yaml"), &metadata).expect("write");
-            let mut bytes = mcap.clone();
-            if damage == 0 {
-                bytes.truncate(at);
-            } else {
-                for b in bytes.iter_mut().skip(at).take(4) {
-                    *b ^= 0xa5;
-                }
-            }
-            // The bag's file keeps its name (metadata.yaml lists it).
-            std::fs::write(bag.join("good_0.mcap"), bytes).expect("write");
-            let out = out_path("analyze");
-            cases.push(Case {
-                name: format!("bag {kind} at byte {at}"),
-                args: analyze(&bag, &out),
-                output: out,
-                names: vec!["good_0.mcap".into(), "metadata.yaml".into()],
-                expect: if damage == 0 {
-                    Expect::Refused
-                } else {
-                    Expect::RefusedOrComplete
-                },
-            });
-        }
-    }
+/// `boxpush eval` of the run folder `run`, its step log at `out`.
+fn eval_args(run: &Path, out: &Path) -> Vec<String> {
+    [
+        "eval",
+        "--weights",
+        &s(run),
+        "--runs",
+        "1",
+        "--step-log",
+        &s(out),
+    ]
+    .map(str::to_owned)
+    .to_vec()
+}
 
-    // metadata.yaml: cut, emptied, not YAML, each top-level key missing, wrong values.
-    let mut metadata_variants: Vec<(String, String, Expect)> = Vec::new();
+/// metadata.yaml: cut, emptied, not YAML, each top-level key missing, wrong values.
+fn metadata_variants(metadata: &str) -> Vec<(String, String, Expect)> {
+    let mut variants: Vec<(String, String, Expect)> = Vec::new();
     for at in offsets(metadata.len(), 8) {
         let cut: String = metadata.chars().take(at).collect();
         // A cut inside the last value may still be valid YAML that names the file.
-        metadata_variants.push((format!("cut at {at}"), cut, Expect::RefusedOrComplete));
+        variants.push((format!("cut at {at}"), cut, Expect::RefusedOrComplete));
     }
-    metadata_variants.push(("empty".into(), String::new(), Expect::Refused));
-    metadata_variants.push((
+    variants.push(("empty".into(), String::new(), Expect::Refused));
+    variants.push((
         "binary".into(),
         "\u{0}\u{1}\u{2}\u{fffd}garbage".into(),
         Expect::Refused,
     ));
-    metadata_variants.push(("a list".into(), "- 1\n- 2\n".into(), Expect::Refused));
+    variants.push(("a list".into(), "- 1\n- 2\n".into(), Expect::Refused));
     for key in [
         "version",
         "storage_identifier",
@@ -289,107 +506,54 @@ fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
         "topics_with_message_count",
         "files",
     ] {
-        if let Some(without) = without_key(&metadata, key) {
-            metadata_variants.push((format!("without {key}"), without, Expect::RefusedOrComplete));
+        if let Some(without) = without_key(metadata, key) {
+            variants.push((format!("without {key}"), without, Expect::RefusedOrComplete));
         }
     }
-    metadata_variants.push((
+    variants.push((
         "version 99".into(),
         metadata.replacen("version: 9", "version: 99", 1),
         Expect::RefusedOrComplete,
     ));
-    metadata_variants.push((
+    variants.push((
         "storage sqlite3".into(),
         metadata.replacen("storage_identifier: mcap", "storage_identifier: sqlite3", 1),
         Expect::Refused,
     ));
-    metadata_variants.push((
+    variants.push((
         "a file that is not there".into(),
         metadata.replace("good_0.mcap", "gone_0.mcap"),
         Expect::Refused,
     ));
-    for (what, body, expect) in metadata_variants {
-        let bag = corpus.join(format!("metadata_{}", what.replace(' ', "_")));
-        std::fs::create_dir_all(&bag).expect("mkdir");
-        std::fs::write(bag.join("good_0.mcap"), &mcap).expect("write");
-        std::fs::write(bag.join("metadata.yaml"), body).expect("write");
-        let out = out_path("analyze");
-        cases.push(Case {
-            name: format!("metadata.yaml {what}"),
-            args: analyze(&bag, &out),
-            output: out,
-            names: vec![
-                "metadata.yaml".into(),
-                "gone_0.mcap".into(),
-                "good_0.mcap".into(),
-            ],
-            expect,
-        });
-    }
+    variants
+}
 
-    // The bare .mcap, cut: `bag info` must say where.
-    for at in offsets(mcap.len(), 8) {
-        let file = corpus.join(format!("bare_{at}.mcap"));
-        std::fs::write(&file, &mcap[..at]).expect("write");
-        cases.push(Case {
-            name: format!("bare mcap cut at {at}"),
-            args: vec!["bag".into(), "info".into(), s(&file)],
-            output: outs.join("never"),
-            names: vec![format!("bare_{at}.mcap")],
-            expect: Expect::Refused,
-        });
-    }
-
-    // Cut bags recovered: refused, or recovered into a bag that opens (checked below).
-    let mut recovered = Vec::new();
-    for at in offsets(mcap.len(), 8) {
-        let bag = corpus.join(format!("recover_{at}"));
-        std::fs::create_dir_all(&bag).expect("mkdir");
-        std::fs::write(bag.join("metadata.yaml"), &metadata).expect("write");
-        std::fs::write(bag.join("good_0.mcap"), &mcap[..at]).expect("write");
-        let out = out_path("recovered");
-        recovered.push(out.clone());
-        cases.push(Case {
-            name: format!("bag recover of a bag cut at {at}"),
-            args: vec![
-                "bag".into(),
-                "recover".into(),
-                s(&bag),
-                "--out".into(),
-                s(&out),
-            ],
-            output: out,
-            names: vec!["good_0.mcap".into()],
-            expect: Expect::RefusedOrComplete,
-        });
-    }
-
-    // Weight files: a good run folder of a team of 2, then damaged copies.
-    let weights = greedy_weights(d, 2);
-    let agent_file = std::fs::read(weights.join("agent_0.safetensors")).expect("weights");
+/// `agent_file` cut, with header bytes changed, with impossible header lengths, and with
+/// its header's dtypes and shapes edited.
+fn weight_variants(agent_file: &[u8]) -> Vec<(String, Vec<u8>, Expect)> {
     let header_len = 8 + u64::from_le_bytes(agent_file[..8].try_into().expect("8 bytes")) as usize;
-    let mut weight_variants: Vec<(String, Vec<u8>, Expect)> = Vec::new();
+    let mut variants: Vec<(String, Vec<u8>, Expect)> = Vec::new();
     for at in offsets(agent_file.len(), 10) {
-        weight_variants.push((
+        variants.push((
             format!("cut at {at}"),
             agent_file[..at].to_vec(),
             Expect::Refused,
         ));
     }
     for at in offsets(header_len, 10) {
-        let mut bytes = agent_file.clone();
+        let mut bytes = agent_file.to_vec();
         bytes[at] ^= 0x5a;
-        weight_variants.push((
+        variants.push((
             format!("header byte {at} changed"),
             bytes,
             Expect::RefusedOrComplete,
         ));
     }
-    let mut huge = agent_file.clone();
+    let mut huge = agent_file.to_vec();
     huge[..8].copy_from_slice(&u64::MAX.to_le_bytes());
-    weight_variants.push(("header length 2^64-1".into(), huge, Expect::Refused));
-    weight_variants.push(("empty".into(), Vec::new(), Expect::Refused));
-    weight_variants.push((
+    variants.push(("header length 2^64-1".into(), huge, Expect::Refused));
+    variants.push(("empty".into(), Vec::new(), Expect::Refused));
+    variants.push((
         "text".into(),
         b"not a safetensors file\n".to_vec(),
         Expect::Refused,
@@ -405,66 +569,17 @@ fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
             let mut bytes = (edited.len() as u64).to_le_bytes().to_vec();
             bytes.extend_from_slice(edited.as_bytes());
             bytes.extend_from_slice(&agent_file[header_len..]);
-            weight_variants.push((format!("header {from} -> {to}"), bytes, Expect::Refused));
+            variants.push((format!("header {from} -> {to}"), bytes, Expect::Refused));
         }
     }
-    for (what, bytes, expect) in weight_variants {
-        let run = corpus.join(format!(
-            "weights_{}",
-            what.replace([' ', '"', ':', '[', '>'], "_")
-        ));
-        copy_dir(&weights, &run);
-        std::fs::write(run.join("agent_0.safetensors"), bytes).expect("write");
-        let out = out_path("steps");
-        cases.push(Case {
-            name: format!("agent_0.safetensors {what}"),
-            args: [
-                "eval",
-                "--weights",
-                &s(&run),
-                "--runs",
-                "1",
-                "--step-log",
-                &s(&out),
-            ]
-            .map(str::to_owned)
-            .to_vec(),
-            output: out,
-            names: vec!["agent_0.safetensors".into()],
-            expect,
-        });
-    }
-    // The run folder's config.yaml, damaged.
-    let run_config = std::fs::read_to_string(weights.join("config.yaml")).expect("config");
-    for at in offsets(run_config.len(), 6) {
-        let run = corpus.join(format!("run_config_cut_{at}"));
-        copy_dir(&weights, &run);
-        std::fs::write(run.join("config.yaml"), &run_config[..at]).expect("write");
-        let out = out_path("steps");
-        cases.push(Case {
-            name: format!("run config.yaml cut at {at}"),
-            args: [
-                "eval",
-                "--weights",
-                &s(&run),
-                "--runs",
-                "1",
-                "--step-log",
-                &s(&out),
-            ]
-            .map(str::to_owned)
-            .to_vec(),
-            output: out,
-            names: vec!["config.yaml".into()],
-            expect: Expect::RefusedOrComplete,
-        });
-    }
+    variants
+}
 
-    // Task configs: cut, with bytes changed, and mangled.
-    let task = std::fs::read_to_string(config("reconstruction.yaml")).expect("reconstruction.yaml");
-    let mut config_variants: Vec<(String, Vec<u8>, Expect)> = Vec::new();
+/// The task config `task` cut, with bytes changed, and mangled.
+fn task_config_variants(task: &str) -> Vec<(String, Vec<u8>, Expect)> {
+    let mut variants: Vec<(String, Vec<u8>, Expect)> = Vec::new();
     for at in offsets(task.len(), 14) {
-        config_variants.push((
+        variants.push((
             format!("cut at {at}"),
             task.as_bytes()[..at].to_vec(),
             Expect::RefusedOrComplete,
@@ -474,7 +589,7 @@ fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
     while at < task.len() {
         let mut bytes = task.as_bytes().to_vec();
         bytes[at] = b"@:\t-[{9\"x\n"[at % 10];
-        config_variants.push((
+        variants.push((
             format!("byte {at} changed"),
             bytes,
             Expect::RefusedOrComplete,
@@ -500,49 +615,13 @@ fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
         ),
         ("a tab", task.replacen("      radius_m", "\tradius_m", 1)),
     ] {
-        config_variants.push((what.to_owned(), body.into_bytes(), Expect::Refused));
+        variants.push((what.to_owned(), body.into_bytes(), Expect::Refused));
     }
-    for (what, body, expect) in config_variants {
-        let file = corpus.join(format!("config_{}.yaml", what.replace(' ', "_")));
-        std::fs::write(&file, body).expect("write");
-        let out = out_path("entropy");
-        let name = file
-            .file_name()
-            .expect("name")
-            .to_string_lossy()
-            .into_owned();
-        cases.push(Case {
-            name: format!("task config {what}"),
-            args: [
-                "entropy",
-                "--config",
-                &s(&file),
-                "--max-team",
-                "3",
-                "--samples",
-                "100",
-                "--out-dir",
-                &s(&out),
-            ]
-            .map(str::to_owned)
-            .to_vec(),
-            output: out,
-            names: vec![name],
-            expect,
-        });
-    }
+    variants
+}
 
-    let total = cases.len();
-    let (failures, refused, succeeded) = run_cases(d, &cases);
-    eprintln!("file corpus: {total} cases, {refused} refused, {succeeded} complete successes, {} failures", failures.len());
-    assert!(total >= 200, "only {total} cases");
-    assert!(
-        failures.is_empty(),
-        "{} of {total} cases failed:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
-    // A recovered bag opens as it is.
+/// A recovered bag opens as it is.
+fn assert_recovered_bags_open(recovered: &[PathBuf]) {
     for out in recovered.iter().filter(|o| o.exists()) {
         let info = Command::new(exe())
             .args(["bag", "info", &s(out)])
@@ -556,8 +635,11 @@ fn a_corpus_of_corrupt_bags_weights_and_configs_is_refused_cleanly() {
             text(&info.stderr)
         );
     }
-    // Nothing half-written anywhere: no temporary files next to the outputs.
-    let stray: Vec<PathBuf> = walk(&outs)
+}
+
+/// Nothing half-written anywhere: no temporary files next to the outputs.
+fn assert_nothing_half_written(outs: &Path) {
+    let stray: Vec<PathBuf> = walk(outs)
         .into_iter()
         .filter(|p| {
             let name = p

@@ -189,6 +189,25 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     let tmp = tempfile::tempdir().expect("tempdir");
     let d = tmp.path();
     let weights = greedy_weights(d, 3);
+    // Not /box_world: on Fast DDS's default transports its larger replies are lost
+    // (RustDDS's DATA_FRAG; docs/jazzy.md). The reset test reads them, through the shipped
+    // loopback profile.
+    let param_nodes = ["/team/agent_0", "/team/agent_1", "/analyst"];
+    let found = run_a_team_with_the_peer_as_agent_2(d, &weights, &param_nodes);
+    assert_the_graph_has_every_node_and_topic(&found);
+    assert_state_endpoints_carry_type_hashes_as_documented(&found);
+    assert_parameters_read_and_set_as_they_behave(&found, &param_nodes);
+    assert_rosout_has_rcls_logger_names(&found);
+    let sent = assert_the_stand_ins_choices_were_seen_and_recorded(&found, d);
+    assert_the_stand_in_counted_present_and_its_pushes_applied(&found, &sent);
+    assert_agent_0_published_its_decisions(&found, &sent);
+    assert_every_state_arrived_in_order(&found, d);
+    assert_markers_follow_the_states(&found, &weights.join("config.yaml"), 3);
+}
+
+/// `boxpush launch --manual-agent 2 --record` with the rclpy peer standing in for agent 2,
+/// listing the graph, probing parameters and listening; returns what the peer found.
+fn run_a_team_with_the_peer_as_agent_2(d: &Path, weights: &Path, param_nodes: &[&str]) -> Value {
     let expect_nodes = [
         "/analyst",
         "/box_world",
@@ -196,13 +215,9 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         "/team/agent_0",
         "/team/agent_1",
     ];
-    // Not /box_world: on Fast DDS's default transports its larger replies are lost
-    // (RustDDS's DATA_FRAG; docs/jazzy.md). The reset test reads them, through the shipped
-    // loopback profile.
-    let param_nodes = ["/team/agent_0", "/team/agent_1", "/analyst"];
     let mut run = launch(
         d,
-        &weights,
+        weights,
         TEAM_DOMAIN,
         EPISODES,
         &["--manual-agent", "2", "--record"],
@@ -238,8 +253,11 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     let found = read_json(&out);
     assert_eq!(found["problems"], json!([]), "{}", peer.logs());
     println!("services asked again: {}", found["retried"]);
+    found
+}
 
-    // The graph: every boxpush node with its namespace, and our topics with one type each.
+/// The graph: every boxpush node with its namespace, and our topics with one type each.
+fn assert_the_graph_has_every_node_and_topic(found: &Value) {
     let nodes: BTreeSet<(String, String)> =
         serde_json::from_value(found["nodes"].clone()).expect("nodes");
     for (namespace, name) in [
@@ -277,10 +295,13 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     ] {
         assert_eq!(topics.get(topic), Some(&vec![ty]), "{topic}: {topics:?}");
     }
-    // Every boxpush node's endpoints on the state topic, as rcl sees them. rclpy's own
-    // subscription carries the RIHS01 hash of the type the Jazzy generators built, which
-    // is the one our bags carry. Ours carry none (RustDDS 0.15.1 writes no USER_DATA:
-    // docs/jazzy.md); this fails when that changes, so the docs can be updated.
+}
+
+/// Every boxpush node's endpoints on the state topic, as rcl sees them.
+fn assert_state_endpoints_carry_type_hashes_as_documented(found: &Value) {
+    // rclpy's own subscription carries the RIHS01 hash of the type the Jazzy generators
+    // built, which is the one our bags carry. Ours carry none (RustDDS 0.15.1 writes no
+    // USER_DATA: docs/jazzy.md); this fails when that changes, so the docs can be updated.
     let state = &found["endpoints"][STATE_TOPIC];
     let ours = type_hash::<BoxState>();
     let mut by_node: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
@@ -310,8 +331,11 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
             "{node}: {state}"
         );
     }
+}
 
-    assert_parameters_described_as_they_behave(&found, &param_nodes);
+/// Every parameter listed, read and described as it behaves; the sets as asked.
+fn assert_parameters_read_and_set_as_they_behave(found: &Value, param_nodes: &[&str]) {
+    assert_parameters_described_as_they_behave(found, param_nodes);
     for (node, read_only) in [
         (
             "/team/agent_0",
@@ -323,7 +347,7 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         ),
         ("/analyst", vec!["episodes_per_report"]),
     ] {
-        assert_eq!(read_only_names(&found, node), read_only, "{node}");
+        assert_eq!(read_only_names(found, node), read_only, "{node}");
     }
     let agent_0 = &found["parameters"]["/team/agent_0"]["values"];
     assert_eq!(
@@ -348,8 +372,10 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     );
     assert_eq!(sets[1]["after"], json!(false), "{}", sets[1]);
     assert_eq!(sets[2]["successful"], json!(true), "{}", sets[2]);
+}
 
-    // /rosout, with the logger names rcl gives: the namespace, dots for slashes.
+/// /rosout, with the logger names rcl gives: the namespace, dots for slashes.
+fn assert_rosout_has_rcls_logger_names(found: &Value) {
     let loggers: BTreeSet<String> = found["rosout"]
         .as_array()
         .expect("rosout")
@@ -360,8 +386,11 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         assert!(loggers.contains(name), "{name} not in {loggers:?}");
     }
     assert!(!loggers.contains("agent_0"), "{loggers:?}");
+}
 
-    // The stand-in agent: what it sent is what the others saw and the bag holds ...
+/// The stand-in agent: what it sent is what the others saw and the bag holds. Returns what
+/// it sent.
+fn assert_the_stand_ins_choices_were_seen_and_recorded(found: &Value, d: &Path) -> Vec<Value> {
     let sent = found["sent"].as_array().expect("sent").clone();
     assert!(!sent.is_empty());
     let choices = found["choices"].as_array().expect("choices");
@@ -384,7 +413,12 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         .collect();
     assert_eq!(recorded, sent, "the stand-in's choices in the bag");
     assert_tf_follows_the_states(&bag);
-    // ... it counted present at every step ...
+    sent
+}
+
+/// The stand-in counted present at every step, and its push applied.
+fn assert_the_stand_in_counted_present_and_its_pushes_applied(found: &Value, sent: &[Value]) {
+    let choices = found["choices"].as_array().expect("choices");
     let rotations = found["rotations"].as_array().expect("rotations");
     assert_eq!(rotations.len(), sent.len(), "one rotation event per step");
     for r in rotations {
@@ -395,7 +429,7 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         .and_then(|d| d.last())
         .expect("diagnostics");
     assert_eq!(int(last, "absent_total"), 0, "{last}");
-    // ... and its push applied: the authors' world turns the box by
+    // Its push applied: the authors' world turns the box by
     // unit x (n1 + n3 - n2 - n4) for n_r agents at region r.
     // The strong task's unit rotation (config/strong.yaml, which the weights' config keeps).
     let unit = 5.0;
@@ -411,7 +445,11 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
         let want = unit * f64::from(n[1] + n[3] - n[2] - n[4]);
         assert!((float(r, "rotation_deg") - want).abs() < 1e-9, "{r}: {n:?}");
     }
-    // The parameter set took effect: agent 0 published its decisions, matching its choices.
+}
+
+/// The parameter set took effect: agent 0 published its decisions, matching its choices.
+fn assert_agent_0_published_its_decisions(found: &Value, sent: &[Value]) {
+    let choices = found["choices"].as_array().expect("choices");
     let decisions = found["decisions"].as_array().expect("decisions");
     assert_eq!(decisions.len(), sent.len(), "a decision per step");
     for dec in decisions {
@@ -422,8 +460,10 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
             .unwrap_or_else(|| panic!("no choice of agent 0 for {key:?}"));
         assert_eq!(dec["region"], choice["region"], "{dec}");
     }
+}
 
-    // The depth-10 subscriber: every state of the run, in order, as the world's log has it.
+/// The depth-10 subscriber: every state of the run, in order, as the world's log has it.
+fn assert_every_state_arrived_in_order(found: &Value, d: &Path) {
     let states = found["states"].as_array().expect("states");
     let steps = read_step_log(&d.join("launch/steps.csv"));
     let (mut row, mut episode, mut k) = (0, 0u64, 0u64);
@@ -449,8 +489,6 @@ fn an_rclpy_node_on_fast_dds_sees_the_graph_sets_parameters_hears_rosout_and_joi
     }
     assert_eq!(row, steps.len(), "every step of the log has its state");
     assert_eq!(episode, u64::from(EPISODES), "every episode's final state");
-
-    assert_markers_follow_the_states(&found, &weights.join("config.yaml"), 3);
 }
 
 /// `/tf` as recorded (the Jazzy wheels have no tf2_msgs for rclpy): `world` → `box` at the

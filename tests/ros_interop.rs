@@ -8,6 +8,7 @@
 //! 73-76 `launch_scripts`).
 
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
@@ -41,6 +42,28 @@ fn a_cyclone_dds_peer_decodes_the_states_and_sees_every_node_in_the_ros_graph() 
     let mut expected: Vec<String> = vec!["/box_world".into(), "/boxpush/recorder".into()];
     expected.extend((0..TEAM).map(|i| format!("/team/agent_{i}")));
     expected.sort();
+    let (mut peer, result) = start_cyclone_peer(dir, &expected);
+    let out = dir.join("launch");
+    let mut launch = launch_team(dir, &weights, &out);
+    let status = launch.wait(Duration::from_secs(120));
+    assert!(status.success(), "{status}\n{}", launch.logs());
+    let status = peer.wait(Duration::from_secs(120));
+    assert!(
+        status.success(),
+        "{status}\n{}\n{}",
+        peer.logs(),
+        launch.logs()
+    );
+
+    let found: Value =
+        serde_json::from_str(&std::fs::read_to_string(&result).expect("peer.json")).expect("json");
+    assert_the_graph_is_one_node_per_process(&found, &expected);
+    assert_cyclone_decoded_every_state(&found, &out);
+}
+
+/// Starts the Cyclone DDS peer, waiting for `expected` nodes; returns it and where it
+/// writes what it found.
+fn start_cyclone_peer(dir: &Path, expected: &[String]) -> (Running, PathBuf) {
     let result = dir.join("peer.json");
     let plan = dir.join("plan.json");
     std::fs::write(
@@ -57,12 +80,15 @@ fn a_cyclone_dds_peer_decodes_the_states_and_sees_every_node_in_the_ros_graph() 
     let mut peer = Running::spawn("cyclone_ros_peer", peer_cmd, dir);
     // The state topic is volatile: the peer's reader must exist before the first step.
     peer.wait_for_line(Duration::from_secs(30), |l| l == "ready");
+    (peer, result)
+}
 
-    let out = dir.join("launch");
+/// `boxpush launch` of the greedy team with the recorder, into `out`.
+fn launch_team(dir: &Path, weights: &Path, out: &Path) -> Running {
     let mut launch_cmd = Command::new(exe());
     launch_cmd
         .args(["launch", "--weights"])
-        .arg(&weights)
+        .arg(weights)
         .args([
             "--team",
             &TEAM.to_string(),
@@ -76,22 +102,13 @@ fn a_cyclone_dds_peer_decodes_the_states_and_sees_every_node_in_the_ros_graph() 
             &DOMAIN.to_string(),
         ])
         .args(["--no-analyst", "--record", "--out"])
-        .arg(&out)
+        .arg(out)
         .env("RUST_LOG", "info,rustdds=error,ros2_client=error");
-    let mut launch = Running::spawn("launch", launch_cmd, dir);
-    let status = launch.wait(Duration::from_secs(120));
-    assert!(status.success(), "{status}\n{}", launch.logs());
-    let status = peer.wait(Duration::from_secs(120));
-    assert!(
-        status.success(),
-        "{status}\n{}\n{}",
-        peer.logs(),
-        launch.logs()
-    );
+    Running::spawn("launch", launch_cmd, dir)
+}
 
-    let found: Value =
-        serde_json::from_str(&std::fs::read_to_string(&result).expect("peer.json")).expect("json");
-    // The graph: exactly the nodes `ros2 node list` would show, one per process.
+/// The graph: exactly the nodes `ros2 node list` would show, one per process.
+fn assert_the_graph_is_one_node_per_process(found: &Value, expected: &[String]) {
     let nodes: Vec<String> = found["nodes"]
         .as_array()
         .expect("nodes")
@@ -108,8 +125,10 @@ fn a_cyclone_dds_peer_decodes_the_states_and_sees_every_node_in_the_ros_graph() 
         expected.iter().map(|n| vec![n.clone()]).collect::<Vec<_>>(),
         "each node in its own DDS participant (its own process): {participants:?}"
     );
+}
 
-    // The states, as Cyclone decoded them.
+/// The states, as Cyclone decoded them.
+fn assert_cyclone_decoded_every_state(found: &Value, out: &Path) {
     assert_eq!(
         found["checks"],
         json!([]),
