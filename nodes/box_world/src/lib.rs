@@ -19,9 +19,11 @@
 //!
 //! The one exception is the box_world ROS 2 node, `node`, built only with the `ros`
 //! feature (the crate's one dependency on DDS and tokio), which runs the
-//! same [`BoxWorld`] in lockstep with the agents over DDS; [`lockstep`] is
-//! its protocol (which choices count), kept free of DDS so it is unit-tested
-//! on its own, as [`markers`] is what it shows RViz and Foxglove.
+//! same [`BoxWorld`] in lockstep with the agents over DDS; [`stepper`] is its
+//! body (episodes, steps, resets, parameter changes, what to publish) and
+//! [`lockstep`] its protocol (which choices count), both kept free of DDS so
+//! they are unit-tested on their own, as [`markers`] is what it shows RViz and
+//! Foxglove.
 //!
 //! Which numbers come from the paper and which are reconstructions is
 //! documented on each item (and in the project's `docs/`).
@@ -37,6 +39,7 @@ pub mod params;
 pub mod region;
 pub mod reward;
 pub mod sensing;
+pub mod stepper;
 pub mod task;
 pub mod world;
 

@@ -26,8 +26,12 @@
 //! The world is the same [`BoxWorld`] the in-process trainer and evaluator run, created with
 //! the same seed and reset once per episode, so with the same agents the node gives the same
 //! trajectories as `boxpush eval`.
+//!
+//! What happens at each turn of a run is [`WorldStepper`]'s, without DDS; this module waits
+//! for the team and is the select loop around it.
 
 use std::future::Future;
+use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -39,17 +43,19 @@ use boxpush_msgs::{
 };
 use boxpush_node::params::{declare, with_parameter};
 use boxpush_node::ros2_client::{
-    Message, Name, ParameterValue, Publisher, ServiceMapping, ServiceTypeName,
+    Message, MessageInfo, Name, ParameterValue, Publisher, RmwRequestId, Server, ServiceMapping,
+    ServiceTypeName, Subscription,
 };
-use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosNode};
-use futures::StreamExt;
+use boxpush_node::{ros_log, topic, NodeError, NodeParameters, RosLogger, RosNode};
+use futures::{Stream, StreamExt};
 use serde::{Deserialize, Serialize};
 
-use crate::lockstep::{Lockstep, Verdict};
+use crate::lockstep::Verdict;
 use crate::markers::{
     box_transform, moving_markers, scenery_markers, trace_markers, trace_width_m, TRACE_EVERY_STEPS,
 };
-use crate::{BoxWorld, Observation, Region, StepOutcome, WorldError, WorldParams};
+use crate::stepper::{ClosedStep, WorldStepper};
+use crate::{BoxWorld, Region, WorldError, WorldParams};
 
 /// The node's name (no namespace: `/box_world`).
 pub const NODE_NAME: &str = "box_world";
@@ -225,27 +231,6 @@ fn node_options(
         })))
 }
 
-fn state_message(
-    episode: u32,
-    step: u32,
-    observation: &Observation,
-    world: &BoxWorld,
-    outcome: Option<&StepOutcome>,
-) -> BoxState {
-    let pose = world.pose();
-    BoxState {
-        episode,
-        step,
-        state: *observation,
-        x_m: pose.x_m,
-        y_m: pose.y_m,
-        heading_deg: pose.heading_deg,
-        reward: outcome.map_or(0.0, |o| o.reward.total),
-        done: outcome.is_some_and(|o| o.done),
-        success: outcome.is_some_and(|o| o.success),
-    }
-}
-
 async fn send<T: Serialize>(
     publisher: &Publisher<T>,
     topic_name: &str,
@@ -397,10 +382,48 @@ fn choice_subscription(
         })
 }
 
-/// Tracks which agents are absent, so the log says when one goes missing and when it is
-/// back rather than every step.
-struct AbsenceLog {
-    absent: Vec<bool>,
+/// The node's readers, writers and service, besides the markers'.
+struct Endpoints {
+    state_pub: Publisher<BoxState>,
+    rotation_pub: Publisher<RotationEvent>,
+    diagnostics_pub: Publisher<LockstepStatus>,
+    choices: Subscription<PushChoice>,
+    reset_server: Server<ResetRequest, ResetResponse>,
+}
+
+impl Endpoints {
+    /// The endpoints and the markers' publishers, created in this order.
+    fn new(
+        node: &mut boxpush_node::ros2_client::Node,
+        options: &WorldNodeOptions,
+    ) -> Result<(Self, Visuals), NodeError> {
+        let state_pub = topic::publisher::<BoxState>(node, STATE_TOPIC)?;
+        let rotation_pub = topic::publisher::<RotationEvent>(node, ROTATION_TOPIC)?;
+        let diagnostics_pub = topic::publisher::<LockstepStatus>(node, DIAGNOSTICS_TOPIC)?;
+        let choices = choice_subscription(node)?;
+        let visuals = Visuals::new(node, options)?;
+        let service_qos = boxpush_node::ros2_client::QosProfile::publisher_default()
+            .history(boxpush_node::ros2_client::qos::History::KeepLast { depth: 10 });
+        let service_name = Name::parse(RESET_SERVICE)
+            .map_err(|err| NodeError::dds(format!("naming {RESET_SERVICE}"), err))?;
+        let reset_server = node
+            .create_server::<ResetRequest, ResetResponse>(
+                ServiceMapping::Enhanced,
+                &service_name,
+                &ServiceTypeName::new(boxpush_msgs::PACKAGE_NAME, "ResetWorld"),
+                service_qos.clone(),
+                service_qos,
+            )
+            .map_err(|err| NodeError::dds(format!("creating the service {RESET_SERVICE}"), err))?;
+        let endpoints = Self {
+            state_pub,
+            rotation_pub,
+            diagnostics_pub,
+            choices,
+            reset_server,
+        };
+        Ok((endpoints, visuals))
+    }
 }
 
 /// Runs the node until the planned episodes are done or `stop` completes; `on_step` sees
@@ -411,13 +434,16 @@ pub async fn run<F: Future<Output = ()>>(
     stop: F,
     on_step: &mut dyn FnMut(&RotationEvent),
 ) -> Result<WorldRunSummary, WorldNodeError> {
-    let team_size = options.team_size;
+    let mut stepper = WorldStepper::new(
+        options.params.clone(),
+        options.team_size,
+        options.seed,
+        options.episodes,
+    )?;
     let live = Arc::new(LiveParams {
         pending: Mutex::new(options.params.clone()),
         publish_markers: AtomicBool::new(options.publish_markers),
     });
-    let mut world = BoxWorld::new(options.params.clone(), team_size, options.seed)?;
-    let mut running_params = options.params.clone();
     let mut ros = RosNode::start(
         options.domain_id,
         "/",
@@ -425,53 +451,101 @@ pub async fn run<F: Future<Output = ()>>(
         node_options(&options, &live)?,
     )?;
     let log = ros.logger();
-    let node = ros.node_mut();
-    let state_pub = topic::publisher::<BoxState>(node, STATE_TOPIC)?;
-    let rotation_pub = topic::publisher::<RotationEvent>(node, ROTATION_TOPIC)?;
-    let diagnostics_pub = topic::publisher::<LockstepStatus>(node, DIAGNOSTICS_TOPIC)?;
-    let choices = choice_subscription(node)?;
-    let mut visuals = Visuals::new(node, &options)?;
-    let markers_on = || live.publish_markers.load(Ordering::Relaxed);
-    let mut scenery_sent = false;
-    let service_qos = boxpush_node::ros2_client::QosProfile::publisher_default()
-        .history(boxpush_node::ros2_client::qos::History::KeepLast { depth: 10 });
-    let service_name = Name::parse(RESET_SERVICE)
-        .map_err(|err| NodeError::dds(format!("naming {RESET_SERVICE}"), err))?;
-    let reset_server = node
-        .create_server::<ResetRequest, ResetResponse>(
-            ServiceMapping::Enhanced,
-            &service_name,
-            &ServiceTypeName::new(boxpush_msgs::PACKAGE_NAME, "ResetWorld"),
-            service_qos.clone(),
-            service_qos,
-        )
-        .map_err(|err| NodeError::dds(format!("creating the service {RESET_SERVICE}"), err))?;
+    let (endpoints, mut visuals) = Endpoints::new(ros.node_mut(), &options)?;
     // Plain stderr, not the log: it must show whatever RUST_LOG filters out.
     eprintln!(
         "{WORLD_UP_LINE} on ROS domain {}: topics and service created, waiting for the team",
         options.domain_id
     );
-
-    if markers_on() {
+    let scenery_sent = live.publish_markers.load(Ordering::Relaxed);
+    if scenery_sent {
         visuals.publish_scenery(&options.params);
-        scenery_sent = true;
     }
     let mut stop = std::pin::pin!(stop);
-    let mut choice_stream = Box::pin(choices.async_stream());
-    let mut reset_stream = Box::pin(reset_server.receive_request_stream());
+    let mut choice_stream = Box::pin(endpoints.choices.async_stream());
+    let mut reset_stream = Box::pin(endpoints.reset_server.receive_request_stream());
+    let Some(team_seen_at_start) = wait_for_team(&ros, &log, &options, stop.as_mut()).await else {
+        drop((choice_stream, reset_stream));
+        drop((endpoints, log, visuals));
+        ros.shutdown().await;
+        return Ok(WorldRunSummary {
+            episodes: 0,
+            successes: 0,
+            status: stepper.status(),
+            stop: WorldStop::Stopped,
+            team_seen_at_start: false,
+            stepping_secs: 0.0,
+            undecodable_choices: 0,
+        });
+    };
+    let mut stepping = Stepping {
+        ros: &ros,
+        log: &log,
+        endpoints: &endpoints,
+        live: &live,
+        visuals: &mut visuals,
+        scenery_sent,
+    };
+    stepping.log_start(&options, &stepper);
+    let stepping_started = tokio::time::Instant::now();
+    let stop = stepping
+        .run_episodes(
+            &mut stepper,
+            stop.as_mut(),
+            on_step,
+            &mut choice_stream,
+            &mut reset_stream,
+        )
+        .await?;
+    let stepping_secs = stepping_started.elapsed().as_secs_f64();
+    ros_log!(
+        log,
+        Info,
+        "box_world: undecodable choice samples dropped: {}; marker and tf samples DDS would \
+         not take at once, dropped: {}",
+        stepper.undecodable_choices(),
+        visuals.dropped
+    );
+    // The last diagnostics, states and rotations must reach the readers before we leave.
+    // A reader on a busy host may have lost some; RustDDS repairs them after a heartbeat,
+    // sent every 100 ms while a reader is behind, so stay for a few (ros2-client does not
+    // expose the writers' wait for acknowledgments).
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    // Entities before the participant, or RustDDS complains about orphaned writers.
+    drop((reset_stream, choice_stream));
+    drop((endpoints, log, visuals));
+    ros.shutdown().await;
+    Ok(WorldRunSummary {
+        episodes: u64::from(stepper.episode()),
+        successes: stepper.successes(),
+        status: stepper.status(),
+        stop,
+        team_seen_at_start,
+        stepping_secs,
+        undecodable_choices: stepper.undecodable_choices(),
+    })
+}
 
-    // Wait for the team: every agent's choice publisher discovered, and as many state
-    // readers matched (plus the observers'), or the startup timeout.
+/// Waits for the team: every agent's choice publisher discovered, and as many state
+/// readers matched (plus the observers'), or the startup timeout. `Some(whether the whole
+/// team was seen)`, or `None` when `stop` came first.
+async fn wait_for_team<F: Future<Output = ()>>(
+    ros: &RosNode,
+    log: &RosLogger,
+    options: &WorldNodeOptions,
+    mut stop: Pin<&mut F>,
+) -> Option<bool> {
+    let team_size = options.team_size;
     let startup = Duration::from_secs_f64(options.params.lockstep.startup_timeout_s);
     let started = tokio::time::Instant::now();
-    let team_seen_at_start = loop {
+    loop {
         let writers = ros.node().publisher_count(PUSH_CHOICE_TOPIC);
         // By topic name: a GUID lookup errors until the spinner has seen our own writer.
         let readers = ros.node().subscription_count(STATE_TOPIC);
         if writers >= team_size && readers >= team_size + options.observers {
             // Discovery runs both ways: give the agents a moment to match our state writer.
             tokio::time::sleep(Duration::from_millis(200)).await;
-            break true;
+            return Some(true);
         }
         if started.elapsed() >= startup {
             ros_log!(
@@ -481,242 +555,233 @@ pub async fn run<F: Future<Output = ()>>(
                  the rest (they join at the next step they see)",
                 startup.as_secs_f64()
             );
-            break false;
+            return Some(false);
         }
         tokio::select! {
-            () = &mut stop => {
-                drop((choice_stream, reset_stream));
-                drop((state_pub, rotation_pub, diagnostics_pub, choices, reset_server, log, visuals));
-                ros.shutdown().await;
-                return Ok(WorldRunSummary {
-                    episodes: 0,
-                    successes: 0,
-                    status: Lockstep::new(team_size).status(Vec::new()),
-                    stop: WorldStop::Stopped,
-                    team_seen_at_start: false,
-                    stepping_secs: 0.0,
-                    undecodable_choices: 0,
-                });
-            }
+            () = stop.as_mut() => return None,
             () = tokio::time::sleep(Duration::from_millis(20)) => {}
         }
-    };
-    ros_log!(
-        log,
-        Info,
-        "box_world: team of {team_size}, seed {}, {} episodes, choice timeout {} ms",
-        options.seed,
-        options
-            .episodes
-            .map_or("unlimited".to_owned(), |e| e.to_string()),
-        running_params.lockstep.choice_timeout_ms
-    );
+    }
+}
 
-    let mut lockstep = Lockstep::new(team_size);
-    let mut absence = AbsenceLog {
-        absent: vec![false; team_size],
-    };
-    let (mut episode, mut successes, mut resets_in_world) = (0u32, 0u64, 0u64);
-    let mut undecodable_choices = 0u64;
-    let mut world_seed = options.seed;
-    let stepping_started = tokio::time::Instant::now();
-    let result: Result<WorldStop, WorldNodeError> = 'episodes: loop {
-        if options
-            .episodes
-            .is_some_and(|planned| u64::from(episode) >= planned)
-        {
-            break Ok(WorldStop::EpisodesDone);
-        }
-        // A parameter change takes effect here: a new world at the old one's place in its
-        // random stream.
-        let pending = live.pending.lock().map(|p| p.clone()).ok();
-        if let Some(pending) = pending.filter(|p| *p != running_params) {
-            let mut rebuilt = BoxWorld::new(pending.clone(), team_size, world_seed)?;
-            for _ in 0..resets_in_world {
-                rebuilt.reset();
+/// How a step's collection of choices ended.
+enum Collected {
+    /// Every choice is in, or the timeout passed.
+    Closed,
+    /// A reset request: a new episode starts.
+    Reset,
+    /// The caller's stop.
+    Stopped,
+}
+
+/// The node while it steps: what it publishes on and logs to.
+struct Stepping<'a> {
+    ros: &'a RosNode,
+    log: &'a RosLogger,
+    endpoints: &'a Endpoints,
+    live: &'a LiveParams,
+    visuals: &'a mut Visuals,
+    /// The scenery of the running parameters is out.
+    scenery_sent: bool,
+}
+
+impl Stepping<'_> {
+    fn markers_on(&self) -> bool {
+        self.live.publish_markers.load(Ordering::Relaxed)
+    }
+
+    fn log_start(&self, options: &WorldNodeOptions, stepper: &WorldStepper) {
+        ros_log!(
+            self.log,
+            Info,
+            "box_world: team of {}, seed {}, {} episodes, choice timeout {} ms",
+            options.team_size,
+            options.seed,
+            options
+                .episodes
+                .map_or("unlimited".to_owned(), |e| e.to_string()),
+            stepper.running_params().lockstep.choice_timeout_ms
+        );
+    }
+
+    /// Episodes until the planned ones are done or `stop`.
+    async fn run_episodes<F, C, R, CE, RE>(
+        &mut self,
+        stepper: &mut WorldStepper,
+        mut stop: Pin<&mut F>,
+        on_step: &mut dyn FnMut(&RotationEvent),
+        choices: &mut C,
+        resets: &mut R,
+    ) -> Result<WorldStop, WorldNodeError>
+    where
+        F: Future<Output = ()>,
+        C: Stream<Item = Result<(PushChoice, MessageInfo), CE>> + Unpin,
+        R: Stream<Item = Result<(RmwRequestId, ResetRequest), RE>> + Unpin,
+        CE: std::fmt::Display,
+    {
+        'episodes: loop {
+            // A parameter change takes effect here: a new world at the old one's place in
+            // its random stream.
+            let asked = self.live.pending.lock().map(|p| p.clone()).ok();
+            let Some((state, rebuilt)) = stepper.begin_episode(asked)? else {
+                return Ok(WorldStop::EpisodesDone);
+            };
+            if rebuilt {
+                self.scenery_sent = false;
+                let episode = stepper.episode();
+                ros_log!(
+                    self.log,
+                    Info,
+                    "new parameters take effect from episode {episode}"
+                );
             }
-            world = rebuilt;
-            running_params = pending;
-            scenery_sent = false;
-            ros_log!(
-                log,
-                Info,
-                "new parameters take effect from episode {episode}"
-            );
+            send(&self.endpoints.state_pub, STATE_TOPIC, state).await?;
+            if self.markers_on() {
+                if !self.scenery_sent {
+                    self.visuals.publish_scenery(stepper.running_params());
+                    self.scenery_sent = true;
+                }
+                self.visuals.look_for_viewers(self.ros.node());
+                self.visuals.publish_moving(stepper.world(), 0, &[]);
+            }
+            loop {
+                stepper.begin_step();
+                match self
+                    .collect(stepper, stop.as_mut(), choices, resets)
+                    .await?
+                {
+                    Collected::Closed => {}
+                    Collected::Reset => continue 'episodes,
+                    Collected::Stopped => return Ok(WorldStop::Stopped),
+                }
+                let closed = stepper
+                    .close_step()
+                    .map_err(|err| WorldNodeError::World(err.to_string()))?;
+                on_step(&closed.event);
+                self.publish_step(stepper, &closed).await?;
+                if closed.done {
+                    break;
+                }
+                // Let the spinner (parameter and reset services) in even when every choice
+                // is always already waiting.
+                tokio::task::yield_now().await;
+            }
         }
-        let timeout = Duration::from_millis(u64::from(running_params.lockstep.choice_timeout_ms));
-        let mut observation = world.reset();
-        resets_in_world += 1;
-        let mut step = 0u32;
+    }
+
+    /// Collects the choices of the current step until all are in or the choice timeout
+    /// passes, answering a reset request (which abandons the episode) and `stop`.
+    async fn collect<F, C, R, CE, RE>(
+        &self,
+        stepper: &mut WorldStepper,
+        mut stop: Pin<&mut F>,
+        choices: &mut C,
+        resets: &mut R,
+    ) -> Result<Collected, WorldNodeError>
+    where
+        F: Future<Output = ()>,
+        C: Stream<Item = Result<(PushChoice, MessageInfo), CE>> + Unpin,
+        R: Stream<Item = Result<(RmwRequestId, ResetRequest), RE>> + Unpin,
+        CE: std::fmt::Display,
+    {
+        let deadline = tokio::time::sleep(stepper.choice_timeout());
+        let mut deadline = std::pin::pin!(deadline);
+        let log = self.log;
+        while !stepper.is_complete() {
+            tokio::select! {
+                biased;
+                () = stop.as_mut() => return Ok(Collected::Stopped),
+                request = resets.next() => {
+                    let Some(Ok((id, ResetRequest(request)))) = request else { continue };
+                    let episode = stepper.reset(request.seed)?;
+                    let response = ResetResponse(ResetWorldResponse { accepted: true, episode });
+                    if let Err(err) = self.endpoints.reset_server.send_response(id, response) {
+                        ros_log!(log, Warn, "answering {RESET_SERVICE}: {err}");
+                    }
+                    ros_log!(log, Info, "reset with seed {}: episode {episode} starts", request.seed);
+                    return Ok(Collected::Reset);
+                }
+                choice = choices.next() => match choice {
+                    Some(Ok((choice, _info))) => {
+                        if let Verdict::Rejected { why, first_of_kind: true } = stepper.offer(&choice) {
+                            ros_log!(log,
+                                Warn,
+                                "dropped a choice that {} ({choice:?}); further ones of this \
+                                 kind are counted on {DIAGNOSTICS_TOPIC}, not logged",
+                                why.describe()
+                            );
+                        }
+                    }
+                    Some(Err(err)) => {
+                        if stepper.undecodable_choice() {
+                            ros_log!(log,
+                                Warn,
+                                "dropped a sample on {PUSH_CHOICE_TOPIC} that does not decode \
+                                 as a PushChoice ({err}); further ones are counted, not logged"
+                            );
+                        }
+                    }
+                    None => break,
+                },
+                () = &mut deadline => break,
+            }
+        }
+        Ok(Collected::Closed)
+    }
+
+    /// A closed step out: the next state first (the agents decide while the world does
+    /// its bookkeeping; their choices wait in the reader until the next step's collection
+    /// begins), the rotation event, the markers, who went missing or came back, and the
+    /// diagnostics.
+    async fn publish_step(
+        &mut self,
+        stepper: &WorldStepper,
+        closed: &ClosedStep,
+    ) -> Result<(), NodeError> {
+        let endpoints = self.endpoints;
+        send(&endpoints.state_pub, STATE_TOPIC, closed.state.clone()).await?;
         send(
-            &state_pub,
-            STATE_TOPIC,
-            state_message(episode, step, &observation, &world, None),
+            &endpoints.rotation_pub,
+            ROTATION_TOPIC,
+            closed.event.clone(),
         )
         .await?;
-        if markers_on() {
-            if !scenery_sent {
-                visuals.publish_scenery(&running_params);
-                scenery_sent = true;
+        let step = closed.state.step;
+        if self.markers_on() {
+            if step.is_multiple_of(WATCH_CHECK_STEPS) {
+                self.visuals.look_for_viewers(self.ros.node());
             }
-            visuals.look_for_viewers(ros.node());
-            visuals.publish_moving(&world, step, &[]);
+            self.visuals
+                .publish_moving(stepper.world(), step, &closed.absent);
         }
-        loop {
-            lockstep.begin(episode, step);
-            let deadline = tokio::time::sleep(timeout);
-            let mut deadline = std::pin::pin!(deadline);
-            while !lockstep.is_complete() {
-                tokio::select! {
-                    biased;
-                    () = &mut stop => break 'episodes Ok(WorldStop::Stopped),
-                    request = reset_stream.next() => {
-                        let Some(Ok((id, ResetRequest(request)))) = request else { continue };
-                        world_seed = request.seed;
-                        world = BoxWorld::new(running_params.clone(), team_size, world_seed)?;
-                        resets_in_world = 0;
-                        episode = episode.saturating_add(1);
-                        let response = ResetResponse(ResetWorldResponse { accepted: true, episode });
-                        if let Err(err) = reset_server.send_response(id, response) {
-                            ros_log!(log, Warn, "answering {RESET_SERVICE}: {err}");
-                        }
-                        ros_log!(log, Info, "reset with seed {world_seed}: episode {episode} starts");
-                        continue 'episodes;
-                    }
-                    choice = choice_stream.next() => match choice {
-                        Some(Ok((choice, _info))) => {
-                            if let Verdict::Rejected { why, first_of_kind: true } = lockstep.offer(&choice) {
-                                ros_log!(log,
-                                    Warn,
-                                    "dropped a choice that {} ({choice:?}); further ones of this \
-                                     kind are counted on {DIAGNOSTICS_TOPIC}, not logged",
-                                    why.describe()
-                                );
-                            }
-                        }
-                        Some(Err(err)) => {
-                            undecodable_choices += 1;
-                            if undecodable_choices == 1 {
-                                ros_log!(log,
-                                    Warn,
-                                    "dropped a sample on {PUSH_CHOICE_TOPIC} that does not decode \
-                                     as a PushChoice ({err}); further ones are counted, not logged"
-                                );
-                            }
-                        }
-                        None => break,
-                    },
-                    () = &mut deadline => break,
-                }
+        let (episode, pushed_step) = (closed.event.episode, closed.pushed_step);
+        let timeout = stepper.choice_timeout();
+        for change in &closed.presence {
+            let id = change.agent;
+            if change.absent {
+                ros_log!(
+                    self.log,
+                    Warn,
+                    "agent {id} sent no choice for episode {episode} step {pushed_step} \
+                     within {} ms: counted as not pushing until it answers again",
+                    timeout.as_millis()
+                );
+            } else {
+                ros_log!(
+                    self.log,
+                    Info,
+                    "agent {id} is back at episode {episode} step {pushed_step}"
+                );
             }
-            let rejected_before = lockstep.rejected_total();
-            let (regions, absent) = lockstep.close();
-            let before = world.pose();
-            let outcome = world
-                .step_with_absent(regions)
-                .map_err(|err| WorldNodeError::World(err.to_string()))?;
-            let unit_deg = running_params.unit_rotation_deg();
-            let event = RotationEvent {
-                episode,
-                step,
-                rotation_deg: f64::from(outcome.rotation_units) * unit_deg,
-                box_x_m: before.x_m,
-                box_y_m: before.y_m,
-                heading_deg: before.heading_deg,
-                collided: outcome.collided,
-                team_size: team_size as u32,
-                pushing_agents: (team_size - absent.len()) as u32,
-            };
-            on_step(&event);
-            // The next state first: the agents decide while the world does its bookkeeping.
-            // Their choices wait in the reader until the next step's collection begins.
-            observation = outcome.observation;
-            let pushed_step = step;
-            step += 1;
+        }
+        if let Some(status) = &closed.diagnostics {
             send(
-                &state_pub,
-                STATE_TOPIC,
-                state_message(episode, step, &observation, &world, Some(&outcome)),
+                &endpoints.diagnostics_pub,
+                DIAGNOSTICS_TOPIC,
+                status.clone(),
             )
             .await?;
-            send(&rotation_pub, ROTATION_TOPIC, event).await?;
-            if markers_on() {
-                if step.is_multiple_of(WATCH_CHECK_STEPS) {
-                    visuals.look_for_viewers(ros.node());
-                }
-                visuals.publish_moving(&world, step, &absent);
-            }
-            for id in 0..team_size {
-                let now_absent = absent.contains(&(id as u32));
-                if now_absent != absence.absent[id] {
-                    absence.absent[id] = now_absent;
-                    if now_absent {
-                        ros_log!(
-                            log,
-                            Warn,
-                            "agent {id} sent no choice for episode {episode} step {pushed_step} \
-                             within {} ms: counted as not pushing until it answers again",
-                            timeout.as_millis()
-                        );
-                    } else {
-                        ros_log!(
-                            log,
-                            Info,
-                            "agent {id} is back at episode {episode} step {pushed_step}"
-                        );
-                    }
-                }
-            }
-            let newly_rejected = lockstep.rejected_total() != rejected_before;
-            let report = !absent.is_empty() || newly_rejected || outcome.done;
-            if report {
-                send(&diagnostics_pub, DIAGNOSTICS_TOPIC, lockstep.status(absent)).await?;
-            }
-            if outcome.done {
-                successes += u64::from(outcome.success);
-                break;
-            }
-            // Let the spinner (parameter and reset services) in even when every choice is
-            // always already waiting.
-            tokio::task::yield_now().await;
         }
-        episode = episode.saturating_add(1);
-    };
-    let stepping_secs = stepping_started.elapsed().as_secs_f64();
-    let status = lockstep.status(Vec::new());
-    ros_log!(
-        log,
-        Info,
-        "box_world: undecodable choice samples dropped: {undecodable_choices}; marker and tf \
-         samples DDS would not take at once, dropped: {}",
-        visuals.dropped
-    );
-    // The last diagnostics, states and rotations must reach the readers before we leave.
-    // A reader on a busy host may have lost some; RustDDS repairs them after a heartbeat,
-    // sent every 100 ms while a reader is behind, so stay for a few (ros2-client does not
-    // expose the writers' wait for acknowledgments).
-    tokio::time::sleep(Duration::from_millis(500)).await;
-    // Entities before the participant, or RustDDS complains about orphaned writers.
-    drop(reset_stream);
-    drop(choice_stream);
-    drop((
-        state_pub,
-        rotation_pub,
-        diagnostics_pub,
-        choices,
-        reset_server,
-        log,
-        visuals,
-    ));
-    ros.shutdown().await;
-    let stop = result?;
-    Ok(WorldRunSummary {
-        episodes: u64::from(episode),
-        successes,
-        status,
-        stop,
-        team_seen_at_start,
-        stepping_secs,
-        undecodable_choices,
-    })
+        Ok(())
+    }
 }
