@@ -1,7 +1,8 @@
 //! `boxpush sweep` and `boxpush sweep merge`: shards merged equal the
 //! unsharded sweep byte for byte, a second run trains nothing and a removed
 //! cell is trained again to the same numbers, the prediction's source is
-//! stated, and bad arguments are refused before anything is written.
+//! stated, and bad arguments (a report with a renamed column among them) are
+//! refused before anything is written.
 //!
 //! Every sweep here uses `train_cli::tiny_config` (a 16-unit network,
 //! 30-step episodes, 6 episodes per cell), so the module takes seconds.
@@ -110,6 +111,30 @@ fn shards_merged_equal_the_whole_sweep_and_a_rerun_trains_nothing() {
     assert_eq!(verdict["prediction"]["optimal_team_size"], 2);
     assert_eq!(verdict["prediction"]["measured"], true);
     assert!(verdict["agree"].is_boolean(), "{verdict}");
+
+    // A report whose entropy.csv has a renamed column is refused before any training,
+    // naming the file and the column.
+    let renamed = dir.join("renamed_report");
+    std::fs::create_dir_all(&renamed).expect("renamed_report");
+    let report_dir = Path::new(report);
+    std::fs::copy(report_dir.join("report.json"), renamed.join("report.json")).expect("copy");
+    let entropy =
+        read(&report_dir.join("entropy.csv")).replacen("effective_entropy_bits", "ee_bits", 1);
+    std::fs::write(renamed.join("entropy.csv"), entropy).expect("entropy.csv");
+    let refused = sweep(
+        dir,
+        &config,
+        "refused",
+        &["--predict-report", renamed.to_str().expect("utf-8")],
+    );
+    let stderr = text(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("renamed_report/entropy.csv")
+            && stderr.contains("missing field `effective_entropy_bits`"),
+        "{stderr}"
+    );
+    assert!(!dir.join("refused").exists());
 
     // Two shards, each in its own folder, share out the cells.
     let mut shard_cells = Vec::new();
