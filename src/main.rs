@@ -7,6 +7,11 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // First, while this is the only thread: a process that `launch` or `predict` started
+    // dies with it (boxpush_supervisor).
+    if let Err(err) = boxpush_supervisor::die_with_parent() {
+        eprintln!("boxpush: warning: cannot ask to stop with the parent process: {err}");
+    }
     // Before anything starts a second thread (see the cpu module).
     boxpush_agent::cpu::pin_kernels();
     boxpush_agent::cpu::keep_freed_memory();

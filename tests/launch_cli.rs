@@ -7,7 +7,8 @@
 //! ROS domain ids taken here: 80 (equivalence), 81 (Ctrl-C), 82 (a crashed agent), 83
 //! (hostile choices), 84 (an agent started by hand), 85 (parameters), 86 (live and offline
 //! analysis), 87 (an agent's decisions), 88 (absent, dead, stalled and restarted agents),
-//! 89 (train mode), 79 (the reset service), 98 (a world that never comes up).
+//! 89 (train mode), 79 (the reset service), 98 (a world that never comes up), 77 (launch
+//! killed).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -149,6 +150,39 @@ fn ctrl_c_stops_every_node_cleanly() {
     // The world wrote its step log on the way out.
     let steps = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
     assert!(steps.lines().count() > 10, "{steps}");
+}
+
+#[test]
+fn the_nodes_stop_cleanly_when_launch_is_killed() {
+    // SIGKILL gives launch no chance to stop its nodes: they stop because the kernel
+    // tells each (PR_SET_PDEATHSIG: SIGTERM), and finish their files as at a stop.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let weights = greedy_weights(d, 2);
+    let mut run = launch(d, &weights, 0, 0, 77, &[]);
+    wait_until_stepping(d, &mut run);
+    let nodes: Vec<u32> = [agent_pid(0, 77), agent_pid(1, 77), node_pid(&["world"], 77)]
+        .into_iter()
+        .map(|pid| pid.expect("a node of the launch is running"))
+        .collect();
+    assert!(signal_pid(run.child.id(), "KILL"));
+    let _ = run.child.wait();
+    // A zombie (exited, not yet reaped by its new parent) has no command line.
+    let alive = |pid: &u32| {
+        std::fs::read(format!("/proc/{pid}/cmdline")).is_ok_and(|line| !line.is_empty())
+    };
+    let start = Instant::now();
+    while nodes.iter().any(alive) {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "nodes outlived launch: {nodes:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let summary = world_summary(d);
+    assert!(summary.contains("stopped by signal"), "{summary}");
+    let steps = std::fs::read_to_string(d.join("launch/steps.csv")).expect("steps.csv");
+    assert!(steps.lines().count() > 1, "{steps}");
 }
 
 #[test]

@@ -300,7 +300,18 @@ fn bad_input_is_refused_naming_the_file() {
     .expect("write");
     assert_refused(
         &render(&bad_row, &[]),
-        &["bad_row.csv", "line 3", "box_y_m `x`"],
+        &["bad_row.csv", "line 3", "column `box_y_m`"],
+    );
+    // A step log whose column was renamed: the column it lacks is named.
+    let renamed = dir.path().join("renamed.csv");
+    std::fs::write(
+        &renamed,
+        "run,step,box_x_m,box_y_m,heading_deg,rotation_deg,hit\n0,0,4,5,0,5,0\n",
+    )
+    .expect("write");
+    assert_refused(
+        &render(&renamed, &[]),
+        &["renamed.csv", "line 1", "no column `collided`"],
     );
     let missing = dir.path().join("missing.csv");
     assert_refused(&render(&missing, &[]), &["missing.csv", "does not exist"]);

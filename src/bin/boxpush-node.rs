@@ -5,6 +5,11 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // First, while this is the only thread: a process that `launch` or `predict` started
+    // dies with it (boxpush_supervisor).
+    if let Err(err) = boxpush_supervisor::die_with_parent() {
+        eprintln!("boxpush-node: warning: cannot ask to stop with the parent process: {err}");
+    }
     // The same process settings as `boxpush`, so a node behaves alike in either program;
     // pinning only sets variables (no libtorch is loaded here to read them).
     boxpush_agent::cpu::pin_kernels();

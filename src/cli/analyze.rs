@@ -10,18 +10,13 @@ use anyhow::anyhow;
 use boxpush_analyst::bootstrap::ThresholdBootstrap;
 use boxpush_analyst::offline::{
     analyse_bags, read_bags, write_bag_analysis, write_bootstrap, BagAnalysis, BagsRead,
-    OfflineError, OpenedBag,
 };
-use boxpush_analyst::{
-    action_map_file_name, ActionMaps, AnalysisReport, FieldDrawing, LabelledPolygon,
-};
+use boxpush_analyst::{action_map_file_name, ActionMaps, AnalysisReport};
 use boxpush_config::TaskConfig;
-use boxpush_recorder::{BagError, ReadOptions};
 use clap::Args;
 
+use super::scene::field_drawing;
 use super::{load_config, resolve_config, Failure};
-
-pub(super) use boxpush_analyst::offline::locate;
 
 /// Action maps, the rotation threshold and effective entropy from a bag.
 ///
@@ -80,35 +75,6 @@ fn bag_name(bag: &Path) -> String {
         .unwrap_or_else(|| "bag".to_owned())
 }
 
-/// A bag error as a CLI failure: a bad, foreign or damaged bag is the
-/// user's input (exit status 2).
-pub(super) fn bag_failure(err: BagError) -> Failure {
-    if err.is_bad_input() {
-        Failure::bad_input(err)
-    } else {
-        Failure::from(anyhow::Error::from(err))
-    }
-}
-
-/// An offline-analysis error as a CLI failure: the input's fault (exit status 2) or the
-/// system's.
-fn offline_failure(err: OfflineError) -> Failure {
-    if err.is_bad_input() {
-        Failure::bad_input(err)
-    } else {
-        Failure::from(anyhow::Error::from(err))
-    }
-}
-
-/// Opens a bag as `analyze` does (see [`boxpush_analyst::offline::open_bag`]).
-pub(super) fn open_bag(
-    bag: &Path,
-    options: ReadOptions,
-    partial: bool,
-) -> Result<OpenedBag, Failure> {
-    boxpush_analyst::offline::open_bag(bag, options, partial).map_err(offline_failure)
-}
-
 /// Empty action maps with the config's unit rotation, field and action-map settings.
 fn action_maps(config: &TaskConfig, config_path: &Path) -> Result<ActionMaps, Failure> {
     let world = config.world();
@@ -132,10 +98,10 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
     let config = load_config(&config_path)?;
     let mut maps = action_maps(&config, &config_path)?;
     let read =
-        read_bags(&args.bags, &mut maps, args.partial, &config_path).map_err(offline_failure)?;
+        read_bags(&args.bags, &mut maps, args.partial, &config_path).map_err(Failure::from)?;
     // Too few runs is not bad input: the counts and the rule's reading are written, with
     // "threshold not determined" instead of a threshold and an optimum.
-    let analysis = analyse_bags(&maps, config.entropy(), &read).map_err(offline_failure)?;
+    let analysis = analyse_bags(&maps, config.entropy(), &read).map_err(Failure::from)?;
     let out_dir = args.out_dir.unwrap_or_else(|| {
         PathBuf::from("runs")
             .join("analyze")
@@ -143,7 +109,7 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
     });
     let source = read.source();
     let written = write_bag_analysis(&out_dir, &analysis, &maps, &field_drawing(&config), &source)
-        .map_err(offline_failure)?;
+        .map_err(Failure::from)?;
     print_summary(
         &read,
         &maps,
@@ -161,7 +127,7 @@ pub fn run(args: AnalyzeArgs) -> Result<(), Failure> {
                     args.bootstrap,
                     args.bootstrap_seed,
                 )
-                .map_err(offline_failure)?;
+                .map_err(Failure::from)?;
                 print_stability(&stability, report, args.bootstrap);
             }
             BagAnalysis::Undetermined(_) => {
@@ -222,48 +188,6 @@ fn print_stability(stability: &ThresholdBootstrap, report: &AnalysisReport, resa
     // The shares only redraw these runs; the rates' intervals say what they cannot.
     if let Some(note) = report.threshold.range_note(report.unit_rotation_deg) {
         println!("            but the bootstrap cannot move a count no run shows: {note}");
-    }
-}
-
-/// A wall segment drawn as a rectangle `thickness` wide (a polygon needs
-/// three corners).
-fn wall_outline([x0, y0, x1, y1]: [f64; 4], thickness: f64) -> Vec<(f64, f64)> {
-    let (dx, dy) = (x1 - x0, y1 - y0);
-    let length = dx.hypot(dy).max(f64::MIN_POSITIVE);
-    let (nx, ny) = (
-        -dy / length * thickness / 2.0,
-        dx / length * thickness / 2.0,
-    );
-    vec![
-        (x0 + nx, y0 + ny),
-        (x1 + nx, y1 + ny),
-        (x1 - nx, y1 - ny),
-        (x0 - nx, y0 - ny),
-    ]
-}
-
-/// The config's field, as the action maps draw it: its walls (the authors'
-/// world has inner ones), the obstacle, the finish line, the goal and the box
-/// at its start pose.
-pub(super) fn field_drawing(config: &TaskConfig) -> FieldDrawing {
-    let scenery = boxpush_box_world::scenery(config.world());
-    FieldDrawing {
-        title: None,
-        width_m: scenery.width_m,
-        height_m: scenery.height_m,
-        disc_centre_m: scenery.disc_centre_m,
-        disc_radius_m: scenery.disc_radius_m,
-        finish_x_m: scenery.finish_x_m,
-        goal_m: scenery.goal_m,
-        box_corners_m: scenery.start_box_m,
-        extra_polygons: scenery
-            .walls_m
-            .iter()
-            .map(|w| LabelledPolygon {
-                label: String::new(),
-                corners_m: wall_outline(*w, scenery.width_m / 600.0),
-            })
-            .collect(),
     }
 }
 

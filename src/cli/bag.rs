@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use boxpush_recorder::{
-    default_recovery_dir, recover, BagError, BagInfo, BagReader, ReadOptions, RecoveryReport,
+    default_recovery_dir, recover, BagInfo, BagReader, ReadOptions, RecoveryReport,
 };
 use clap::{Args, Subcommand};
 
@@ -55,25 +55,15 @@ pub fn run(command: BagCommand) -> Result<(), Failure> {
     }
 }
 
-/// A bag error as a CLI failure: a bad, foreign or damaged bag is the user's input (exit
-/// status 2); the message names the file.
-fn failure(err: BagError) -> Failure {
-    if err.is_bad_input() {
-        Failure::bad_input(err)
-    } else {
-        Failure::from(anyhow::Error::from(err))
-    }
-}
-
 fn info(args: InfoArgs) -> Result<(), Failure> {
     // Partial: `info` describes any bag; foreign topics are shown as skipped.
-    let reader = BagReader::open_with(&args.path, ReadOptions::partial()).map_err(failure)?;
+    let reader = BagReader::open_with(&args.path, ReadOptions::partial()).map_err(Failure::from)?;
     print_info(reader.info());
     if args.check {
         let mut decoded = reader.decoded();
         let mut count = 0u64;
         for item in decoded.by_ref() {
-            item.map_err(failure)?;
+            item.map_err(Failure::from)?;
             count += 1;
         }
         if let Some(err) = decoded.first_decode_error() {
@@ -144,7 +134,7 @@ fn print_info(info: &BagInfo) {
 
 fn recover_bag(args: RecoverArgs) -> Result<(), Failure> {
     let out = args.out.unwrap_or_else(|| default_recovery_dir(&args.path));
-    let report = recover(&args.path, &out).map_err(failure)?;
+    let report = recover(&args.path, &out).map_err(Failure::from)?;
     print_recovery(&report);
     Ok(())
 }

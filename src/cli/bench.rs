@@ -467,7 +467,7 @@ fn render(args: RenderBenchArgs) -> Result<(), Failure> {
             half_y_m: box_y / 2.0,
         },
     };
-    let field = super::analyze::field_drawing(&config);
+    let field = super::scene::field_drawing(&config);
     let dir = tempfile::tempdir().context("creating a temporary folder")?;
     let out = dir.path().join("bench.gif");
     println!(

@@ -1,7 +1,6 @@
 //! `boxpush eval` and `boxpush baseline`: performance scores of a trained
 //! team run greedily, and of a team that pushes from random regions.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context};
@@ -60,30 +59,11 @@ pub struct BaselineArgs {
     step_log: Option<PathBuf>,
 }
 
-/// Header of the step log.
-pub const STEP_LOG_HEADER: &str = "run,step,box_x_m,box_y_m,heading_deg,rotation_deg,collided";
-
 fn check_runs(runs: u32) -> Result<(), Failure> {
     if runs == 0 {
         return Err(Failure::bad_input(anyhow!("--runs must be at least 1")));
     }
     Ok(())
-}
-
-/// Appends one step to the CSV text.
-pub fn log_step(log: &mut String, r: &StepRecord) {
-    // Writing into a String cannot fail.
-    let _ = writeln!(
-        log,
-        "{},{},{},{},{},{},{}",
-        r.run,
-        r.step,
-        r.box_x_m,
-        r.box_y_m,
-        r.heading_deg,
-        r.rotation_deg,
-        u8::from(r.collided)
-    );
 }
 
 fn print_score(what: &str, score: &Score) {
@@ -98,9 +78,10 @@ fn print_score(what: &str, score: &Score) {
     );
 }
 
-fn write_log(path: Option<&Path>, log: &str) -> Result<(), Failure> {
+/// Writes the steps to the step log at `path`, if one was asked for.
+fn write_log(path: Option<&Path>, steps: &[StepRecord]) -> Result<(), Failure> {
     if let Some(path) = path {
-        boxpush_files::write_bytes(path, log.as_bytes())
+        boxpush_files::csv::write_csv(path, steps)
             .with_context(|| format!("writing the step log {}", path.display()))?;
         println!("wrote {}", path.display());
     }
@@ -121,15 +102,11 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
     let team_size = config.trainer().team_size as usize;
     let team =
         load_team(&args.weights, config.dqn(), team_size, &config_path).map_err(Failure::from)?;
-    let mut log = String::new();
+    let mut steps = Vec::new();
     let logging = args.step_log.is_some();
-    if logging {
-        log.push_str(STEP_LOG_HEADER);
-        log.push('\n');
-    }
     let score = evaluate_greedy(&team, config.world(), args.runs, args.seed, &mut |r| {
         if logging {
-            log_step(&mut log, r);
+            steps.push(*r);
         }
     })
     .map_err(Failure::from)?;
@@ -140,7 +117,7 @@ pub fn run(args: EvalArgs) -> Result<(), Failure> {
         args.seed
     );
     print_score("performance score", &score);
-    write_log(args.step_log.as_deref(), &log)
+    write_log(args.step_log.as_deref(), &steps)
 }
 
 pub fn run_baseline(args: BaselineArgs) -> Result<(), Failure> {
@@ -151,15 +128,11 @@ pub fn run_baseline(args: BaselineArgs) -> Result<(), Failure> {
     if team_size == 0 {
         return Err(Failure::bad_input(anyhow!("--team must be at least 1")));
     }
-    let mut log = String::new();
+    let mut steps = Vec::new();
     let logging = args.step_log.is_some();
-    if logging {
-        log.push_str(STEP_LOG_HEADER);
-        log.push('\n');
-    }
     let score = evaluate_random(config.world(), team_size, args.runs, args.seed, &mut |r| {
         if logging {
-            log_step(&mut log, r);
+            steps.push(*r);
         }
     })
     .map_err(Failure::from)?;
@@ -170,5 +143,5 @@ pub fn run_baseline(args: BaselineArgs) -> Result<(), Failure> {
         args.seed
     );
     print_score("random-team score", &score);
-    write_log(args.step_log.as_deref(), &log)
+    write_log(args.step_log.as_deref(), &steps)
 }

@@ -28,7 +28,7 @@ pub fn run(args: FieldArgs) -> Result<(), Failure> {
     let config_path = resolve_config(args.config);
     let config = load_config(&config_path)?;
     let world = config.world();
-    let mut drawing = super::analyze::field_drawing(&config);
+    let mut drawing = super::scene::field_drawing(&config);
     drawing.title = Some(format!(
         "{} task field",
         config_path

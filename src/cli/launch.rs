@@ -6,21 +6,23 @@
 //! `launch_scripts/` holds the same launch as a ROS 2 Python launch file and a shell script.
 
 use std::path::{Path, PathBuf};
-use std::process::{ExitStatus, Stdio};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, Context as _};
 use boxpush_box_world::node::WORLD_UP_LINE;
 use boxpush_node::{parse_domain_id, ShutdownSignals};
+use boxpush_supervisor::{describe, stop_all, Child};
 use clap::Args;
-use tokio::process::{Child, Command};
 
-use super::nodes::{config_for, resolve_domain, team_size, ModeArg};
+use super::args::{config_for, resolve_domain, team_size, ModeArg};
 use super::{load_config, Failure};
 
 /// How long stopped nodes get to finish (bags, logs, the analyst's last report) before
 /// they are killed.
 const STOP_GRACE: Duration = Duration::from_secs(30);
+
+/// How often launch looks for a node that exited and for the world's up line.
+const WATCH_EVERY: Duration = Duration::from_millis(50);
 
 /// Run the world, N agent processes and the analyst as separate ROS 2 nodes.
 ///
@@ -98,93 +100,317 @@ enum Stopped {
     WorldNeverCameUp,
 }
 
-struct NodeProcess {
-    name: String,
-    log: PathBuf,
-    child: Child,
-    status: Option<ExitStatus>,
+/// A launch, its arguments resolved and checked.
+struct Plan {
+    args: LaunchArgs,
+    config_arg: String,
+    team: u32,
+    domain_id: u16,
+    world_up_timeout: Duration,
+    out: PathBuf,
+    logs: PathBuf,
 }
 
-fn spawn(name: &str, args: &[String], logs: &Path) -> Result<NodeProcess, Failure> {
-    // `boxpush-node`: the same node code without libtorch, whose start-up cost a launch
-    // would otherwise pay once per node (docs/profile.md).
-    let exe = super::node_program()?;
-    let log = logs.join(format!("{name}.log"));
-    let file = std::fs::File::create(&log)
-        .with_context(|| format!("creating the log file {}", log.display()))?;
-    let err = file
-        .try_clone()
-        .with_context(|| format!("opening {} twice", log.display()))?;
-    let child = Command::new(exe)
-        .args(args)
-        .arg("--exit-with-parent")
-        .stdin(Stdio::null())
-        .stdout(file)
-        .stderr(err)
-        // Launch forwards SIGINT itself; a terminal's Ctrl-C must not reach them twice.
-        .process_group(0)
-        .kill_on_drop(true)
-        .spawn()
-        .with_context(|| format!("starting {name}"))?;
-    Ok(NodeProcess {
-        name: name.to_owned(),
-        log,
-        child,
-        status: None,
+pub fn run(args: LaunchArgs) -> Result<(), Failure> {
+    let plan = Plan::new(args)?;
+    std::fs::create_dir_all(&plan.logs)
+        .with_context(|| format!("creating the log folder {}", plan.logs.display()))?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async {
+        let mut signals = ShutdownSignals::install().map_err(anyhow::Error::from)?;
+        let mut nodes: Vec<Child> = Vec::new();
+        if let Err(failure) = plan.start_nodes(&mut nodes) {
+            stop_nodes(&mut nodes).await;
+            return Err(failure);
+        }
+        eprintln!(
+            "launch: {} nodes on ROS domain {}; logs in {}",
+            nodes.len(),
+            plan.domain_id,
+            plan.logs.display()
+        );
+        let outcome = watch(&mut nodes, &mut signals, plan.world_up_timeout).await;
+        stop_nodes(&mut nodes).await;
+        plan.conclude(outcome, &nodes)
     })
 }
 
-fn signal(process: &NodeProcess, signal: i32) {
-    if process.status.is_some() {
-        return;
-    }
-    if let Some(pid) = process.child.id() {
-        // A child that has just exited may be gone already; nothing to do then.
-        let _ = std::process::Command::new("kill")
-            .arg(format!("-{signal}"))
-            .arg(pid.to_string())
-            .status();
-    }
+/// Stops every node still running: SIGINT, then SIGKILL after [`STOP_GRACE`].
+async fn stop_nodes(nodes: &mut [Child]) {
+    stop_all(nodes, STOP_GRACE, |node| {
+        eprintln!(
+            "launch: {} did not stop within {STOP_GRACE:?} of SIGINT; killing it",
+            node.name()
+        )
+    })
+    .await;
 }
 
-fn describe(status: ExitStatus) -> String {
-    use std::os::unix::process::ExitStatusExt;
-    match (status.code(), status.signal()) {
-        (Some(code), _) => format!("exit status {code}"),
-        (None, Some(sig)) => format!("signal {sig}"),
-        _ => "an unknown status".to_owned(),
-    }
-}
-
-/// Stops every running node with SIGINT, then SIGKILL after the grace period.
-async fn stop_all(nodes: &mut [NodeProcess]) {
-    for node in nodes.iter() {
-        signal(node, 2);
-    }
-    let deadline = tokio::time::Instant::now() + STOP_GRACE;
-    for node in nodes.iter_mut() {
-        if node.status.is_some() {
-            continue;
+/// Waits for the world (the last node) to finish, a node to exit, or a signal; kills a
+/// world that has not come up within `world_up_timeout`.
+async fn watch(
+    nodes: &mut [Child],
+    signals: &mut ShutdownSignals,
+    world_up_timeout: Duration,
+) -> Result<(), Stopped> {
+    let world = nodes.len() - 1;
+    let world_up_deadline = tokio::time::Instant::now() + world_up_timeout;
+    let mut world_up = false;
+    loop {
+        tokio::select! {
+            signal = signals.recv() => {
+                eprintln!("launch: {signal}: stopping every node");
+                return Ok(());
+            }
+            () = tokio::time::sleep(WATCH_EVERY) => {}
         }
-        match tokio::time::timeout_at(deadline, node.child.wait()).await {
-            Ok(Ok(status)) => node.status = Some(status),
-            Ok(Err(err)) => tracing::warn!("waiting for {}: {err}", node.name),
-            Err(_) => {
+        let exited = nodes.iter_mut().position(|node| {
+            let running = node.status().is_none();
+            running && node.exited().is_some()
+        });
+        if !world_up {
+            world_up = node_log(&nodes[world]).is_some_and(|text| text.contains(WORLD_UP_LINE));
+            if !world_up && exited.is_none() && tokio::time::Instant::now() >= world_up_deadline {
+                // Stuck in RustDDS (see WORLD_UP_LINE): SIGINT would go unanswered.
+                nodes[world].kill().await;
+                return Err(Stopped::WorldNeverCameUp);
+            }
+        }
+        let Some(i) = exited else { continue };
+        let status = nodes[i].status().unwrap_or_default();
+        if i == world && status.success() {
+            return Ok(());
+        }
+        return Err(Stopped::Unexpectedly(format!(
+            "{} stopped unexpectedly ({}); see {}",
+            nodes[i].name(),
+            describe(status),
+            log_name(&nodes[i])
+        )));
+    }
+}
+
+fn node_log(node: &Child) -> Option<String> {
+    std::fs::read_to_string(node.log()?).ok()
+}
+
+fn log_name(node: &Child) -> String {
+    node.log()
+        .map_or_else(String::new, |p| p.display().to_string())
+}
+
+impl Plan {
+    /// Resolves and checks the arguments: the config, the team and its weights, the
+    /// agent ids named, the domain, the world's start-up time and the output folder.
+    fn new(args: LaunchArgs) -> Result<Self, Failure> {
+        let config_path = config_for(args.config.as_ref(), args.weights.as_ref());
+        let config = load_config(&config_path)?;
+        let team = team_size(args.team, &config)?;
+        check_team_args(&args, team)?;
+        let domain_id = resolve_domain(args.domain_id)?;
+        let world_up_timeout = Duration::try_from_secs_f64(args.world_up_timeout_s)
+            .ok()
+            .filter(|t| !t.is_zero())
+            .ok_or_else(|| {
+                Failure::bad_input(anyhow!(
+                    "--world-up-timeout-s {}: must be a number of seconds above 0",
+                    args.world_up_timeout_s
+                ))
+            })?;
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| default_out(&config_path));
+        Ok(Self {
+            config_arg: config_path.display().to_string(),
+            team,
+            domain_id,
+            world_up_timeout,
+            logs: out.join("logs"),
+            out,
+            args,
+        })
+    }
+
+    /// `--config C --team N --domain-id D`, then `extra`.
+    fn common(&self, extra: &[String]) -> Vec<String> {
+        let mut v = vec![
+            "--config".to_owned(),
+            self.config_arg.clone(),
+            "--team".to_owned(),
+            self.team.to_string(),
+            "--domain-id".to_owned(),
+            self.domain_id.to_string(),
+        ];
+        v.extend_from_slice(extra);
+        v
+    }
+
+    fn recorder_args(&self) -> Vec<String> {
+        vec![
+            "record".to_owned(),
+            "--out".to_owned(),
+            self.out.join("bag").display().to_string(),
+            "--domain-id".to_owned(),
+            self.domain_id.to_string(),
+        ]
+    }
+
+    fn analyst_args(&self) -> Vec<String> {
+        let mut v = vec![
+            "analyst".to_owned(),
+            "--config".to_owned(),
+            self.config_arg.clone(),
+            "--domain-id".to_owned(),
+            self.domain_id.to_string(),
+            "--episodes-per-report".to_owned(),
+            self.args.episodes_per_report.to_string(),
+            "--out-dir".to_owned(),
+            self.out.join("analyst").display().to_string(),
+        ];
+        if self.args.no_images {
+            v.push("--no-images".to_owned());
+        }
+        v
+    }
+
+    fn agent_args(&self, id: u32) -> Vec<String> {
+        let args = &self.args;
+        let mut v = vec!["agent".to_owned(), "--id".to_owned(), id.to_string()];
+        v.extend(
+            self.common(&[
+                "--mode".to_owned(),
+                match args.mode {
+                    ModeArg::Greedy => "greedy",
+                    ModeArg::Train => "train",
+                }
+                .to_owned(),
+                "--seed".to_owned(),
+                args.seed.to_string(),
+                "--log-file".to_owned(),
+                self.logs
+                    .join(format!("agent_{id}.node.log"))
+                    .display()
+                    .to_string(),
+            ]),
+        );
+        if let Some(dir) = &args.weights {
+            v.push("--weights".to_owned());
+            v.push(dir.display().to_string());
+        }
+        if args.publish_decisions.contains(&id) {
+            v.push("--publish-decisions".to_owned());
+        }
+        v
+    }
+
+    fn world_args(&self) -> Vec<String> {
+        let args = &self.args;
+        let mut v = vec!["world".to_owned()];
+        // The recorder and the analyst read the states too: the world waits for them
+        // as for the team, so the bag and the live analysis miss no first step.
+        let observers = usize::from(args.record) + usize::from(!args.no_analyst);
+        v.extend(self.common(&[
+            "--observers".to_owned(),
+            observers.to_string(),
+            "--episodes".to_owned(),
+            args.episodes.to_string(),
+            "--seed".to_owned(),
+            args.seed.to_string(),
+            "--step-log".to_owned(),
+            self.out.join("steps.csv").display().to_string(),
+        ]));
+        if args.no_markers {
+            v.push("--no-markers".to_owned());
+        }
+        v
+    }
+
+    /// Starts the recorder, the analyst, the agents (but those started by hand) and,
+    /// last, the world, each `boxpush-node` with its log in OUT/logs/<node>.log.
+    fn start_nodes(&self, nodes: &mut Vec<Child>) -> Result<(), Failure> {
+        // `boxpush-node`: the same node code without libtorch, whose start-up cost a
+        // launch would otherwise pay once per node (docs/profile.md).
+        let program = super::node_program()?;
+        let mut spawn = |name: &str, args: Vec<String>| -> Result<(), Failure> {
+            let log = self.logs.join(format!("{name}.log"));
+            let child =
+                Child::spawn(name, &program, &args, Some(&log)).map_err(anyhow::Error::from)?;
+            nodes.push(child);
+            Ok(())
+        };
+        if self.args.record {
+            spawn("recorder", self.recorder_args())?;
+        }
+        if !self.args.no_analyst {
+            spawn("analyst", self.analyst_args())?;
+        }
+        for id in 0..self.team {
+            if self.args.manual_agent.contains(&id) {
                 eprintln!(
-                    "launch: {} did not stop within {STOP_GRACE:?} of SIGINT; killing it",
-                    node.name
+                    "launch: agent {id} is yours to start; run:\n  {} {}",
+                    program.display(),
+                    self.agent_args(id).join(" ")
                 );
-                let _ = node.child.kill().await;
-                node.status = node.child.wait().await.ok();
+                continue;
+            }
+            spawn(&format!("agent_{id}"), self.agent_args(id))?;
+        }
+        spawn("world", self.world_args())
+    }
+
+    /// Launch's result from how the watch ended and how each node stopped.
+    fn conclude(&self, outcome: Result<(), Stopped>, nodes: &[Child]) -> Result<(), Failure> {
+        let failed: Vec<String> = nodes
+            .iter()
+            .filter_map(|node| match node.status() {
+                Some(status) if status.success() => None,
+                Some(status) => Some(format!(
+                    "{} ({}; see {})",
+                    node.name(),
+                    describe(status),
+                    log_name(node)
+                )),
+                None => Some(format!("{} (status unknown)", node.name())),
+            })
+            .collect();
+        match outcome {
+            Err(Stopped::WorldNeverCameUp) => Err(Failure::node_never_came_up(anyhow!(
+                "the world did not create its topics within {:?} (no \"{WORLD_UP_LINE}\" \
+                 in {}), so nothing ran: RustDDS 0.15.1 can deadlock while a node creates its \
+                 endpoints during heavy discovery (Atostek/RustDDS#440); run the same command again",
+                self.world_up_timeout,
+                nodes.last().map_or_else(String::new, log_name)
+            ))),
+            Err(Stopped::Unexpectedly(first)) => Err(Failure::from(anyhow!(
+                "{first}{}",
+                if failed.len() > 1 {
+                    format!("; not clean either: {}", failed.join(", "))
+                } else {
+                    String::new()
+                }
+            ))),
+            Ok(()) if !failed.is_empty() => Err(Failure::from(anyhow!(
+                "nodes that did not stop cleanly: {}",
+                failed.join(", ")
+            ))),
+            Ok(()) => {
+                println!(
+                    "launch: all {} nodes stopped cleanly; outputs in {}",
+                    nodes.len(),
+                    self.out.display()
+                );
+                Ok(())
             }
         }
     }
 }
 
-pub fn run(args: LaunchArgs) -> Result<(), Failure> {
-    let config_path = config_for(args.config.as_ref(), args.weights.as_ref());
-    let config = load_config(&config_path)?;
-    let team = team_size(args.team, &config)?;
+/// Refuses greedy mode without a weight file per agent, and agent ids not in the team.
+fn check_team_args(args: &LaunchArgs, team: u32) -> Result<(), Failure> {
     if args.mode == ModeArg::Greedy {
         let Some(dir) = &args.weights else {
             return Err(Failure::bad_input(anyhow!(
@@ -209,234 +435,19 @@ pub fn run(args: LaunchArgs) -> Result<(), Failure> {
             )));
         }
     }
-    let domain_id = resolve_domain(args.domain_id)?;
-    let world_up_timeout = Duration::try_from_secs_f64(args.world_up_timeout_s)
-        .ok()
-        .filter(|t| !t.is_zero())
-        .ok_or_else(|| {
-            Failure::bad_input(anyhow!(
-                "--world-up-timeout-s {}: must be a number of seconds above 0",
-                args.world_up_timeout_s
-            ))
-        })?;
-    let out = args.out.clone().unwrap_or_else(|| {
-        let stem = config_path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "config".into());
-        let secs = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        PathBuf::from("runs")
-            .join("launch")
-            .join(format!("{stem}__{secs}"))
-    });
-    let logs = out.join("logs");
-    std::fs::create_dir_all(&logs)
-        .with_context(|| format!("creating the log folder {}", logs.display()))?;
+    Ok(())
+}
 
-    let config_arg = config_path.display().to_string();
-    let common = |extra: &[String]| -> Vec<String> {
-        let mut v = vec![
-            "--config".to_owned(),
-            config_arg.clone(),
-            "--team".to_owned(),
-            team.to_string(),
-            "--domain-id".to_owned(),
-            domain_id.to_string(),
-        ];
-        v.extend_from_slice(extra);
-        v
-    };
-    let agent_args = |id: u32| -> Vec<String> {
-        let mut v = vec!["agent".to_owned(), "--id".to_owned(), id.to_string()];
-        v.extend(common(&[
-            "--mode".to_owned(),
-            match args.mode {
-                ModeArg::Greedy => "greedy",
-                ModeArg::Train => "train",
-            }
-            .to_owned(),
-            "--seed".to_owned(),
-            args.seed.to_string(),
-            "--log-file".to_owned(),
-            logs.join(format!("agent_{id}.node.log"))
-                .display()
-                .to_string(),
-        ]));
-        if let Some(dir) = &args.weights {
-            v.push("--weights".to_owned());
-            v.push(dir.display().to_string());
-        }
-        if args.publish_decisions.contains(&id) {
-            v.push("--publish-decisions".to_owned());
-        }
-        v
-    };
-
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the async runtime")?;
-    runtime.block_on(async {
-        let mut signals = ShutdownSignals::install().map_err(anyhow::Error::from)?;
-        let mut nodes: Vec<NodeProcess> = Vec::new();
-        let started = (|| -> Result<(), Failure> {
-            if args.record {
-                let v = vec![
-                    "record".to_owned(),
-                    "--out".to_owned(),
-                    out.join("bag").display().to_string(),
-                    "--domain-id".to_owned(),
-                    domain_id.to_string(),
-                ];
-                nodes.push(spawn("recorder", &v, &logs)?);
-            }
-            if !args.no_analyst {
-                let mut v = vec![
-                    "analyst".to_owned(),
-                    "--config".to_owned(),
-                    config_arg.clone(),
-                    "--domain-id".to_owned(),
-                    domain_id.to_string(),
-                    "--episodes-per-report".to_owned(),
-                    args.episodes_per_report.to_string(),
-                    "--out-dir".to_owned(),
-                    out.join("analyst").display().to_string(),
-                ];
-                if args.no_images {
-                    v.push("--no-images".to_owned());
-                }
-                nodes.push(spawn("analyst", &v, &logs)?);
-            }
-            for id in 0..team {
-                if args.manual_agent.contains(&id) {
-                    eprintln!(
-                        "launch: agent {id} is yours to start; run:\n  {} {}",
-                        super::node_program()
-                            .map(|p| p.display().to_string())
-                            .unwrap_or_else(|_| "boxpush-node".into()),
-                        agent_args(id).join(" ")
-                    );
-                    continue;
-                }
-                nodes.push(spawn(&format!("agent_{id}"), &agent_args(id), &logs)?);
-            }
-            let mut v = vec!["world".to_owned()];
-            // The recorder and the analyst read the states too: the world waits for them
-            // as for the team, so the bag and the live analysis miss no first step.
-            let observers = usize::from(args.record) + usize::from(!args.no_analyst);
-            v.extend(common(&[
-                "--observers".to_owned(),
-                observers.to_string(),
-                "--episodes".to_owned(),
-                args.episodes.to_string(),
-                "--seed".to_owned(),
-                args.seed.to_string(),
-                "--step-log".to_owned(),
-                out.join("steps.csv").display().to_string(),
-            ]));
-            if args.no_markers {
-                v.push("--no-markers".to_owned());
-            }
-            nodes.push(spawn("world", &v, &logs)?);
-            Ok(())
-        })();
-        if let Err(failure) = started {
-            stop_all(&mut nodes).await;
-            return Err(failure);
-        }
-        eprintln!(
-            "launch: {} nodes on ROS domain {domain_id}; logs in {}",
-            nodes.len(),
-            logs.display()
-        );
-        let world = nodes.len() - 1;
-        let world_up_deadline = tokio::time::Instant::now() + world_up_timeout;
-        let mut world_up = false;
-        // Wait for the world to finish, a node to exit, or a signal.
-        let outcome: Result<(), Stopped> = loop {
-            tokio::select! {
-                signal = signals.recv() => {
-                    eprintln!("launch: {signal}: stopping every node");
-                    break Ok(());
-                }
-                () = tokio::time::sleep(Duration::from_millis(50)) => {}
-            }
-            let mut exited = None;
-            for (i, node) in nodes.iter_mut().enumerate() {
-                if node.status.is_none() {
-                    if let Ok(Some(status)) = node.child.try_wait() {
-                        node.status = Some(status);
-                        exited = Some(i);
-                        break;
-                    }
-                }
-            }
-            if !world_up {
-                world_up = std::fs::read_to_string(&nodes[world].log)
-                    .is_ok_and(|text| text.contains(WORLD_UP_LINE));
-                if !world_up && exited.is_none() && tokio::time::Instant::now() >= world_up_deadline
-                {
-                    // Stuck in RustDDS (see WORLD_UP_LINE): SIGINT would go unanswered.
-                    let _ = nodes[world].child.kill().await;
-                    nodes[world].status = nodes[world].child.wait().await.ok();
-                    break Err(Stopped::WorldNeverCameUp);
-                }
-            }
-            let Some(i) = exited else { continue };
-            let (node, status) = (&nodes[i], nodes[i].status.unwrap_or_default());
-            if i == world && status.success() {
-                break Ok(());
-            }
-            break Err(Stopped::Unexpectedly(format!(
-                "{} stopped unexpectedly ({}); see {}",
-                node.name,
-                describe(status),
-                node.log.display()
-            )));
-        };
-        stop_all(&mut nodes).await;
-        let mut failed: Vec<String> = Vec::new();
-        for node in &nodes {
-            match node.status {
-                Some(status) if status.success() => {}
-                Some(status) => failed.push(format!(
-                    "{} ({}; see {})",
-                    node.name,
-                    describe(status),
-                    node.log.display()
-                )),
-                None => failed.push(format!("{} (status unknown)", node.name)),
-            }
-        }
-        match outcome {
-            Err(Stopped::WorldNeverCameUp) => Err(Failure::node_never_came_up(anyhow!(
-                "the world did not create its topics within {world_up_timeout:?} (no \"{WORLD_UP_LINE}\" \
-                 in {}), so nothing ran: RustDDS 0.15.1 can deadlock while a node creates its \
-                 endpoints during heavy discovery (Atostek/RustDDS#440); run the same command again",
-                nodes[world].log.display()
-            ))),
-            Err(Stopped::Unexpectedly(first)) => Err(Failure::from(anyhow!(
-                "{first}{}",
-                if failed.len() > 1 {
-                    format!("; not clean either: {}", failed.join(", "))
-                } else {
-                    String::new()
-                }
-            ))),
-            Ok(()) if !failed.is_empty() => Err(Failure::from(anyhow!(
-                "nodes that did not stop cleanly: {}",
-                failed.join(", ")
-            ))),
-            Ok(()) => {
-                println!(
-                    "launch: all {} nodes stopped cleanly; outputs in {}",
-                    nodes.len(),
-                    out.display()
-                );
-                Ok(())
-            }
-        }
-    })
+/// runs/launch/<config stem>__<unix seconds>.
+fn default_out(config_path: &Path) -> PathBuf {
+    let stem = config_path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "config".into());
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from("runs")
+        .join("launch")
+        .join(format!("{stem}__{secs}"))
 }

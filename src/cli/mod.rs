@@ -3,6 +3,7 @@
 //! resolves its config file and paths before doing any work.
 
 mod analyze;
+mod args;
 mod bag;
 pub mod bench;
 mod entropy;
@@ -15,6 +16,7 @@ mod param;
 mod predict;
 mod record;
 mod render;
+mod scene;
 mod sweep;
 mod train;
 
@@ -65,9 +67,6 @@ pub struct Failure {
     /// True when a node never came up (see [`launch`]'s start-up watchdog): nothing ran,
     /// and the same command can simply run again.
     pub node_never_came_up: bool,
-    /// True when a run finished with a team member absent (see `predict`): its outputs
-    /// are not the team's, and the same command can run again.
-    pub team_incomplete: bool,
 }
 
 impl Failure {
@@ -89,17 +88,6 @@ impl Failure {
             error: error.into(),
             bad_input: true,
             node_never_came_up: false,
-            team_incomplete: false,
-        }
-    }
-
-    /// A run with a team member absent; running again is safe.
-    pub fn team_incomplete(error: impl Into<anyhow::Error>) -> Self {
-        Self {
-            error: error.into(),
-            bad_input: false,
-            node_never_came_up: false,
-            team_incomplete: true,
         }
     }
 
@@ -109,17 +97,40 @@ impl Failure {
             error: error.into(),
             bad_input: false,
             node_never_came_up: true,
-            team_incomplete: false,
         }
     }
 }
 
-/// Exit status of a command whose node never came up.
-pub const NEVER_CAME_UP_EXIT_CODE: u8 = 3;
+/// Exit status of a command whose node never came up (`predict` reads it off `launch`).
+pub const NEVER_CAME_UP_EXIT_CODE: u8 = boxpush_predict::NEVER_CAME_UP_EXIT_CODE;
 
 impl From<boxpush_agent::AgentError> for Failure {
     /// Exit status 2 for a bad file (corrupt, mismatched or missing), 1 otherwise.
     fn from(error: boxpush_agent::AgentError) -> Self {
+        if error.is_bad_input() {
+            Failure::bad_input(error)
+        } else {
+            Failure::from(anyhow::Error::new(error))
+        }
+    }
+}
+
+impl From<boxpush_recorder::BagError> for Failure {
+    /// Exit status 2 for a bad, foreign or damaged bag (the message names the file), 1
+    /// otherwise.
+    fn from(error: boxpush_recorder::BagError) -> Self {
+        if error.is_bad_input() {
+            Failure::bad_input(error)
+        } else {
+            Failure::from(anyhow::Error::new(error))
+        }
+    }
+}
+
+impl From<boxpush_analyst::offline::OfflineError> for Failure {
+    /// Exit status 2 when the input is at fault (a bad bag, data the analysis refuses),
+    /// 1 otherwise.
+    fn from(error: boxpush_analyst::offline::OfflineError) -> Self {
         if error.is_bad_input() {
             Failure::bad_input(error)
         } else {
@@ -134,7 +145,6 @@ impl From<anyhow::Error> for Failure {
             error,
             bad_input: false,
             node_never_came_up: false,
-            team_incomplete: false,
         }
     }
 }

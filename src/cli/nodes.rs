@@ -12,75 +12,17 @@ use boxpush_agent::weights::{agent_file_name, load_agent};
 use boxpush_agent::{Learner, StepRecord};
 use boxpush_box_world::node::{WorldNodeOptions, WorldStop};
 use boxpush_msgs::RotationEvent;
-use boxpush_node::{domain_id_from_env, parse_domain_id, ShutdownSignal, ShutdownSignals};
-use clap::{Args, ValueEnum};
+use boxpush_node::{parse_domain_id, ShutdownSignal, ShutdownSignals};
+use boxpush_predict::ABSENT_AGENT_STEPS;
+use clap::Args;
 
-use super::eval::{log_step, STEP_LOG_HEADER};
+use super::args::{config_for, resolve_domain, team_size, ModeArg};
 use super::{load_config, resolve_config, Failure};
 
-/// The DDS domain: the one given, else `ROS_DOMAIN_ID`, else 0.
-pub fn resolve_domain(given: Option<u16>) -> Result<u16, Failure> {
-    match given {
-        Some(id) => Ok(id),
-        None => domain_id_from_env().map_err(Failure::bad_input),
-    }
-}
-
-/// The config a command runs with: `--config` if given, else the `config.yaml` of the
-/// `--weights` run folder (the config the team was trained with), else the default.
-pub fn config_for(config: Option<&PathBuf>, weights: Option<&PathBuf>) -> PathBuf {
-    match (config, weights) {
-        (Some(path), _) => path.clone(),
-        (None, Some(dir)) => dir.join("config.yaml"),
-        (None, None) => resolve_config(None),
-    }
-}
-
-/// The team size a command runs with: `--team` if given, else the config's, checked.
-pub fn team_size(given: Option<u32>, config: &boxpush_config::TaskConfig) -> Result<u32, Failure> {
-    let team = given.unwrap_or(config.trainer().team_size);
-    if team == 0 || team as usize > boxpush_box_world::MAX_TEAM_SIZE {
-        return Err(Failure::bad_input(anyhow!(
-            "--team must be from 1 to {}, got {team}",
-            boxpush_box_world::MAX_TEAM_SIZE
-        )));
-    }
-    Ok(team)
-}
-
-/// Why a node was told to stop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Stop {
-    /// SIGINT or SIGTERM.
-    Signal(ShutdownSignal),
-    /// The process that started this one (pid) is gone.
-    ParentGone(u32),
-}
-
-impl std::fmt::Display for Stop {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Stop::Signal(signal) => write!(f, "{signal}"),
-            Stop::ParentGone(pid) => write!(f, "the parent process {pid} is gone"),
-        }
-    }
-}
-
-/// Completes at SIGINT or SIGTERM, or, with `exit_with_parent`, once the process that
-/// started this one is gone (this one was re-parented): a node that `boxpush launch`
-/// started must not outlive it, even when launch itself is killed with SIGKILL.
-pub async fn stopped(mut signals: ShutdownSignals, exit_with_parent: bool) -> Stop {
-    let parent = std::os::unix::process::parent_id();
-    loop {
-        tokio::select! {
-            signal = signals.recv() => return Stop::Signal(signal),
-            () = tokio::time::sleep(std::time::Duration::from_millis(250)), if exit_with_parent => {
-                if std::os::unix::process::parent_id() != parent {
-                    return Stop::ParentGone(parent);
-                }
-            }
-        }
-    }
+/// Completes at SIGINT or SIGTERM. A node that `boxpush launch` started gets SIGTERM
+/// when launch dies, however it dies (`boxpush_supervisor::die_with_parent`, in `main`).
+async fn stopped(mut signals: ShutdownSignals) -> ShutdownSignal {
+    signals.recv().await
 }
 
 /// One thread for an agent (ten of them share the machine); two for the world and the
@@ -99,22 +41,6 @@ fn runtime(threads: usize) -> Result<tokio::runtime::Runtime, Failure> {
         .build()
         .context("starting the async runtime")
         .map_err(Failure::from)
-}
-
-/// What precedes the count of absent agent-steps in the world's closing summary line.
-pub const ABSENT_AGENT_STEPS: &str = "absent agent-steps ";
-
-/// The absent agent-steps that a world's log reports in its closing summary (the last
-/// one, if the log holds several), or `None` when the log has no summary: the world did
-/// not finish.
-pub fn absent_agent_steps(world_log: &str) -> Option<u64> {
-    let line = world_log
-        .lines()
-        .rev()
-        .find(|l| l.starts_with("box_world: ") && l.contains(ABSENT_AGENT_STEPS))?;
-    let after = &line[line.find(ABSENT_AGENT_STEPS)? + ABSENT_AGENT_STEPS.len()..];
-    let digits: String = after.chars().take_while(char::is_ascii_digit).collect();
-    digits.parse().ok()
 }
 
 /// Run the box_world node: the world in lockstep with the team over DDS.
@@ -145,9 +71,6 @@ pub struct WorldArgs {
     /// Write every step (the format of `boxpush eval --step-log`) to this CSV at the end.
     #[arg(long)]
     step_log: Option<PathBuf>,
-    /// Stop when the process that started this one goes away (set by `boxpush launch`).
-    #[arg(long, hide = true)]
-    exit_with_parent: bool,
     /// Readers of /box_world/state besides the team (a recorder, an analyst) to wait for
     /// before the first step, as the team is waited for (set by `boxpush launch`).
     #[arg(long, default_value_t = 0, hide = true)]
@@ -187,27 +110,22 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         publish_markers: !args.no_markers,
         learning_region_m: learning_region_outlines(&config),
     };
-    let mut log = String::new();
-    log.push_str(STEP_LOG_HEADER);
-    log.push('\n');
+    let mut steps = Vec::new();
     let mut on_step = |event: &RotationEvent| {
-        log_step(
-            &mut log,
-            &StepRecord {
-                run: event.episode,
-                step: event.step,
-                box_x_m: event.box_x_m,
-                box_y_m: event.box_y_m,
-                heading_deg: event.heading_deg,
-                rotation_deg: event.rotation_deg,
-                collided: event.collided,
-            },
-        )
+        steps.push(StepRecord {
+            run: event.episode,
+            step: event.step,
+            box_x_m: event.box_x_m,
+            box_y_m: event.box_y_m,
+            heading_deg: event.heading_deg,
+            rotation_deg: event.rotation_deg,
+            collided: event.collided,
+        })
     };
     let summary = runtime(2)?.block_on(async {
         let signals = ShutdownSignals::install()?;
         let stop = async move {
-            let why = stopped(signals, args.exit_with_parent).await;
+            let why = stopped(signals).await;
             tracing::info!("{why}: stopping box_world");
         };
         boxpush_box_world::node::run(options, stop, &mut on_step)
@@ -235,19 +153,10 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         }
     );
     if let Some(path) = &args.step_log {
-        boxpush_files::write_bytes(path, log.as_bytes())
+        boxpush_files::csv::write_csv(path, &steps)
             .with_context(|| format!("writing the step log {}", path.display()))?;
     }
     Ok(())
-}
-
-/// How an agent acts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum ModeArg {
-    /// Act on the weights, learn nothing.
-    Greedy,
-    /// Explore and learn online with the trainer's algorithm.
-    Train,
 }
 
 /// Run one agent node, /team/agent_<id>, in this process.
@@ -295,9 +204,6 @@ pub struct AgentArgs {
     /// Where the agent writes its log [default: runs/agents/agent_<id>.log].
     #[arg(long)]
     log_file: Option<PathBuf>,
-    /// Stop when the process that started this one goes away (set by `boxpush launch`).
-    #[arg(long, hide = true)]
-    exit_with_parent: bool,
 }
 
 impl AgentArgs {
@@ -366,9 +272,8 @@ pub fn run_agent(args: AgentArgs) -> Result<(), Failure> {
     };
     let summary = runtime(1)?.block_on(async {
         let signals = ShutdownSignals::install()?;
-        let exit_with_parent = args.exit_with_parent;
         let stop = async move {
-            let why = stopped(signals, exit_with_parent).await;
+            let why = stopped(signals).await;
             tracing::info!("{why}: stopping");
         };
         boxpush_agent::node::run(options, agent, stop)
@@ -429,9 +334,6 @@ pub struct AnalystArgs {
     /// The ROS 2 domain (0 to 232) [default: $ROS_DOMAIN_ID, else 0].
     #[arg(long, value_parser = parse_domain_id)]
     domain_id: Option<u16>,
-    /// Stop when the process that started this one goes away (set by `boxpush launch`).
-    #[arg(long, hide = true)]
-    exit_with_parent: bool,
     /// Start without the action-map and effective-entropy images on /analyst/action_maps
     /// and /analyst/effective_entropy (the `publish_images` parameter turns them on and off
     /// while the node runs).
@@ -469,14 +371,13 @@ pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
         episodes_per_report: args.episodes_per_report,
         entropy: config.entropy().clone(),
         domain_id: resolve_domain(args.domain_id)?,
-        field: Some(super::analyze::field_drawing(&config)),
+        field: Some(super::scene::field_drawing(&config)),
         publish_images: !args.no_images,
     };
     let summary = runtime(2)?.block_on(async {
         let signals = ShutdownSignals::install()?;
-        let exit_with_parent = args.exit_with_parent;
         let stop = async move {
-            let why = stopped(signals, exit_with_parent).await;
+            let why = stopped(signals).await;
             tracing::info!("{why}: stopping the analyst");
         };
         boxpush_analyst::node::run(options, maps, stop)
@@ -506,7 +407,7 @@ pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
                 &out_dir,
                 report,
                 &summary.maps,
-                &super::analyze::field_drawing(&config),
+                &super::scene::field_drawing(&config),
                 &source,
             )
             .context("writing the analysis")?;
@@ -521,26 +422,4 @@ pub fn run_analyst(args: AnalystArgs) -> Result<(), Failure> {
         Err(why) => println!("analyst: no analysis written: {why}"),
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The closing line of a real world log (predict_strong, seed 0), and variants.
-    const CLEAN: &str = "box_world: 5 episodes (5 at the goal), 60 steps; absent agent-steps 0, \
-         dropped choices: late 0, future 0, duplicate 0, invalid region 0, unknown agent 0; \
-         407.0 steps/s (episodes done)";
-
-    #[test]
-    fn the_summary_gives_the_absent_agent_steps() {
-        assert_eq!(absent_agent_steps(CLEAN), Some(0));
-        let absent = CLEAN.replace("agent-steps 0,", "agent-steps 1234,");
-        let log = format!("INFO box_world is up\n{absent}\n");
-        assert_eq!(absent_agent_steps(&log), Some(1234));
-        // The last summary counts; a log without one has none.
-        assert_eq!(absent_agent_steps(&format!("{absent}\n{CLEAN}")), Some(0));
-        assert_eq!(absent_agent_steps("INFO box_world is up\n"), None);
-        assert_eq!(absent_agent_steps("box_world: absent agent-steps x"), None);
-    }
 }

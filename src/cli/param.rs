@@ -15,7 +15,7 @@ use boxpush_node::ros2_client::{
 use boxpush_node::{parse_domain_id, RosNode};
 use clap::{Args, Subcommand};
 
-use super::nodes::resolve_domain;
+use super::args::resolve_domain;
 use super::Failure;
 
 /// How long to wait for the node's service to appear.

@@ -45,9 +45,6 @@ pub struct RecordArgs {
     /// Stop on its own after recording this many messages.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     max_messages: Option<u64>,
-    /// Stop when the process that started this one goes away (set by `boxpush launch`).
-    #[arg(long, hide = true)]
-    exit_with_parent: bool,
 }
 
 fn parse_duration_secs(text: &str) -> Result<Duration, String> {
@@ -88,11 +85,11 @@ pub fn run(args: RecordArgs) -> Result<(), Failure> {
         let signals = ShutdownSignals::install().map_err(|err| {
             boxpush_recorder::node::RecorderError::Signals(std::io::Error::other(err.to_string()))
         })?;
+        let mut signals = signals;
         let stop = async move {
-            match super::nodes::stopped(signals, args.exit_with_parent).await {
-                super::nodes::Stop::Signal(ShutdownSignal::Interrupt) => StopReason::Interrupt,
-                super::nodes::Stop::Signal(ShutdownSignal::Terminate) => StopReason::Terminate,
-                super::nodes::Stop::ParentGone(_) => StopReason::Requested,
+            match signals.recv().await {
+                ShutdownSignal::Interrupt => StopReason::Interrupt,
+                ShutdownSignal::Terminate => StopReason::Terminate,
             }
         };
         record(options, stop).await
@@ -104,7 +101,6 @@ pub fn run(args: RecordArgs) -> Result<(), Failure> {
             error,
             bad_input,
             node_never_came_up: false,
-            team_incomplete: false,
         }
     })?;
     print_summary(&summary);

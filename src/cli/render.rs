@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
+use boxpush_agent::StepRecord;
 use boxpush_analyst::{render_gif, BoxShape, RenderOptions, RenderStep};
 use boxpush_box_world::WorldModel;
 use boxpush_config::TaskConfig;
@@ -16,7 +17,6 @@ use boxpush_recorder::{ProjectType, ReadOptions};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::eval::STEP_LOG_HEADER;
 use super::lists::parse_list;
 use super::{load_config, resolve_config, Failure};
 
@@ -138,6 +138,13 @@ impl Collect {
     }
 }
 
+/// The step log's header line, without its end: the columns of [`StepRecord`].
+fn step_log_header() -> String {
+    boxpush_files::csv::header_line::<StepRecord>()
+        .map(|line| String::from_utf8_lossy(&line).trim_end().to_owned())
+        .unwrap_or_default()
+}
+
 /// Whether `path` is read as a step log (else as a bag): by its extension,
 /// else by whether it starts with the step log's header.
 fn is_step_log(path: &Path) -> bool {
@@ -155,93 +162,81 @@ fn is_step_log(path: &Path) -> bool {
         }
         _ => {
             use std::io::Read as _;
-            let mut start = vec![0u8; STEP_LOG_HEADER.len()];
+            let header = step_log_header();
+            let mut start = vec![0u8; header.len()];
             std::fs::File::open(path)
                 .and_then(|mut f| f.read_exact(&mut start))
-                .is_ok_and(|()| start == STEP_LOG_HEADER.as_bytes())
+                .is_ok_and(|()| start == header.as_bytes())
         }
     }
 }
 
-fn read_step_log(path: &Path) -> Result<Recording, Failure> {
-    let bytes = std::fs::read(path)
+/// Refuses a file whose first line lacks a column of the step log, naming the column:
+/// a CSV of another table is no step log.
+fn check_step_log_header(path: &Path) -> Result<(), Failure> {
+    use std::io::BufRead as _;
+    let bad = |what: String| Failure::bad_input(anyhow!("{}: line 1: {what}", path.display()));
+    let file = std::fs::File::open(path)
         .with_context(|| format!("reading the step log {}", path.display()))
         .map_err(Failure::bad_input)?;
+    let mut first = Vec::new();
+    std::io::BufReader::new(file)
+        .read_until(b'\n', &mut first)
+        .with_context(|| format!("reading the step log {}", path.display()))
+        .map_err(Failure::bad_input)?;
+    if first.is_empty() {
+        return Err(bad("the file is empty, not a step log".to_owned()));
+    }
+    let line = String::from_utf8_lossy(&first);
+    let columns: Vec<&str> = line.trim_end().split(',').map(str::trim).collect();
+    let header = step_log_header();
+    if let Some(missing) = header.split(',').find(|c| !columns.contains(c)) {
+        let shown: String = line.trim_end().chars().take(80).collect();
+        return Err(bad(format!(
+            "the header `{shown}` has no column `{missing}`: a step log's header is `{header}`"
+        )));
+    }
+    Ok(())
+}
+
+/// A step log's steps: its rows as [`StepRecord`]s (`boxpush_files::csv`, which names the
+/// line and column of a field that does not read), each with finite numbers and each
+/// (run, step) once.
+fn read_step_log(path: &Path) -> Result<Recording, Failure> {
+    check_step_log_header(path)?;
+    let rows: Vec<StepRecord> =
+        boxpush_files::csv::read_csv(path).map_err(|e| Failure::bad_input(anyhow!(e)))?;
     let bad = |line: usize, what: String| {
         Failure::bad_input(anyhow!("{}: line {line}: {what}", path.display()))
     };
-    let text = std::str::from_utf8(&bytes).map_err(|e| {
-        Failure::bad_input(anyhow!(
-            "{}: not a step log: not UTF-8 text ({e})",
-            path.display()
-        ))
-    })?;
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
-    match lines.next() {
-        Some((_, header)) if header.trim_end() == STEP_LOG_HEADER => {}
-        Some((_, header)) => {
-            let shown: String = header.chars().take(80).collect();
-            return Err(bad(
-                1,
-                format!("`{shown}` is not the step log's header `{STEP_LOG_HEADER}`"),
-            ));
-        }
-        None => return Err(bad(1, "the file is empty, not a step log".to_owned())),
-    }
-    let columns: Vec<&str> = STEP_LOG_HEADER.split(',').collect();
     let mut collect = Collect::default();
-    for (line, row) in lines {
-        let row = row.trim_end();
-        if row.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = row.split(',').collect();
-        if fields.len() != columns.len() {
+    // The header is line 1.
+    for (row, line) in rows.iter().zip(2..) {
+        let numbers = [
+            ("box_x_m", row.box_x_m),
+            ("box_y_m", row.box_y_m),
+            ("heading_deg", row.heading_deg),
+            ("rotation_deg", row.rotation_deg),
+        ];
+        if let Some((column, value)) = numbers.iter().find(|(_, v)| !v.is_finite()) {
             return Err(bad(
                 line,
-                format!("{} fields, the header has {}", fields.len(), columns.len()),
+                format!("{column} `{value}` is not a finite number"),
             ));
         }
-        let whole = |i: usize| {
-            fields[i].trim().parse::<u32>().map_err(|_| {
-                bad(
-                    line,
-                    format!("{} `{}` is not a whole number", columns[i], fields[i]),
-                )
-            })
-        };
-        let number = |i: usize| {
-            fields[i]
-                .trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    bad(
-                        line,
-                        format!("{} `{}` is not a finite number", columns[i], fields[i]),
-                    )
-                })
-        };
-        let collided = match fields[6].trim() {
-            "0" => false,
-            "1" => true,
-            other => return Err(bad(line, format!("collided `{other}` is neither 0 nor 1"))),
-        };
-        let step = RenderStep {
-            episode: whole(0)?,
-            step: whole(1)?,
-            centre_m: (number(2)?, number(3)?),
-            heading_deg: number(4)?,
-            rotation_deg: number(5)?,
-            collided,
+        let added = collect.add(RenderStep {
+            episode: row.run,
+            step: row.step,
+            centre_m: (row.box_x_m, row.box_y_m),
+            heading_deg: row.heading_deg,
+            rotation_deg: row.rotation_deg,
+            collided: row.collided,
             agents_per_region: None,
-        };
-        let (episode, number) = (step.episode, step.step);
-        if !collect.add(step) {
+        });
+        if !added {
             return Err(bad(
                 line,
-                format!("run {episode} step {number} appears a second time"),
+                format!("run {} step {} appears a second time", row.run, row.step),
             ));
         }
     }
@@ -262,7 +257,7 @@ fn read_step_log(path: &Path) -> Result<Recording, Failure> {
 fn read_bag(path: &Path) -> Result<Recording, Failure> {
     // The same opening as `boxpush analyze` (without --partial).
     let (reader, _recovered, _note) =
-        super::analyze::open_bag(path, ReadOptions::default(), false)?;
+        boxpush_analyst::offline::open_bag(path, ReadOptions::default(), false)?;
     let info = reader.info();
     let has = |topic: &str, kind: ProjectType| {
         info.topics
@@ -291,11 +286,11 @@ fn read_bag(path: &Path) -> Result<Recording, Failure> {
     let mut choices: HashMap<(u32, u32, u32), u8> = HashMap::new();
     let (mut repeated, mut invalid) = (0u64, 0u64);
     for (index, item) in reader.messages().enumerate() {
-        let message = item.map_err(super::analyze::bag_failure)?;
+        let message = item.map_err(Failure::from)?;
         let decode_failure = |err: boxpush_msgs::MsgError| {
             Failure::bad_input(anyhow!(
                 "{}: does not decode: {err}",
-                super::analyze::locate(&message, index as u64)
+                boxpush_analyst::offline::locate(&message, index as u64)
             ))
         };
         match message.project_type {
@@ -415,21 +410,7 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
         .unwrap_or_else(|| resolve_config(None));
     let config = load_config(&config_path)?;
     // Before reading the input, so a bad request costs no read of a big bag.
-    if !boxpush_analyst::render::FPS_RANGE.contains(&args.fps) {
-        return Err(Failure::bad_input(anyhow!(
-            "--fps {}: must be 1 to 50 (a GIF's delays are hundredths of a second)",
-            args.fps
-        )));
-    }
-    let widths = boxpush_analyst::render::MIN_WIDTH_PX..=boxpush_analyst::render::MAX_WIDTH_PX;
-    if !widths.contains(&args.width) {
-        return Err(Failure::bad_input(anyhow!(
-            "--width {}: must be {} to {} pixels",
-            args.width,
-            widths.start(),
-            widths.end()
-        )));
-    }
+    check_frames(args.fps, args.width)?;
 
     let started = Instant::now();
     let recording = if is_step_log(input) {
@@ -437,31 +418,100 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
     } else {
         read_bag(input)?
     };
-    let chosen: Vec<&Episode> = match &args.episodes {
-        None => recording.episodes.iter().take(1).collect(),
-        Some(EpisodeList::All) => recording.episodes.iter().collect(),
-        Some(EpisodeList::These(numbers)) => {
-            let mut chosen = Vec::with_capacity(numbers.len());
-            for &n in numbers {
-                let Some(episode) = recording.episodes.iter().find(|e| e.number == n) else {
-                    return Err(Failure::bad_input(anyhow!(
-                        "{}: no episode {n}; it has {}",
-                        input.display(),
-                        describe_episodes(&recording.episodes)
-                    )));
-                };
-                chosen.push(episode);
-            }
-            chosen
-        }
-    };
+    let chosen = choose_episodes(&recording.episodes, args.episodes.as_ref(), input)?;
     let steps: Vec<RenderStep> = chosen
         .iter()
         .flat_map(|e| e.steps.iter().cloned())
         .collect();
+    check_steps_fit(&steps, &config, input, &config_path)?;
 
-    let world = config.world();
-    let (field_w, field_h) = world.field_size_m();
+    let numbers: Vec<u32> = chosen.iter().map(|e| e.number).collect();
+    println!(
+        "rendering {} steps of {} from {} ({}) on the field of {}",
+        steps.len(),
+        episode_words(&numbers),
+        input.display(),
+        if recording.has_regions {
+            "regions from the push choices"
+        } else if is_step_log(input) {
+            "a step log: no regions"
+        } else {
+            "no regions"
+        },
+        config_path.display()
+    );
+    draw(&args, &config, &steps)?;
+    let bytes = std::fs::metadata(&args.out).map_or(0, |m| m.len());
+    let (field_w, field_h) = config.world().field_size_m();
+    let layout = boxpush_analyst::FrameLayout::new(field_w, field_h, args.width)
+        .map_err(|e| anyhow!("{e}"))?;
+    let (w, h) = layout.size_px();
+    println!(
+        "wrote {}: {} frames, {w} x {h} px at {} fps, {:.0} kB, in {:.2} s",
+        args.out.display(),
+        steps.len(),
+        args.fps,
+        bytes as f64 / 1000.0,
+        started.elapsed().as_secs_f64()
+    );
+    for note in &recording.notes {
+        println!("note: {note}");
+    }
+    Ok(())
+}
+
+/// Refuses a frame rate or width the renderer cannot draw.
+fn check_frames(fps: u32, width: u32) -> Result<(), Failure> {
+    if !boxpush_analyst::render::FPS_RANGE.contains(&fps) {
+        return Err(Failure::bad_input(anyhow!(
+            "--fps {fps}: must be 1 to 50 (a GIF's delays are hundredths of a second)"
+        )));
+    }
+    let widths = boxpush_analyst::render::MIN_WIDTH_PX..=boxpush_analyst::render::MAX_WIDTH_PX;
+    if !widths.contains(&width) {
+        return Err(Failure::bad_input(anyhow!(
+            "--width {width}: must be {} to {} pixels",
+            widths.start(),
+            widths.end()
+        )));
+    }
+    Ok(())
+}
+
+/// The episodes `--episodes` names, in its order [default: the first recorded].
+fn choose_episodes<'a>(
+    episodes: &'a [Episode],
+    asked: Option<&EpisodeList>,
+    input: &Path,
+) -> Result<Vec<&'a Episode>, Failure> {
+    match asked {
+        None => Ok(episodes.iter().take(1).collect()),
+        Some(EpisodeList::All) => Ok(episodes.iter().collect()),
+        Some(EpisodeList::These(numbers)) => numbers
+            .iter()
+            .map(|&n| {
+                episodes.iter().find(|e| e.number == n).ok_or_else(|| {
+                    Failure::bad_input(anyhow!(
+                        "{}: no episode {n}; it has {}",
+                        input.display(),
+                        describe_episodes(episodes)
+                    ))
+                })
+            })
+            .collect(),
+    }
+}
+
+/// Refuses steps whose box lies outside the config's field (another config's run), and
+/// warns of an episode that does not start at the config's start pose (the picture is
+/// still drawn).
+fn check_steps_fit(
+    steps: &[RenderStep],
+    config: &TaskConfig,
+    input: &Path,
+    config_path: &Path,
+) -> Result<(), Failure> {
+    let (field_w, field_h) = config.world().field_size_m();
     if let Some(s) = steps.iter().find(|s| {
         let (x, y) = s.centre_m;
         !((0.0..=field_w).contains(&x) && (0.0..=field_h).contains(&y))
@@ -478,8 +528,8 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
         )));
     }
     // Every episode starts from the same pose in both worlds, so a first step
-    // elsewhere means another config (the picture would still be drawn).
-    let (start_centre, start_heading) = start_pose(&config);
+    // elsewhere means another config.
+    let (start_centre, start_heading) = start_pose(config);
     if let Some(s) = steps.iter().find(|s| {
         s.step == 0
             && ((s.centre_m.0 - start_centre.0).abs() > 1e-6
@@ -499,8 +549,12 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
             start_heading
         );
     }
+    Ok(())
+}
 
-    let (box_x, box_y) = world.box_size_m();
+/// Draws `steps` into the GIF at `--out`, with a progress bar for long renders.
+fn draw(args: &RenderArgs, config: &TaskConfig, steps: &[RenderStep]) -> Result<(), Failure> {
+    let (box_x, box_y) = config.world().box_size_m();
     let options = RenderOptions {
         width_px: args.width,
         fps: args.fps,
@@ -509,25 +563,10 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
             half_y_m: box_y / 2.0,
         },
     };
-    let field = super::analyze::field_drawing(&config);
+    let field = super::scene::field_drawing(config);
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let numbers: Vec<u32> = chosen.iter().map(|e| e.number).collect();
-    println!(
-        "rendering {} steps of {} from {} ({}) on the field of {}",
-        steps.len(),
-        episode_words(&numbers),
-        input.display(),
-        if recording.has_regions {
-            "regions from the push choices"
-        } else if is_step_log(input) {
-            "a step log: no regions"
-        } else {
-            "no regions"
-        },
-        config_path.display()
-    );
     let bar = if steps.len() >= PROGRESS_FROM_FRAMES {
         ProgressBar::new(steps.len() as u64)
     } else {
@@ -539,26 +578,11 @@ pub fn run(args: RenderArgs) -> Result<(), Failure> {
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    render_gif(&args.out, &field, &steps, &options, &mut |done| {
+    render_gif(&args.out, &field, steps, &options, &mut |done| {
         bar.set_position(done as u64)
     })
     .context("rendering the episodes")?;
     bar.finish_and_clear();
-    let bytes = std::fs::metadata(&args.out).map_or(0, |m| m.len());
-    let layout = boxpush_analyst::FrameLayout::new(field_w, field_h, args.width)
-        .map_err(|e| anyhow!("{e}"))?;
-    let (w, h) = layout.size_px();
-    println!(
-        "wrote {}: {} frames, {w} x {h} px at {} fps, {:.0} kB, in {:.2} s",
-        args.out.display(),
-        steps.len(),
-        args.fps,
-        bytes as f64 / 1000.0,
-        started.elapsed().as_secs_f64()
-    );
-    for note in &recording.notes {
-        println!("note: {note}");
-    }
     Ok(())
 }
 

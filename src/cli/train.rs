@@ -138,24 +138,13 @@ fn clear_run(dir: &Path) -> anyhow::Result<()> {
 
 pub fn run(args: TrainArgs) -> Result<(), Failure> {
     // Resolve and check everything before any training starts.
-    let config_path = resolve_config(args.config);
-    let mut config = load_config(&config_path)?;
-    {
-        let trainer = &mut config.trainer.ros_parameters;
-        if let Some(team) = args.team {
-            trainer.team_size = team;
-        }
-        if let Some(episodes) = args.episodes {
-            trainer.episodes = episodes;
-        }
-    }
-    // The overrides pass the same checks as the file.
-    let config =
-        TaskConfig::from_yaml(&config.to_yaml(), &config_path).map_err(Failure::bad_input)?;
+    let config_path = resolve_config(args.config.clone());
+    let config = config_with_overrides(&config_path, args.team, args.episodes)?;
     let trainer = config.trainer().clone();
     let team = trainer.team_size as usize;
     let seeds = args
         .seeds
+        .clone()
         .map(|s| s.0)
         .unwrap_or_else(|| (0..u64::from(trainer.seeds)).collect());
     let jobs = match args.jobs {
@@ -164,36 +153,81 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         None => std::thread::available_parallelism().map_or(1, usize::from),
     }
     .min(seeds.len());
-    let root = args.out_dir.unwrap_or_else(|| PathBuf::from("runs/train"));
+    let runs = prepare_runs(&args, &config, &config_path, &seeds)?;
+
+    // Work: seeds in stacks, stacks over threads, each thread taking the
+    // next stack when free.
+    let stack_size = match args.stack {
+        Some(0) => return Err(bad(anyhow!("--stack must be at least 1"))),
+        Some(size) => size,
+        None => default_stack_size(team, runs.len(), jobs),
+    }
+    .min(runs.len())
+    .max(1);
+    super::check_stack_memory(config.dqn(), &trainer, stack_size, jobs)?;
+    let stacks: Vec<&[SeedRun]> = runs.chunks(stack_size).collect();
+    let jobs = jobs.min(stacks.len());
+    println!(
+        "training {} seed(s) of a {team}-agent team, {} episodes each, {} worlds per seed, \
+         {} stack(s) of up to {stack_size} seed(s), {jobs} job(s), kernels {}",
+        runs.len(),
+        trainer.episodes,
+        trainer.envs_per_seed,
+        stacks.len(),
+        boxpush_agent::cpu::simd_level().label()
+    );
+    let started = Instant::now();
+    let results = train_stacks(&stacks, jobs, &trainer, &args);
+    print_summary(
+        &results,
+        started.elapsed().as_secs_f64(),
+        args.eval_runs,
+        trainer.success_score,
+    );
+    conclude(&results)
+}
+
+/// The config at `config_path` with `--team` and `--episodes` put in, checked as the
+/// file is.
+fn config_with_overrides(
+    config_path: &Path,
+    team: Option<u32>,
+    episodes: Option<u32>,
+) -> Result<TaskConfig, Failure> {
+    let mut config = load_config(config_path)?;
+    let trainer = &mut config.trainer.ros_parameters;
+    if let Some(team) = team {
+        trainer.team_size = team;
+    }
+    if let Some(episodes) = episodes {
+        trainer.episodes = episodes;
+    }
+    // The overrides pass the same checks as the file.
+    TaskConfig::from_yaml(&config.to_yaml(), config_path).map_err(Failure::bad_input)
+}
+
+/// Each seed's run folder, checked against what an earlier run left there (refused,
+/// cleared with --overwrite, continued with --resume), and its resolved config.
+fn prepare_runs(
+    args: &TrainArgs,
+    config: &TaskConfig,
+    config_path: &Path,
+    seeds: &[u64],
+) -> Result<Vec<SeedRun>, Failure> {
+    let trainer = config.trainer();
+    let team = trainer.team_size as usize;
+    let root = args
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs/train"));
     let stem = config_path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "config".to_owned());
-
     let mut runs = Vec::with_capacity(seeds.len());
-    for &seed in &seeds {
+    for &seed in seeds {
         let dir = run_dir_name(&root, &stem, team, seed);
-        if dir.exists() && holds_a_run(&dir) && !args.resume {
-            if args.overwrite {
-                clear_run(&dir)?;
-            } else {
-                return Err(bad(anyhow!(
-                    "{} already holds a training run; pass --resume to continue it or \
-                     --overwrite to start again",
-                    dir.display()
-                )));
-            }
-        }
-        let orphaned = [agent_file_name(0).as_str(), EPISODES_CSV]
-            .iter()
-            .any(|f| dir.join(f).exists());
-        if args.resume && orphaned && !dir.join(CHECKPOINT_FILE).exists() {
-            return Err(bad(anyhow!(
-                "{} holds a run's results but no {CHECKPOINT_FILE} to resume from; pass \
-                 --overwrite to start again",
-                dir.display()
-            )));
-        }
+        check_run_dir(&dir, args.resume, args.overwrite)?;
         let config_yaml = format!(
             "# boxpush train: seed {seed}, team of {team}\n{}",
             config.to_yaml()
@@ -201,7 +235,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         let spec = RunSpec {
             world: config.world(),
             dqn: config.dqn(),
-            trainer: &trainer,
+            trainer,
             seed,
             run_dir: &dir,
             config_yaml: &config_yaml,
@@ -216,21 +250,47 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
             resume_from,
         });
     }
+    Ok(runs)
+}
 
-    // Work: seeds in stacks, stacks over threads, each thread taking the
-    // next stack when free.
-    let stack_size = match args.stack {
-        Some(0) => return Err(bad(anyhow!("--stack must be at least 1"))),
-        Some(size) => size,
-        None => default_stack_size(team, runs.len(), jobs),
+/// Refuses a folder holding an earlier run unless told what to do with it (clearing it
+/// with `overwrite`), and a `resume` of results without their checkpoint.
+fn check_run_dir(dir: &Path, resume: bool, overwrite: bool) -> Result<(), Failure> {
+    if dir.exists() && holds_a_run(dir) && !resume {
+        if overwrite {
+            clear_run(dir)?;
+        } else {
+            return Err(bad(anyhow!(
+                "{} already holds a training run; pass --resume to continue it or \
+                 --overwrite to start again",
+                dir.display()
+            )));
+        }
     }
-    .min(runs.len())
-    .max(1);
-    super::check_stack_memory(config.dqn(), &trainer, stack_size, jobs)?;
-    let stacks: Vec<&[SeedRun]> = runs.chunks(stack_size).collect();
-    let jobs = jobs.min(stacks.len());
-    let total: u64 = runs
+    let orphaned = [agent_file_name(0).as_str(), EPISODES_CSV]
         .iter()
+        .any(|f| dir.join(f).exists());
+    if resume && orphaned && !dir.join(CHECKPOINT_FILE).exists() {
+        return Err(bad(anyhow!(
+            "{} holds a run's results but no {CHECKPOINT_FILE} to resume from; pass \
+             --overwrite to start again",
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Trains the stacks on `jobs` threads, each taking the next stack when free, with one
+/// progress bar; every seed's result, in seed order.
+fn train_stacks(
+    stacks: &[&[SeedRun]],
+    jobs: usize,
+    trainer: &boxpush_agent::TrainerParams,
+    args: &TrainArgs,
+) -> Vec<(u64, Result<SeedResult, SeedFailure>)> {
+    let total: u64 = stacks
+        .iter()
+        .flat_map(|stack| stack.iter())
         .map(|r| u64::from(trainer.episodes - r.resume_from.unwrap_or(0)))
         .sum();
     let bar = ProgressBar::new(total);
@@ -240,26 +300,12 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    println!(
-        "training {} seed(s) of a {team}-agent team, {} episodes each, {} worlds per seed, \
-         {} stack(s) of up to {stack_size} seed(s), {jobs} job(s), kernels {}",
-        runs.len(),
-        trainer.episodes,
-        trainer.envs_per_seed,
-        stacks.len(),
-        boxpush_agent::cpu::simd_level().label()
-    );
-    let started = Instant::now();
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<(u64, Result<SeedResult, SeedFailure>)>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| {
-                loop {
-                    let index = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(stack) = stacks.get(index) else {
-                        break;
-                    };
+                while let Some(stack) = stacks.get(next.fetch_add(1, Ordering::SeqCst)) {
                     let trained = train_seeds(stack, &bar, args.eval_runs, args.eval_seed);
                     for (run, result) in stack.iter().zip(trained) {
                         if let Ok(r) = &result {
@@ -277,13 +323,12 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     bar.finish_and_clear();
     let mut results = results.into_inner().unwrap_or_else(|e| e.into_inner());
     results.sort_by_key(|(seed, _)| *seed);
-    print_summary(
-        &results,
-        started.elapsed().as_secs_f64(),
-        args.eval_runs,
-        trainer.success_score,
-    );
+    results
+}
 
+/// Success when every seed trained; else names each failed seed, bad input only when
+/// every failure was.
+fn conclude(results: &[(u64, Result<SeedResult, SeedFailure>)]) -> Result<(), Failure> {
     let failures: Vec<&SeedFailure> = results
         .iter()
         .filter_map(|(_, r)| r.as_ref().err())
@@ -291,7 +336,7 @@ pub fn run(args: TrainArgs) -> Result<(), Failure> {
     if failures.is_empty() {
         return Ok(());
     }
-    for (seed, result) in &results {
+    for (seed, result) in results {
         if let Err(error) = result {
             eprintln!("boxpush: seed {seed} failed: {error}");
         }
