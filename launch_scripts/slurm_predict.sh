@@ -86,7 +86,7 @@ JOBS="${PREDICT_JOBS:-${SLURM_CPUS_PER_TASK:-1}}"
 echo "slurm_predict.sh: task $INDEX of $COUNT trains seeds $LIST into $OUT/train"
 
 # predict's phase 1 is `train --config CONFIG --seeds 0..K-1 --out-dir OUT/train
-# --overwrite|--resume` (src/cli/predict.rs): the same config file (its stem
+# --overwrite|--resume` (predict/src/plan.rs): the same config file (its stem
 # names the seed folders, its text is checked on resume), the same default
 # evaluation (--eval-runs 100, --eval-seed 0). --jobs changes no result.
 exec "$BOXPUSH" train --config "$CONFIG" --seeds "$LIST" --out-dir "$OUT/train" \
