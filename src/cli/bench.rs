@@ -204,9 +204,7 @@ struct UpdateCase {
 }
 
 fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
-    use boxpush_agent::{layer_specs, rng::team_rngs, Learner, TeamWeights};
-
-    let config_path = resolve_config(args.config);
+    let config_path = resolve_config(args.config.clone());
     let config = load_config(&config_path)?;
     if args.repeats == 0
         || args.agent_updates == 0
@@ -221,9 +219,28 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
     }
     let mut dqn = config.dqn().clone();
     dqn.batch_size = args.batch;
-    let specs = layer_specs(&dqn);
-    let flop = flop_per_agent_update(&specs, args.batch);
-    let layers: Vec<String> = specs
+    let flop = flop_per_agent_update(&boxpush_agent::layer_specs(&dqn), args.batch);
+    print_update_setup(&args, &dqn, flop);
+    let mut floor = GemmFloor::new(&args)?;
+
+    let mut stacks = vec![1];
+    if args.stack > 1 {
+        stacks.push(args.stack);
+    }
+    let mut cases = Vec::new();
+    for &team in &args.teams {
+        for &stack in &stacks {
+            cases.push(measure_update(&args, &dqn, team, stack, &mut floor));
+        }
+    }
+    let floor_micros = floor.micros_per_update(flop);
+    print_update_table(&cases, flop, floor_micros);
+    Ok(())
+}
+
+/// Says what is measured: the network, the update's settings, its FLOP, the floor's set-up.
+fn print_update_setup(args: &UpdateBenchArgs, dqn: &boxpush_agent::DqnConfig, flop: u64) {
+    let layers: Vec<String> = boxpush_agent::layer_specs(dqn)
         .iter()
         .map(|s| format!("{} {}x{}", s.name, s.fan_in, s.fan_out))
         .collect();
@@ -248,106 +265,133 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
             std::env::var("ATEN_CPU_CAPABILITY").unwrap_or_else(|_| "unset".into()),
         );
     }
+}
 
-    // The floor's operands, from our own generator (not libtorch's).
-    let mut gemm_rng = ChaCha8Rng::seed_from_u64(args.seed);
-    let mut operand = || -> Vec<f32> {
-        use rand::Rng;
-        (0..GEMM_SIZE * GEMM_SIZE)
-            .map(|_| gemm_rng.random_range(-1.0..1.0))
-            .collect()
-    };
-    let (a, b) = (operand(), operand());
-    let mut sgemm = match (args.no_floor, SGEMM.get()) {
-        (true, _) => None,
-        (false, Some(make)) => Some(make(&a, &b)),
-        (false, None) => {
-            return Err(Failure::from(anyhow::anyhow!(
-                "this program has no libtorch to measure the floor with; run `boxpush-bench \
-                 update`, or pass --no-floor"
-            )))
+/// The peer every update is measured against in the same run: libtorch's matrix product,
+/// sampled once before each repeat so that both see the same machine load.
+struct GemmFloor {
+    sgemm: Option<Box<dyn Sgemm>>,
+    rates: Vec<f64>,
+}
+
+impl GemmFloor {
+    fn new(args: &UpdateBenchArgs) -> Result<Self, Failure> {
+        // The floor's operands, from our own generator (not libtorch's).
+        let mut gemm_rng = ChaCha8Rng::seed_from_u64(args.seed);
+        let mut operand = || -> Vec<f32> {
+            use rand::Rng;
+            (0..GEMM_SIZE * GEMM_SIZE)
+                .map(|_| gemm_rng.random_range(-1.0..1.0))
+                .collect()
+        };
+        let (a, b) = (operand(), operand());
+        let mut sgemm = match (args.no_floor, SGEMM.get()) {
+            (true, _) => None,
+            (false, Some(make)) => Some(make(&a, &b)),
+            (false, None) => {
+                return Err(Failure::from(anyhow::anyhow!(
+                    "this program has no libtorch to measure the floor with; run `boxpush-bench \
+                     update`, or pass --no-floor"
+                )))
+            }
+        };
+        if let Some(sgemm) = sgemm.as_mut() {
+            let _ = sgemm.sample(); // warm-up
         }
-    };
-    if let Some(sgemm) = sgemm.as_mut() {
-        let _ = sgemm.sample(); // warm-up
+        Ok(Self {
+            sgemm,
+            rates: Vec::new(),
+        })
     }
-    let mut gemm_rates = Vec::new();
 
-    let mut stacks = vec![1];
-    if args.stack > 1 {
-        stacks.push(args.stack);
-    }
-    let mut cases = Vec::new();
-    for &team in &args.teams {
-        for &stack in &stacks {
-            let members: Vec<(TeamWeights, Vec<ChaCha8Rng>)> = (0..stack)
-                .map(|m| {
-                    let seed = args.seed.wrapping_add(m as u64);
-                    let weights = TeamWeights::new_random(&dqn, &mut team_rngs(seed, team));
-                    (weights, team_rngs(seed, team))
-                })
-                .collect();
-            let mut learner = Learner::stacked(&dqn, members);
-            for m in 0..stack {
-                let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
-                rng.set_stream(m as u64);
-                *learner.replay_mut(m) = random_replay(team, dqn.replay_capacity, &mut rng);
-            }
-            let everyone: Vec<usize> = (0..stack).collect();
-            let step = |learner: &mut Learner| {
-                let _ = black_box(learner.update(&everyone));
-            };
-            let per_update = (team * stack) as u64;
-            let updates = args.agent_updates.div_ceil(per_update);
-            // Warm-up: first calls allocate; a tenth of a repeat.
-            for _ in 0..updates.div_ceil(10) {
-                step(&mut learner);
-            }
-            let mut micros = Vec::with_capacity(args.repeats);
-            for _ in 0..args.repeats {
-                if let Some(sgemm) = sgemm.as_mut() {
-                    gemm_rates.push(sgemm.sample());
-                }
-                let started = Instant::now();
-                for _ in 0..updates {
-                    step(&mut learner);
-                }
-                let elapsed = started.elapsed().as_secs_f64();
-                micros.push(elapsed * 1e6 / (updates * per_update) as f64);
-            }
-            let shown: Vec<String> = micros.iter().map(|m| format!("{m:.2}")).collect();
-            println!(
-                "team {team}, stack {stack}: {updates} stack updates per repeat; us per agent update: {}",
-                shown.join(" ")
-            );
-            cases.push(UpdateCase {
-                team,
-                stack,
-                micros_per_agent: median(&mut micros),
-            });
+    fn sample(&mut self) {
+        if let Some(sgemm) = self.sgemm.as_mut() {
+            self.rates.push(sgemm.sample());
         }
     }
-    let floor_micros = if gemm_rates.is_empty() {
-        println!("floor: not measured (--no-floor)");
-        None
-    } else {
+
+    /// The floor in microseconds per agent update (`flop` at the median rate), printed
+    /// with the spread of the samples; `None` when not measured.
+    fn micros_per_update(&mut self, flop: u64) -> Option<f64> {
+        if self.rates.is_empty() {
+            println!("floor: not measured (--no-floor)");
+            return None;
+        }
         let (lowest, highest) = (
-            gemm_rates.iter().copied().fold(f64::INFINITY, f64::min),
-            gemm_rates.iter().copied().fold(0.0, f64::max),
+            self.rates.iter().copied().fold(f64::INFINITY, f64::min),
+            self.rates.iter().copied().fold(0.0, f64::max),
         );
-        let rate = median(&mut gemm_rates);
+        let rate = median(&mut self.rates);
         println!(
             "sgemm (pinned MKL, COMPATIBLE): median {rate:.2} GFLOP/s over {} samples (lowest {lowest:.2}, highest {highest:.2})",
-            gemm_rates.len()
+            self.rates.len()
         );
         let floor = flop as f64 / (rate * 1e3);
         println!("floor: {flop} FLOP / {rate:.2} GFLOP/s = {floor:.2} us per agent update");
         Some(floor)
+    }
+}
+
+/// Times `args.repeats` repeats of `stack` members' updates of a `team`-agent team from
+/// full random memories, the floor sampled before each repeat; prints each repeat.
+fn measure_update(
+    args: &UpdateBenchArgs,
+    dqn: &boxpush_agent::DqnConfig,
+    team: usize,
+    stack: usize,
+    floor: &mut GemmFloor,
+) -> UpdateCase {
+    use boxpush_agent::{rng::team_rngs, Learner, TeamWeights};
+    let members: Vec<(TeamWeights, Vec<ChaCha8Rng>)> = (0..stack)
+        .map(|m| {
+            let seed = args.seed.wrapping_add(m as u64);
+            let weights = TeamWeights::new_random(dqn, &mut team_rngs(seed, team));
+            (weights, team_rngs(seed, team))
+        })
+        .collect();
+    let mut learner = Learner::stacked(dqn, members);
+    for m in 0..stack {
+        let mut rng = ChaCha8Rng::seed_from_u64(args.seed.wrapping_add(1));
+        rng.set_stream(m as u64);
+        *learner.replay_mut(m) = random_replay(team, dqn.replay_capacity, &mut rng);
+    }
+    let everyone: Vec<usize> = (0..stack).collect();
+    let step = |learner: &mut Learner| {
+        let _ = black_box(learner.update(&everyone));
     };
+    let per_update = (team * stack) as u64;
+    let updates = args.agent_updates.div_ceil(per_update);
+    // Warm-up: first calls allocate; a tenth of a repeat.
+    for _ in 0..updates.div_ceil(10) {
+        step(&mut learner);
+    }
+    let mut micros = Vec::with_capacity(args.repeats);
+    for _ in 0..args.repeats {
+        floor.sample();
+        let started = Instant::now();
+        for _ in 0..updates {
+            step(&mut learner);
+        }
+        let elapsed = started.elapsed().as_secs_f64();
+        micros.push(elapsed * 1e6 / (updates * per_update) as f64);
+    }
+    let shown: Vec<String> = micros.iter().map(|m| format!("{m:.2}")).collect();
+    println!(
+        "team {team}, stack {stack}: {updates} stack updates per repeat; us per agent update: {}",
+        shown.join(" ")
+    );
+    UpdateCase {
+        team,
+        stack,
+        micros_per_agent: median(&mut micros),
+    }
+}
+
+fn print_update_table(cases: &[UpdateCase], flop: u64, floor_micros: Option<f64>) {
     println!();
     println!("| team | stack | median us / agent update | agent updates/s | FLOP / agent update | GFLOP/s | x floor |");
     println!("|---:|---:|---:|---:|---:|---:|---:|");
-    for case in &cases {
+    for case in cases {
         let gflops = flop as f64 / (case.micros_per_agent * 1e3);
         let ratio = floor_micros.map_or_else(
             || "-".to_owned(),
@@ -363,7 +407,6 @@ fn update(args: UpdateBenchArgs) -> Result<(), Failure> {
             gflops,
         );
     }
-    Ok(())
 }
 
 fn world(args: WorldBenchArgs) -> Result<(), Failure> {
