@@ -59,6 +59,7 @@ enum Command {
 }
 
 /// An error and how the process should exit because of it.
+#[derive(Debug)]
 pub struct Failure {
     /// What went wrong, with context.
     pub error: anyhow::Error,

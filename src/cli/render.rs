@@ -618,6 +618,58 @@ fn describe_episodes(episodes: &[Episode]) -> String {
 mod tests {
     use super::*;
 
+    fn step_log(text: &str) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("steps.csv");
+        std::fs::write(&path, text).expect("write");
+        (dir, path)
+    }
+
+    fn refusal(text: &str) -> String {
+        let (_dir, path) = step_log(text);
+        let failure = read_step_log(&path).expect_err("refused");
+        assert!(failure.bad_input);
+        let message = format!("{:#}", failure.error);
+        assert!(message.contains("steps.csv"), "{message}");
+        message
+    }
+
+    const HEADER: &str = "run,step,box_x_m,box_y_m,heading_deg,rotation_deg,collided";
+
+    #[test]
+    fn the_step_log_is_the_step_records_table() {
+        assert_eq!(step_log_header(), HEADER);
+        let (_dir, path) = step_log(&format!("{HEADER}\n0,0,4,5,0,5,0\n0,1,4.5,5,355,-5,1\n"));
+        let recording = read_step_log(&path).expect("a step log");
+        let steps = &recording.episodes[0].steps;
+        assert_eq!(steps.len(), 2);
+        assert_eq!(steps[1].centre_m, (4.5, 5.0));
+        assert!(steps[1].collided && !steps[0].collided);
+    }
+
+    #[test]
+    fn a_step_log_missing_a_column_or_a_number_is_refused_naming_it() {
+        let renamed =
+            refusal("run,step,box_x_m,box_y_m,heading_deg,rotation_deg,hit\n0,0,4,5,0,5,0\n");
+        assert!(
+            renamed.contains("line 1") && renamed.contains("no column `collided`"),
+            "{renamed}"
+        );
+        let bad = refusal(&format!("{HEADER}\n0,0,4,5,0,5,0\n0,1,4,x,0,5,0\n"));
+        assert!(bad.contains("line 3, column `box_y_m`"), "{bad}");
+        let infinite = refusal(&format!("{HEADER}\n0,0,4,5,inf,5,0\n"));
+        assert!(infinite.contains("line 2: heading_deg `inf`"), "{infinite}");
+        let twice = refusal(&format!("{HEADER}\n0,0,4,5,0,5,0\n0,0,4,5,0,5,0\n"));
+        assert!(
+            twice.contains("line 3: run 0 step 0 appears a second time"),
+            "{twice}"
+        );
+        let flag = refusal(&format!("{HEADER}\n0,0,4,5,0,5,2\n"));
+        assert!(flag.contains("expected 0 or 1, found 2"), "{flag}");
+        assert!(refusal("").contains("empty"));
+        assert!(refusal(&format!("{HEADER}\n")).contains("no steps"));
+    }
+
     #[test]
     fn episode_lists_parse_like_seed_lists() {
         assert_eq!(parse_episodes("all"), Ok(EpisodeList::All));
