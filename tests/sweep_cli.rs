@@ -86,6 +86,31 @@ fn cells(dir: &Path) -> Vec<String> {
     names
 }
 
+/// A report whose entropy.csv has a renamed column is refused before any training,
+/// naming the file and the column.
+fn refuses_a_report_with_a_renamed_column(dir: &Path, config: &Path, report: &Path) {
+    let renamed = dir.join("renamed_report");
+    std::fs::create_dir_all(&renamed).expect("renamed_report");
+    std::fs::copy(report.join("report.json"), renamed.join("report.json")).expect("copy");
+    let entropy =
+        read(&report.join("entropy.csv")).replacen("effective_entropy_bits", "ee_bits", 1);
+    std::fs::write(renamed.join("entropy.csv"), entropy).expect("entropy.csv");
+    let refused = sweep(
+        dir,
+        config,
+        "refused",
+        &["--predict-report", renamed.to_str().expect("utf-8")],
+    );
+    let stderr = text(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("renamed_report/entropy.csv")
+            && stderr.contains("missing field `effective_entropy_bits`"),
+        "{stderr}"
+    );
+    assert!(!dir.join("refused").exists());
+}
+
 #[test]
 fn shards_merged_equal_the_whole_sweep_and_a_rerun_trains_nothing() {
     let tmp = tempfile::tempdir().expect("tempdir");
@@ -112,29 +137,7 @@ fn shards_merged_equal_the_whole_sweep_and_a_rerun_trains_nothing() {
     assert_eq!(verdict["prediction"]["measured"], true);
     assert!(verdict["agree"].is_boolean(), "{verdict}");
 
-    // A report whose entropy.csv has a renamed column is refused before any training,
-    // naming the file and the column.
-    let renamed = dir.join("renamed_report");
-    std::fs::create_dir_all(&renamed).expect("renamed_report");
-    let report_dir = Path::new(report);
-    std::fs::copy(report_dir.join("report.json"), renamed.join("report.json")).expect("copy");
-    let entropy =
-        read(&report_dir.join("entropy.csv")).replacen("effective_entropy_bits", "ee_bits", 1);
-    std::fs::write(renamed.join("entropy.csv"), entropy).expect("entropy.csv");
-    let refused = sweep(
-        dir,
-        &config,
-        "refused",
-        &["--predict-report", renamed.to_str().expect("utf-8")],
-    );
-    let stderr = text(&refused.stderr);
-    assert_eq!(refused.status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("renamed_report/entropy.csv")
-            && stderr.contains("missing field `effective_entropy_bits`"),
-        "{stderr}"
-    );
-    assert!(!dir.join("refused").exists());
+    refuses_a_report_with_a_renamed_column(dir, &config, Path::new(report));
 
     // Two shards, each in its own folder, share out the cells.
     let mut shard_cells = Vec::new();
