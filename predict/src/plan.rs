@@ -177,6 +177,56 @@ mod tests {
         }
     }
 
+    fn request(resume: bool) -> Request {
+        let config_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/strong.yaml");
+        Request {
+            config: TaskConfig::load(&config_path).expect("config/strong.yaml"),
+            config_path: PathBuf::from("config/strong.yaml"),
+            seeds: vec![0, 1, 2],
+            seed_list: "0..2".into(),
+            episodes: 5,
+            resume,
+            bootstrap: 100,
+            domain_id: 7,
+            out: PathBuf::from("out"),
+            world_up_timeout_s: 2.5,
+        }
+    }
+
+    #[test]
+    fn a_resumed_prediction_resumes_training_and_a_fresh_one_overwrites_it() {
+        let fresh = train_args(&request(false));
+        assert_eq!(
+            fresh.join(" "),
+            "train --config config/strong.yaml --seeds 0..2 --out-dir out/train --overwrite"
+        );
+        let resumed = train_args(&request(true));
+        assert_eq!(resumed.last().map(String::as_str), Some("--resume"));
+    }
+
+    #[test]
+    fn each_kept_seed_is_launched_greedily_recorded_into_its_own_folder() {
+        let args = launch_args(
+            &request(false),
+            4,
+            Path::new("out/train/strong__team10__seed4"),
+        );
+        assert_eq!(
+            args.join(" "),
+            "launch --weights out/train/strong__team10__seed4 --episodes 5 --seed 4 --record \
+             --no-analyst --domain-id 7 --out out/runs/seed4 --world-up-timeout-s 2.5"
+        );
+        let bags = [
+            "out/runs/seed0/bag".to_owned(),
+            "out/runs/seed4/bag".to_owned(),
+        ];
+        assert_eq!(
+            analyze_args(&request(false), &bags).join(" "),
+            "analyze out/runs/seed0/bag out/runs/seed4/bag --config config/strong.yaml \
+             --bootstrap 100 --out-dir out/report"
+        );
+    }
+
     #[test]
     fn the_output_folder_is_named_after_the_config() {
         let path = Path::new("config/weak.yaml");

@@ -238,3 +238,80 @@ pub fn spread_line(
         }
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::*;
+
+    const REPORT_JSON: &str = include_str!("testdata/undetermined_report.json");
+
+    fn request() -> Request {
+        let config_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/strong.yaml");
+        Request {
+            config: TaskConfig::load(&config_path).expect("config/strong.yaml"),
+            config_path: PathBuf::from("config/strong.yaml"),
+            seeds: vec![0, 1],
+            seed_list: "0..1".into(),
+            episodes: 5,
+            resume: false,
+            bootstrap: 0,
+            domain_id: 0,
+            out: PathBuf::from("out"),
+            world_up_timeout_s: 10.0,
+        }
+    }
+
+    fn gathered<'a>(
+        request: &'a Request,
+        selection: &'a Selection,
+        report: &'a ReportFile,
+    ) -> Gathered<'a> {
+        Gathered {
+            request,
+            selection,
+            report,
+            report_path: Path::new("out/report/report.json"),
+            stability: None,
+            paper: PaperComparison {
+                threshold_deg: 15.0,
+                optimum: 5,
+            },
+            seconds: PhaseSeconds::default(),
+        }
+    }
+
+    #[test]
+    fn an_undetermined_threshold_gives_no_optimum_and_says_why() {
+        let request = request();
+        let report: ReportFile = serde_json::from_str(REPORT_JSON).expect("report.json");
+        let summary = PredictSummary::new(gathered(&request, &Selection::default(), &report))
+            .expect("summary");
+        assert_eq!(
+            (summary.threshold_deg, summary.optimal_team_size),
+            (None, None)
+        );
+        assert_eq!(summary.bootstrap, Value::Null);
+        let line = summary.closing_line(&report, Path::new("out/report/report.md"));
+        assert!(
+            line.starts_with("predict: no optimal team size: threshold not determined")
+                && line.ends_with("(0 seeds kept); report in out/report/report.md (0 s)"),
+            "{line}"
+        );
+        assert_eq!(spread_line(None, &report, 5), "no bootstrap");
+    }
+
+    #[test]
+    fn a_report_determined_without_its_threshold_is_refused_naming_the_file() {
+        let request = request();
+        let mut report: ReportFile = serde_json::from_str(REPORT_JSON).expect("report.json");
+        report.threshold_determined = true;
+        let err = PredictSummary::new(gathered(&request, &Selection::default(), &report))
+            .expect_err("refused");
+        assert_eq!(
+            err.error.to_string(),
+            "out/report/report.json: threshold_determined is true but threshold_deg is null"
+        );
+    }
+}
