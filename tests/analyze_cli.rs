@@ -443,6 +443,44 @@ fn counts_threshold_and_optimum_match_an_independent_count() {
     assert!(tmp.path().join("runs/analyze/run/report.json").exists());
 }
 
+/// A rotation event recorded twice, next to the first copy or long after it, counts once
+/// and is not damage: no `--partial` needed, the same counts as the bag without the
+/// copies, and the copies counted in report.json and on stdout (the live analyst feeds
+/// its maps through the same `boxpush_analyst::feed`).
+#[test]
+fn a_rotation_event_recorded_twice_counts_once_and_is_not_refused() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let messages = synthetic_run();
+    let rotations: Vec<Msg> = messages
+        .iter()
+        .filter(|m| matches!(m, Msg::Rotation(_)))
+        .cloned()
+        .collect();
+    let mut repeated = messages.clone();
+    repeated.insert(1, rotations[0].clone());
+    repeated.push(rotations[rotations.len() / 2].clone());
+    let bag = tmp.path().join("repeated");
+    write_bag(&bag, &repeated);
+    let cfg = config_with(tmp.path(), "quick.yaml", &[]);
+    let out = tmp.path().join("out");
+    let output = analyze(tmp.path(), &bag, &cfg, &out, &["--bootstrap", "0"]);
+    let stdout = text(&output.stdout);
+    assert!(output.status.success(), "stderr: {}", text(&output.stderr));
+    check_outputs(
+        &out,
+        &expected(&messages, true, in_default_region, 20),
+        &stdout,
+    );
+    assert!(
+        stdout.contains("dropped:    2 repeated rotation events (same episode and step)"),
+        "{stdout}"
+    );
+    let report = json(&out.join("report.json"));
+    assert_eq!(report["rejected_events"]["duplicate"], 2, "{report}");
+    assert!(report["source"]["partial"].is_null(), "{report}");
+    assert_eq!(report["source"]["skipped_messages"], 0, "{report}");
+}
+
 /// A bag laid out as `boxpush record` lays it out (every recorded topic
 /// declared, the visualization topics too) with a marker array, a transform
 /// and an image after each rotation event: `analyze` passes over them and
