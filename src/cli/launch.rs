@@ -3,6 +3,8 @@
 //! `boxpush-node` subcommand (the node code without libtorch) with its own log file, waits for the world to finish its
 //! episodes, then stops the rest with SIGINT. SIGINT or SIGTERM to launch is forwarded to
 //! every node; a node that dies stops the run and makes launch exit non-zero, naming it.
+//! The nodes are `boxpush_supervisor` children: if launch itself dies, even by SIGKILL,
+//! each gets SIGTERM from the kernel and stops as cleanly.
 //! `launch_scripts/` holds the same launch as a ROS 2 Python launch file and a shell script.
 
 use std::path::{Path, PathBuf};
