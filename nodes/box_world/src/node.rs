@@ -2,8 +2,9 @@
 //! DDS (docs/lockstep.md).
 //!
 //! Each step it publishes the [`BoxState`] on `/box_world/state`, collects one
-//! [`PushChoice`] per agent from `/team/push_choice` through [`Lockstep`] (up to
-//! `lockstep.choice_timeout_ms`; a missing agent does not push), steps the world, and
+//! [`PushChoice`] per agent from `/team/push_choice` through
+//! [`Lockstep`](crate::lockstep::Lockstep) (up to `lockstep.choice_timeout_ms`; a missing
+//! agent does not push), steps the world, and
 //! publishes the step's [`RotationEvent`] on `/box_world/rotation`. Absent agents and dropped
 //! choices go to `/box_world/diagnostics` ([`LockstepStatus`]) and to rosout. The service
 //! `/box_world/reset` reseeds the world and starts a new episode.
@@ -14,7 +15,7 @@
 //! `publish_markers` is false. They
 //! are sent without waiting, so a slow viewer loses markers, never a lockstep step, and
 //! the moving parts and `/tf` only while someone subscribes (checked every
-//! [`WATCH_CHECK_STEPS`] steps).
+//! `WATCH_CHECK_STEPS` steps).
 //!
 //! Parameters: every leaf of the config's `box_world` section (`push.unit_rotation_deg`,
 //! `lockstep.choice_timeout_ms`, ...), declared with the config's values; `ros2 param set`
