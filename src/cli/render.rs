@@ -1,19 +1,18 @@
-//! `boxpush render`: recorded episodes animated as a GIF. This module reads
-//! the recording (a bag or a step log), picks the episodes and hands the
-//! steps to the analyst's renderer (`boxpush_analyst::render`), which draws
-//! them on the same field as `boxpush field`.
+//! `boxpush render`: recorded episodes animated as a GIF. This module reads a
+//! step log's rows (a bag's episodes come from `boxpush_analyst::recording`),
+//! picks the episodes and hands the steps to the analyst's renderer
+//! (`boxpush_analyst::render`), which draws them on the same field as `boxpush
+//! field`.
 
-use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
 use boxpush_agent::StepRecord;
+use boxpush_analyst::recording::{read_bag, Collect, Episode, Recording};
 use boxpush_analyst::{render_gif, BoxShape, RenderOptions, RenderStep};
 use boxpush_box_world::WorldModel;
 use boxpush_config::TaskConfig;
-use boxpush_msgs::{from_cdr, PushChoice, RotationEvent, PUSH_CHOICE_TOPIC, ROTATION_TOPIC};
-use boxpush_recorder::{ProjectType, ReadOptions};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -82,61 +81,6 @@ fn parse_episodes(text: &str) -> Result<EpisodeList, String> {
 
 /// Frames from which a render shows a progress bar (on a terminal).
 const PROGRESS_FROM_FRAMES: usize = 100;
-
-/// One episode of the recording, its steps in step order.
-#[derive(Debug)]
-struct Episode {
-    number: u32,
-    steps: Vec<RenderStep>,
-}
-
-/// What the input held.
-#[derive(Debug)]
-struct Recording {
-    /// In the order the recording first mentions them.
-    episodes: Vec<Episode>,
-    /// Whether the steps carry the agents' regions.
-    has_regions: bool,
-    /// Things worth saying that did not stop the render.
-    notes: Vec<String>,
-}
-
-/// Steps keyed by (episode, step), kept in the order episodes first appear.
-#[derive(Default)]
-struct Collect {
-    order: Vec<u32>,
-    by_episode: HashMap<u32, BTreeMap<u32, RenderStep>>,
-}
-
-impl Collect {
-    /// Adds a step; false if the episode already has one with its number.
-    fn add(&mut self, step: RenderStep) -> bool {
-        let steps = self.by_episode.entry(step.episode).or_insert_with(|| {
-            self.order.push(step.episode);
-            BTreeMap::new()
-        });
-        if steps.contains_key(&step.step) {
-            return false;
-        }
-        steps.insert(step.step, step);
-        true
-    }
-
-    fn into_episodes(mut self) -> Vec<Episode> {
-        self.order
-            .iter()
-            .map(|&number| Episode {
-                number,
-                steps: self
-                    .by_episode
-                    .remove(&number)
-                    .unwrap_or_default()
-                    .into_values()
-                    .collect(),
-            })
-            .collect()
-    }
-}
 
 /// The step log's header line, without its end: the columns of [`StepRecord`].
 fn step_log_header() -> String {
@@ -251,116 +195,6 @@ fn read_step_log(path: &Path) -> Result<Recording, Failure> {
         episodes,
         has_regions: false,
         notes: Vec::new(),
-    })
-}
-
-fn read_bag(path: &Path) -> Result<Recording, Failure> {
-    // The same opening as `boxpush analyze` (without --partial).
-    let (reader, _recovered, _note) =
-        boxpush_analyst::offline::open_bag(path, ReadOptions::default(), false)?;
-    let info = reader.info();
-    let has = |topic: &str, kind: ProjectType| {
-        info.topics
-            .iter()
-            .any(|t| t.name == topic && t.project_type == Some(kind))
-    };
-    if !has(ROTATION_TOPIC, ProjectType::RotationEvent) {
-        let names: Vec<&str> = info.topics.iter().map(|t| t.name.as_str()).collect();
-        return Err(Failure::bad_input(anyhow!(
-            "{}: no {ROTATION_TOPIC} topic of type {} to render (found {}); record the world's \
-             rotation events",
-            info.path.display(),
-            ProjectType::RotationEvent.type_name(),
-            if names.is_empty() {
-                "no topics".to_owned()
-            } else {
-                names.join(", ")
-            }
-        )));
-    }
-    let has_regions = has(PUSH_CHOICE_TOPIC, ProjectType::PushChoice);
-
-    let mut collect = Collect::default();
-    // The region each agent chose per (episode, step); an agent's first
-    // choice is the one the world takes, later ones it drops.
-    let mut choices: HashMap<(u32, u32, u32), u8> = HashMap::new();
-    let (mut repeated, mut invalid) = (0u64, 0u64);
-    for (index, item) in reader.messages().enumerate() {
-        let message = item.map_err(Failure::from)?;
-        let decode_failure = |err: boxpush_msgs::MsgError| {
-            Failure::bad_input(anyhow!(
-                "{}: does not decode: {err}",
-                boxpush_analyst::offline::locate(&message, index as u64)
-            ))
-        };
-        match message.project_type {
-            Some(ProjectType::RotationEvent) if &*message.topic == ROTATION_TOPIC => {
-                let event: RotationEvent = from_cdr(&message.data).map_err(decode_failure)?;
-                let added = collect.add(RenderStep {
-                    episode: event.episode,
-                    step: event.step,
-                    centre_m: (event.box_x_m, event.box_y_m),
-                    heading_deg: event.heading_deg,
-                    rotation_deg: event.rotation_deg,
-                    collided: event.collided,
-                    agents_per_region: None,
-                });
-                repeated += u64::from(!added);
-            }
-            Some(ProjectType::PushChoice) if &*message.topic == PUSH_CHOICE_TOPIC => {
-                let choice: PushChoice = from_cdr(&message.data).map_err(decode_failure)?;
-                if choice.region_is_valid() {
-                    choices
-                        .entry((choice.episode, choice.step, choice.agent_id))
-                        .or_insert(choice.region);
-                } else {
-                    invalid += 1;
-                }
-            }
-            _ => {}
-        }
-    }
-    let mut episodes = collect.into_episodes();
-    if episodes.is_empty() {
-        return Err(Failure::bad_input(anyhow!(
-            "{}: the {ROTATION_TOPIC} topic has no messages: nothing to render",
-            info.path.display()
-        )));
-    }
-    if has_regions {
-        let mut counts: HashMap<(u32, u32), [u32; 6]> = HashMap::new();
-        for (&(episode, step, _), &region) in &choices {
-            counts.entry((episode, step)).or_default()[usize::from(region - 1)] += 1;
-        }
-        for step in episodes.iter_mut().flat_map(|e| e.steps.iter_mut()) {
-            step.agents_per_region = Some(
-                counts
-                    .get(&(step.episode, step.step))
-                    .copied()
-                    .unwrap_or_default(),
-            );
-        }
-    }
-    let mut notes = Vec::new();
-    if !has_regions {
-        notes.push(format!(
-            "the bag has no {PUSH_CHOICE_TOPIC} topic, so no regions are drawn"
-        ));
-    }
-    if repeated > 0 {
-        notes.push(format!(
-            "{repeated} repeated rotation events (same episode and step) drawn once"
-        ));
-    }
-    if invalid > 0 {
-        notes.push(format!(
-            "{invalid} push choices with a region outside 1..=6 left out"
-        ));
-    }
-    Ok(Recording {
-        episodes,
-        has_regions,
-        notes,
     })
 }
 

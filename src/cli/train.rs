@@ -2,12 +2,12 @@
 //! seed, in this process, seeds spread over threads.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
-use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
+use boxpush_agent::trainer::{
+    default_stack_size, preflight, run_dir_name, run_stacks, train_stack,
+};
 use boxpush_agent::{
     agent_file_name, evaluate_greedy, AgentError, GreedyScoreFile, RunOutcome, RunSpec, Score,
     CHECKPOINT_FILE, EPISODES_CSV, GREEDY_SCORE_JSON,
@@ -300,28 +300,16 @@ fn train_stacks(
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(u64, Result<SeedResult, SeedFailure>)>> = Mutex::new(Vec::new());
-    std::thread::scope(|scope| {
-        for _ in 0..jobs {
-            scope.spawn(|| {
-                while let Some(stack) = stacks.get(next.fetch_add(1, Ordering::SeqCst)) {
-                    let trained = train_seeds(stack, &bar, args.eval_runs, args.eval_seed);
-                    for (run, result) in stack.iter().zip(trained) {
-                        if let Ok(r) = &result {
-                            bar.suspend(|| println!("{}", seed_line(r)));
-                        }
-                        // A poisoned lock means another thread panicked, which
-                        // the scope reports anyway; keep the results we have.
-                        let mut all = results.lock().unwrap_or_else(|e| e.into_inner());
-                        all.push((run.seed, result));
-                    }
-                }
-            });
+    let per_stack = run_stacks(stacks, jobs, |stack| {
+        let trained = train_seeds(stack, &bar, args.eval_runs, args.eval_seed);
+        for r in trained.iter().flatten() {
+            bar.suspend(|| println!("{}", seed_line(r)));
         }
+        let seeds = stack.iter().map(|run| run.seed);
+        seeds.zip(trained).collect::<Vec<_>>()
     });
     bar.finish_and_clear();
-    let mut results = results.into_inner().unwrap_or_else(|e| e.into_inner());
+    let mut results: Vec<_> = per_stack.into_iter().flatten().collect();
     results.sort_by_key(|(seed, _)| *seed);
     results
 }

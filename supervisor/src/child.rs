@@ -239,17 +239,47 @@ mod tests {
         assert_eq!(text.trim(), std::process::id().to_string());
     }
 
+    /// Waits until the child's log says `ready`, so its signal handling is set up.
+    async fn ready(log: &Path) {
+        for _ in 0..200 {
+            if std::fs::read_to_string(log).is_ok_and(|t| t.contains("ready")) {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        panic!("{} never said ready", log.display());
+    }
+
     #[test]
     fn stop_all_interrupts_and_kills_only_the_overdue() {
+        let dir = tempfile::tempdir().unwrap();
+        let (polite_log, deaf_log) = (dir.path().join("polite.log"), dir.path().join("deaf.log"));
         let mut overdue = Vec::new();
         let statuses = runtime().block_on(async {
+            // A shell started in the background inherits SIGINT ignored and cannot undo
+            // it (POSIX), so the polite child restores the default itself, as our nodes
+            // do by handling SIGINT.
+            let polite = "import signal, time\n\
+                          signal.signal(signal.SIGINT, signal.SIG_DFL)\n\
+                          print('ready', flush=True)\n\
+                          time.sleep(30)";
             let mut children = vec![
-                sh("polite", "exec sleep 30", None),
-                sh("deaf", "trap '' INT; exec sleep 30", None),
+                Child::spawn(
+                    "polite",
+                    Path::new("python3"),
+                    &["-c".to_owned(), polite.to_owned()],
+                    Some(&polite_log),
+                )
+                .unwrap(),
+                sh(
+                    "deaf",
+                    "trap '' INT; echo ready; exec sleep 30",
+                    Some(&deaf_log),
+                ),
                 sh("done", "exit 0", None),
             ];
-            // The shells must have set their traps before the SIGINT comes.
-            tokio::time::sleep(Duration::from_millis(300)).await;
+            ready(&polite_log).await;
+            ready(&deaf_log).await;
             stop_all(&mut children, Duration::from_millis(500), |c| {
                 overdue.push(c.name().to_owned())
             })

@@ -7,11 +7,12 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
-use boxpush_agent::trainer::{default_stack_size, preflight, run_dir_name, train_stack};
+use boxpush_agent::trainer::{
+    default_stack_size, preflight, run_dir_name, run_stacks, train_stack,
+};
 use boxpush_agent::{evaluate_greedy, AgentError, RunOutcome, RunSpec, CHECKPOINT_FILE};
 use boxpush_config::TaskConfig;
 
@@ -289,48 +290,36 @@ impl Plan {
     /// Trains every stack, `concurrent` at a time, then scores and records each cell.
     pub fn run(&self, progress: &dyn Progress) -> Session {
         let started = Instant::now();
-        let next = AtomicUsize::new(0);
         let cells_done = AtomicUsize::new(0);
-        let failures: Mutex<Vec<CellFailure>> = Mutex::new(Vec::new());
-        let finished: Mutex<Vec<Cell>> = Mutex::new(Vec::new());
-        std::thread::scope(|scope| {
-            for _ in 0..self.concurrent {
-                scope.spawn(|| {
-                    while let Some(stack) = self.stacks.get(next.fetch_add(1, Ordering::SeqCst)) {
-                        let results = run_stack(stack, &self.out_dir, &self.grid, progress);
-                        for (cell, result) in stack.iter().zip(results) {
-                            match result {
-                                Ok(result) => {
-                                    let n = cells_done.fetch_add(1, Ordering::SeqCst) + 1;
-                                    progress.cell_finished(&result, n);
-                                    push(&finished, result);
-                                }
-                                Err(error) => push(
-                                    &failures,
-                                    CellFailure {
-                                        team: cell.team,
-                                        seed: cell.seed,
-                                        error,
-                                    },
-                                ),
-                            }
-                        }
-                    }
-                });
-            }
+        let per_stack = run_stacks(&self.stacks, self.concurrent, |stack| {
+            let results = run_stack(stack, &self.out_dir, &self.grid, progress);
+            let outcomes = stack.iter().zip(results).map(|(cell, result)| {
+                result
+                    .inspect(|finished| {
+                        let n = cells_done.fetch_add(1, Ordering::SeqCst) + 1;
+                        progress.cell_finished(finished, n);
+                    })
+                    .map_err(|error| CellFailure {
+                        team: cell.team,
+                        seed: cell.seed,
+                        error,
+                    })
+            });
+            outcomes.collect::<Vec<_>>()
         });
+        let (mut finished, mut failures) = (Vec::new(), Vec::new());
+        for outcome in per_stack.into_iter().flatten() {
+            match outcome {
+                Ok(cell) => finished.push(cell),
+                Err(failure) => failures.push(failure),
+            }
+        }
         Session {
-            finished: finished.into_inner().unwrap_or_else(|e| e.into_inner()),
-            failures: failures.into_inner().unwrap_or_else(|e| e.into_inner()),
+            finished,
+            failures,
             wall_secs: started.elapsed().as_secs_f64(),
         }
     }
-}
-
-/// Adds `item` to the list a training thread shares (a panicked thread's list is
-/// still the list).
-fn push<T>(list: &Mutex<Vec<T>>, item: T) {
-    list.lock().unwrap_or_else(|e| e.into_inner()).push(item);
 }
 
 /// CPU seconds this thread has run so far (0 where the kernel does not say).

@@ -34,6 +34,8 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use boxpush_box_world::{BoxWorld, Region, WorldParams};
@@ -123,6 +125,38 @@ pub fn default_stack_size(team: usize, seeds: usize, jobs: usize) -> usize {
         .rev()
         .find(|&size| seeds.div_ceil(size) % jobs == 0)
         .unwrap_or(1)
+}
+
+/// Runs `work` on every stack, `jobs` threads at a time, each thread taking the next
+/// stack when it is free (stacks of big teams or seeds that learn late take longer, so a
+/// fixed split would leave threads idle); the results in the stacks' order. `work` reports
+/// progress from its thread as it goes.
+pub fn run_stacks<S: Sync, R: Send>(
+    stacks: &[S],
+    jobs: usize,
+    work: impl Fn(&S) -> R + Sync,
+) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::with_capacity(stacks.len()));
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, stacks.len().max(1)) {
+            scope.spawn(|| loop {
+                let index = next.fetch_add(1, Ordering::SeqCst);
+                let Some(stack) = stacks.get(index) else {
+                    break;
+                };
+                let result = work(stack);
+                // A poisoned lock means another thread panicked, which the scope reports
+                // anyway; keep the results we have.
+                done.lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push((index, result));
+            });
+        }
+    });
+    let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
+    done.sort_by_key(|(index, _)| *index);
+    done.into_iter().map(|(_, result)| result).collect()
 }
 
 /// Bytes a stack of `members` teams of `trainer.team_size` agents needs
@@ -718,6 +752,9 @@ pub fn run_dir_name(root: &Path, config_stem: &str, team_size: usize, seed: u64)
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::test_support::{tiny_config, tiny_trainer};
+    use crate::weights::load_team;
 
     #[test]
     fn default_stacks_stay_within_the_cache_budget_and_balance_the_jobs() {
@@ -741,9 +778,21 @@ mod tests {
             }
         }
     }
-    use super::*;
-    use crate::test_support::{tiny_config, tiny_trainer};
-    use crate::weights::load_team;
+
+    #[test]
+    fn every_stack_runs_once_and_results_come_in_stack_order() {
+        let stacks: Vec<u64> = (0..23).collect();
+        let runs = AtomicUsize::new(0);
+        let results = run_stacks(&stacks, 4, |&stack| {
+            runs.fetch_add(1, Ordering::SeqCst);
+            // Later stacks finish first, so completion order is not stack order.
+            std::thread::sleep(std::time::Duration::from_millis(23 - stack));
+            stack * 10
+        });
+        assert_eq!(runs.load(Ordering::SeqCst), 23);
+        assert_eq!(results, (0..23).map(|s| s * 10).collect::<Vec<_>>());
+        assert!(run_stacks(&[] as &[u64], 3, |&s| s).is_empty());
+    }
 
     fn world() -> WorldParams {
         let mut params = crate::test_support::strong_world();

@@ -31,7 +31,8 @@
 //! - [`sweep_plot`]: the brute-force sweep's score-against-team-size figure.
 //! - [`plot`]: Figs. 3(a), 3(b) and 7, a drawing of the task field, action
 //!   maps on it (Figs. 5, 6, 9), and a training run's learning curve.
-//! - [`render`]: recorded episodes animated on that field as a GIF.
+//! - [`render`]: recorded episodes animated on that field as a GIF; [`recording`]: the
+//!   episodes a bag (or a step log's rows) holds, as its steps.
 
 pub mod action_map;
 pub mod analysis;
@@ -45,6 +46,7 @@ pub mod node;
 pub mod offline;
 pub mod params;
 pub mod plot;
+pub mod recording;
 pub mod render;
 pub mod report;
 pub mod sweep_plot;
