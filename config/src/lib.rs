@@ -285,6 +285,36 @@ mod tests {
         }
     }
 
+    #[test]
+    fn the_experiment_configs_load_and_the_default_adam_is_left_unwritten() {
+        use boxpush_params::agent::AdamForm;
+        let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&results).unwrap_or_else(|e| panic!("{e}")) {
+            let path = entry.unwrap_or_else(|e| panic!("{e}")).path();
+            if path.extension().is_some_and(|e| e == "yaml") {
+                let config = TaskConfig::load(&path).unwrap_or_else(|error| panic!("{error}"));
+                let again = TaskConfig::from_yaml(&config.to_yaml(), Path::new("saved.yaml"))
+                    .unwrap_or_else(|error| panic!("{}: {error}", path.display()));
+                assert_eq!(config, again, "{}", path.display());
+                seen += 1;
+            }
+        }
+        assert!(
+            seen >= 4,
+            "only {seen} experiment configs in {}",
+            results.display()
+        );
+        let keras = TaskConfig::load(&results.join("strong_keras_adam_501.yaml"))
+            .unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!(keras.dqn().adam, AdamForm::Keras);
+        assert_eq!(keras.world().max_steps(), 501);
+        assert!(keras.to_yaml().contains("adam: keras"));
+        // A config that leaves Adam at its default writes what it wrote before the key.
+        assert_eq!(shipped("strong.yaml").dqn().adam, AdamForm::Pytorch);
+        assert!(!shipped("strong.yaml").to_yaml().contains("adam:"));
+    }
+
     fn shipped_text(name: &str) -> String {
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(name))
             .unwrap_or_else(|error| panic!("{name}: {error}"))

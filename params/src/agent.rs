@@ -44,6 +44,10 @@ pub struct DqnConfig {
     /// the episode went on; see [`TerminalTarget`]).
     #[serde(default)]
     pub terminal_target: TerminalTarget,
+    /// Adam's form: `pytorch` (the default) or `keras`, the authors' (see [`AdamForm`]).
+    /// Left out of a written config when it is the default.
+    #[serde(default, skip_serializing_if = "AdamForm::is_pytorch")]
+    pub adam: AdamForm,
     /// Exploration rate at the first episode.
     pub epsilon_start: f64,
     /// Exploration rate after the decay.
@@ -106,6 +110,29 @@ pub enum TerminalTarget {
     /// `[s, a, r, s_]` that file's comment still describes) has no
     /// terminal mask. Which one made the authors' numbers is not recorded.
     Bootstrap,
+}
+
+/// Which Adam the agents step with. Both use betas 0.9 and 0.999 and the bias
+/// corrections; they differ in where the small denominator term goes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdamForm {
+    /// `torch.optim.Adam`: `p -= lr / (1 - b1^t) * m / (sqrt(v / (1 - b2^t)) + 1e-8)`.
+    #[default]
+    Pytorch,
+    /// `tf.keras.optimizers.Adam`, which the authors' `old_code/Boxer.py` builds with
+    /// only a learning rate: `p -= lr * sqrt(1 - b2^t) / (1 - b1^t) * m / (sqrt(v) +
+    /// 1e-7)`, the "epsilon hat" of Kingma & Ba's section 2. Its term is ten times
+    /// PyTorch's and is not scaled by the bias correction, so early steps and
+    /// parameters with tiny gradients move less.
+    Keras,
+}
+
+impl AdamForm {
+    /// Whether this is the default, PyTorch's.
+    pub fn is_pytorch(&self) -> bool {
+        *self == AdamForm::Pytorch
+    }
 }
 
 /// How a fresh network's weights and biases are drawn, layer by layer, from

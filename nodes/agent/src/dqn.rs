@@ -158,7 +158,7 @@ impl Learner {
         let refs: Vec<&TeamWeights> = members.iter().map(|(w, _)| w).collect();
         let online = TeamWeights::stack(config, &refs);
         let target = online.duplicate();
-        let adam = FlatAdam::new(online.numel() as usize);
+        let adam = FlatAdam::new(online.numel() as usize, config.adam);
         let members = members
             .into_iter()
             .enumerate()

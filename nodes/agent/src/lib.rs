@@ -55,7 +55,7 @@ pub(crate) mod test_support;
 
 pub use checkpoint::{EpisodeRecord, CHECKPOINT_FILE};
 pub use config::{
-    DqnConfig, LayerDraw, TdLoss, TerminalTarget, TrainerParams, WeightInit, TF1_BIAS,
+    AdamForm, DqnConfig, LayerDraw, TdLoss, TerminalTarget, TrainerParams, WeightInit, TF1_BIAS,
     TF1_WEIGHT_STD,
 };
 pub use dqn::Learner;

@@ -16,6 +16,7 @@ pub fn tiny_config(dueling: bool) -> DqnConfig {
         loss: crate::TdLoss::Huber,
         huber_delta: 1.0,
         terminal_target: crate::TerminalTarget::Reward,
+        adam: crate::AdamForm::Pytorch,
         epsilon_start: 1.0,
         epsilon_end: 0.1,
         epsilon_decay_episodes: 10,
