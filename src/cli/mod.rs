@@ -5,7 +5,6 @@
 mod analyze;
 mod args;
 mod bag;
-pub mod bench;
 mod entropy;
 mod eval;
 mod field;
@@ -16,7 +15,7 @@ mod param;
 mod predict;
 mod record;
 mod render;
-mod scene;
+pub(crate) mod scene;
 mod sweep;
 mod train;
 
@@ -216,23 +215,6 @@ enum NodeCommand {
     Launch(launch::LaunchArgs),
 }
 
-/// Throughput benchmarks of boxpush, as medians of repeats on this machine (never timed
-/// tests): a program of their own, so the product `boxpush` neither ships them nor links
-/// libtorch (the update benchmark's yardstick).
-#[derive(Debug, Parser)]
-#[command(name = "boxpush-bench", version, long_about = None)]
-struct BenchCli {
-    #[command(subcommand)]
-    command: bench::BenchCommand,
-}
-
-/// `boxpush-bench`'s main.
-pub fn run_bench() -> Result<(), Failure> {
-    let cli = BenchCli::parse();
-    init_tracing(None);
-    bench::run(cli.command)
-}
-
 /// The program file of `boxpush`, which sits next to `boxpush-bench` in every build.
 pub fn product_program() -> Result<PathBuf, Failure> {
     sibling_program("boxpush")
@@ -274,7 +256,7 @@ pub fn run_node() -> Result<(), Failure> {
     }
 }
 
-fn init_tracing(file: Option<std::fs::File>) {
+pub(crate) fn init_tracing(file: Option<std::fs::File>) {
     use tracing_subscriber::layer::SubscriberExt as _;
     use tracing_subscriber::util::SubscriberInitExt as _;
     // An empty RUST_LOG means "not set", not "log nothing".

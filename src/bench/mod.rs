@@ -1,6 +1,7 @@
 //! `boxpush-bench`: throughput measurements, a program of their own (never timed tests,
 //! and not part of the product `boxpush`), so they can be repeated on a quiet machine and
-//! reported as medians beside a peer measured in the same run.
+//! reported as medians beside a peer measured in the same run. They live beside the
+//! command line, not in it: only `src/bin/boxpush-bench.rs` reaches this module.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -8,14 +9,31 @@ use std::time::Instant;
 
 use anyhow::Context;
 use boxpush_box_world::{random_regions, BoxWorld, Region};
-use clap::{Args, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::{load_config, resolve_config, Failure};
+use crate::cli::{load_config, resolve_config, Failure};
 
 mod lockstep;
 pub use lockstep::{ExchangeArgs, LockstepBenchArgs};
+
+/// Throughput benchmarks of boxpush, as medians of repeats on this machine (never timed
+/// tests): a program of their own, so the product `boxpush` neither ships them nor links
+/// libtorch (the update benchmark's yardstick).
+#[derive(Debug, Parser)]
+#[command(name = "boxpush-bench", version, long_about = None)]
+struct BenchCli {
+    #[command(subcommand)]
+    command: BenchCommand,
+}
+
+/// `boxpush-bench`'s main.
+pub fn run_bench() -> Result<(), Failure> {
+    let cli = BenchCli::parse();
+    crate::cli::init_tracing(None);
+    run(cli.command)
+}
 
 /// Benchmarks.
 #[derive(Debug, Subcommand)]
@@ -124,7 +142,7 @@ pub struct RenderBenchArgs {
     seed: u64,
 }
 
-pub fn run(command: BenchCommand) -> Result<(), Failure> {
+fn run(command: BenchCommand) -> Result<(), Failure> {
     match command {
         BenchCommand::World(args) => world(args),
         BenchCommand::Update(args) => update(args),
@@ -153,7 +171,7 @@ pub type SgemmMaker = fn(a: &[f32], b: &[f32]) -> Box<dyn Sgemm>;
 
 static SGEMM: std::sync::OnceLock<SgemmMaker> = std::sync::OnceLock::new();
 
-/// Gives `boxpush-bench update` its yardstick (once, before [`super::run_bench`]).
+/// Gives `boxpush-bench update` its yardstick (once, before [`run_bench`]).
 pub fn provide_sgemm(maker: SgemmMaker) {
     let _ = SGEMM.set(maker);
 }
@@ -510,7 +528,7 @@ fn render(args: RenderBenchArgs) -> Result<(), Failure> {
             half_y_m: box_y / 2.0,
         },
     };
-    let field = super::scene::field_drawing(&config);
+    let field = crate::cli::scene::field_drawing(&config);
     let dir = tempfile::tempdir().context("creating a temporary folder")?;
     let out = dir.path().join("bench.gif");
     println!(
