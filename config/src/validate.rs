@@ -127,6 +127,7 @@ fn check_authors(world: &WorldParams) -> Check {
             WorldError::StartPoseCollides { .. } | WorldError::StartsAtFinish { .. } => {
                 invalid(&key("authors.box"), refused.to_string())
             }
+            WorldError::WallChain(why) => invalid(&key("authors.wall_chain"), why),
             other => invalid(&key("authors"), other.to_string()),
         })
 }

@@ -28,6 +28,16 @@ pub struct AuthorsParams {
     pub walls_px: BTreeMap<String, [f64; 4]>,
     /// Spacing of the collision points along each wall's longer axis, pixels.
     pub wall_point_spacing_px: f64,
+    /// How the walls become collision points: `per_wall` (each wall on its
+    /// own) or `chained` (the authors' list). Left out of written configs
+    /// at its default.
+    #[serde(default, skip_serializing_if = "WallPointRule::is_per_wall")]
+    pub wall_points: WallPointRule,
+    /// The walls in the order of the authors' chained list (`room_top`
+    /// first); only `wall_points: chained` reads it. Left out of written
+    /// configs at its default.
+    #[serde(default = "default_wall_chain", skip_serializing_if = "is_default_wall_chain")]
+    pub wall_chain: Vec<String>,
     /// What one push does.
     pub push: AuthorsPush,
     /// Checkpoints on the box's edges and the collision distances.
@@ -47,6 +57,49 @@ pub struct AuthorsParams {
 
 fn default_metres_per_px() -> f64 {
     0.01
+}
+
+/// The authors' walls in the order `setup_background.py` lists them.
+pub const AUTHORS_WALL_CHAIN: [&str; 7] = [
+    "room_top",
+    "room_bottom",
+    "room_left",
+    "funnel_top",
+    "funnel_bottom",
+    "corridor_top",
+    "corridor_bottom",
+];
+
+fn default_wall_chain() -> Vec<String> {
+    AUTHORS_WALL_CHAIN.iter().map(|&w| w.to_owned()).collect()
+}
+
+fn is_default_wall_chain(chain: &[String]) -> bool {
+    chain.iter().map(String::as_str).eq(AUTHORS_WALL_CHAIN)
+}
+
+/// Where a wall's collision points lie.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WallPointRule {
+    /// Each wall on its own: a point every `wall_point_spacing_px` along
+    /// its longer axis from its first end, on the exact line.
+    #[default]
+    PerWall,
+    /// The authors' (`setup_background.py`): each wall rasterised to one
+    /// whole-pixel point per pixel of its longer axis (the other coordinate
+    /// cut down to a whole pixel), in ascending order; a point already on
+    /// an earlier wall of `wall_chain` is not repeated; the walls' points
+    /// are chained in `wall_chain` order and every `wall_point_spacing_px`-th
+    /// point of the chain is kept, so the phase carries from wall to wall.
+    Chained,
+}
+
+impl WallPointRule {
+    /// Whether this is the default, which written configs leave out.
+    pub fn is_per_wall(&self) -> bool {
+        *self == WallPointRule::PerWall
+    }
 }
 
 /// The box: a rectangle `depth_px` along its heading and `width_px` across.
@@ -194,6 +247,8 @@ impl Default for AuthorsParams {
             .map(|(name, wall)| (name.to_owned(), wall))
             .collect(),
             wall_point_spacing_px: 10.0,
+            wall_points: WallPointRule::PerWall,
+            wall_chain: default_wall_chain(),
             push: AuthorsPush {
                 translation_px: 5.0,
                 unit_rotation_deg: 5.0,

@@ -211,6 +211,77 @@ pub fn wall_points(wall: [f64; 4], spacing: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// One wall rasterised as the authors' background does: a whole-pixel point
+/// at every whole pixel of its longer axis between its ends (ties go to x),
+/// the other coordinate on the line cut down to a whole pixel, in ascending
+/// order of the longer axis.
+pub fn lattice_points(wall: [f64; 4]) -> Vec<[f64; 2]> {
+    let [x0, y0, x1, y1] = wall;
+    let x_major = (x1 - x0).abs() >= (y1 - y0).abs();
+    // (major, minor) coordinates of both ends.
+    let (a0, b0, a1, b1) = if x_major {
+        (x0, y0, x1, y1)
+    } else {
+        (y0, x0, y1, x1)
+    };
+    let (lo, hi) = (a0.min(a1).ceil(), a0.max(a1).floor());
+    let slope = if a1 != a0 { (b1 - b0) / (a1 - a0) } else { 0.0 };
+    let mut out = Vec::new();
+    let mut a = lo;
+    while a <= hi {
+        let b = (b0 + (a - a0) * slope).floor();
+        out.push(if x_major { [a, b] } else { [b, a] });
+        a += 1.0;
+    }
+    out
+}
+
+/// The authors' wall points (`wall_points: chained`): the walls' lattice
+/// points ([`lattice_points`]) chained in order, each point once (it stays
+/// with the first wall it lies on), then every `spacing`-th point of the
+/// chain from its first, so the phase carries from wall to wall.
+pub fn chained_wall_points(walls: &[[f64; 4]], spacing: f64) -> Vec<[f64; 2]> {
+    let mut seen = std::collections::HashSet::new();
+    let chain = walls
+        .iter()
+        .flat_map(|&w| lattice_points(w))
+        .filter(|p| seen.insert((p[0].to_bits(), p[1].to_bits())));
+    chain.step_by(spacing as usize).collect()
+}
+
+/// The walls in `wall_chain` order, when it names each wall of `walls_px`
+/// once and the spacing is a whole number of pixels.
+fn chain(p: &AuthorsParams) -> Result<Vec<[f64; 4]>, WorldError> {
+    let spacing = p.wall_point_spacing_px;
+    if spacing.fract() != 0.0 || !(1.0..=1e6).contains(&spacing) {
+        return Err(WorldError::WallChain(format!(
+            "wall_points: chained keeps every n-th pixel, so wall_point_spacing_px must be a whole number from 1, got {spacing}"
+        )));
+    }
+    let mut walls = Vec::with_capacity(p.wall_chain.len());
+    for (i, name) in p.wall_chain.iter().enumerate() {
+        let wall = p.walls_px.get(name).ok_or_else(|| {
+            WorldError::WallChain(format!("`{name}` is not a wall of authors.walls_px"))
+        })?;
+        if p.wall_chain[..i].contains(name) {
+            return Err(WorldError::WallChain(format!("`{name}` is listed twice")));
+        }
+        let extent = (wall[2] - wall[0]).abs().max((wall[3] - wall[1]).abs());
+        if extent > 1e6 {
+            return Err(WorldError::WallChain(format!(
+                "`{name}` is {extent} px long; wall_points: chained takes one point per pixel, at most 1e6"
+            )));
+        }
+        walls.push(*wall);
+    }
+    if let Some(missing) = p.walls_px.keys().find(|w| !p.wall_chain.contains(w)) {
+        return Err(WorldError::WallChain(format!(
+            "the wall `{missing}` of authors.walls_px is missing; wall_points: chained needs every wall in order"
+        )));
+    }
+    Ok(walls)
+}
+
 /// The sector, 0..8, of a point at `(lx, ly)` in the box frame: the angle
 /// `atan2(ly, lx)` taken in [0, 360) and cut into 45 deg sectors, each
 /// closed at its lower end. Computed from signs and magnitudes, so it is
@@ -349,11 +420,14 @@ impl AuthorsWorld {
             p.collision.points_per_long_face,
             p.collision.points_per_short_face,
         );
-        let wall_points = p
-            .walls_px
-            .values()
-            .flat_map(|&w| wall_points(w, p.wall_point_spacing_px))
-            .collect();
+        let wall_points = match p.wall_points {
+            WallPointRule::PerWall => p
+                .walls_px
+                .values()
+                .flat_map(|&w| wall_points(w, p.wall_point_spacing_px))
+                .collect(),
+            WallPointRule::Chained => chained_wall_points(&chain(p)?, p.wall_point_spacing_px),
+        };
         let square = |v: f64| v * v;
         let checkpoint_reach = checkpoints
             .iter()

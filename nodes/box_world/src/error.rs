@@ -41,6 +41,11 @@ pub enum WorldError {
     /// initial regions, so their actions would do nothing.
     #[error("push.ring_moves_per_step must be at least 1")]
     NoRingMoves,
+    /// `authors.wall_points: chained` cannot chain the walls: `wall_chain`
+    /// does not name every wall of `walls_px` exactly once, or the spacing
+    /// is not a whole number of pixels.
+    #[error("authors.wall_chain: {0}")]
+    WallChain(String),
     /// `episode.max_steps` is 0.
     #[error("episode.max_steps must be at least 1")]
     NoSteps,
