@@ -389,6 +389,21 @@ mod tests {
     }
 
     #[test]
+    fn a_wall_chain_without_a_wall_names_its_key() {
+        let text = shipped_text("strong.yaml").replacen(
+            "      wall_point_spacing_px: 10.0",
+            "      wall_points: chained\n      wall_chain: [room_top, room_bottom]\n      wall_point_spacing_px: 10.0",
+            1,
+        );
+        let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");
+        assert_eq!(
+            error.key.as_deref(),
+            Some("box_world.ros__parameters.authors.wall_chain")
+        );
+        assert!(error.reason.contains("is missing"), "{error}");
+    }
+
+    #[test]
     fn a_missing_section_is_named() {
         let error = TaskConfig::from_yaml("box_world: {}\n", Path::new("x.yaml"))
             .expect_err("an empty section must be refused");

@@ -36,7 +36,10 @@ pub struct AuthorsParams {
     /// The walls in the order of the authors' chained list (`room_top`
     /// first); only `wall_points: chained` reads it. Left out of written
     /// configs at its default.
-    #[serde(default = "default_wall_chain", skip_serializing_if = "is_default_wall_chain")]
+    #[serde(
+        default = "default_wall_chain",
+        skip_serializing_if = "is_default_wall_chain"
+    )]
     pub wall_chain: Vec<String>,
     /// What one push does.
     pub push: AuthorsPush,

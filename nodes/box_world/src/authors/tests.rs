@@ -9,6 +9,14 @@ fn world(team: usize) -> AuthorsWorld {
     w
 }
 
+/// The authors' parameters with their own wall points.
+fn chained() -> AuthorsParams {
+    AuthorsParams {
+        wall_points: WallPointRule::Chained,
+        ..AuthorsParams::default()
+    }
+}
+
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * b.abs().max(1.0)
 }
@@ -94,6 +102,80 @@ fn walls_are_points_every_10_px_along_their_longer_axis() {
         .map(|&w| wall_points(w, 10.0).len())
         .sum();
     assert_eq!(world(1).wall_points().len(), total);
+}
+
+#[test]
+fn a_wall_rasterises_to_one_whole_pixel_per_pixel_of_its_longer_axis() {
+    // Horizontal, ends included, ascending x.
+    let p = lattice_points([25.0, 24.0, 20.0, 24.0]);
+    assert_eq!(p.first(), Some(&[20.0, 24.0]));
+    assert_eq!(p.len(), 6);
+    // Vertical: ascending y.
+    let p = lattice_points([20.0, 30.0, 20.0, 24.0]);
+    assert_eq!((p.len(), p[0], p[6]), (7, [20.0, 24.0], [20.0, 30.0]));
+    // The funnel's slant, y = 24 + 0.64 (x - 300) cut down: x = 301 gives
+    // 24.64 -> 24, x = 325 exactly 40, x = 326 40.64 -> 40.
+    let p = lattice_points([300.0, 24.0, 450.0, 120.0]);
+    assert_eq!(p.len(), 151);
+    assert_eq!(
+        (p[1], p[25], p[26], p[150]),
+        ([301.0, 24.0], [325.0, 40.0], [326.0, 40.0], [450.0, 120.0])
+    );
+    // Falling slant: 456 - 0.64 (x - 300); x = 301 gives 455.36 -> 455.
+    let p = lattice_points([300.0, 456.0, 450.0, 360.0]);
+    assert_eq!((p[1], p[150]), ([301.0, 455.0], [450.0, 360.0]));
+}
+
+#[test]
+fn chained_wall_points_carry_their_phase_from_wall_to_wall() {
+    // 5 points on the first wall, then (4, 0) again (skipped), (4, 1),
+    // (4, 2), (4, 3): chain of 8, every 3rd from the first.
+    let p = chained_wall_points(&[[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 3.0]], 3.0);
+    assert_eq!(p, vec![[0.0, 0.0], [3.0, 0.0], [4.0, 2.0]]);
+    // The authors' walls: room_top x = 20..300 is 281 points, kept at
+    // x = 20, 30, ..., 300; room_bottom's first kept point is its 10th
+    // (chain index 290: x = 29); room_left loses its two corners to the
+    // walls before it, starts at chain index 562 and keeps y = 33, 43, ...
+    let w = AuthorsWorld::new(chained(), 1).unwrap();
+    let points = w.wall_points();
+    assert_eq!(points.len(), 160);
+    for p in [[300.0, 24.0], [29.0, 456.0], [20.0, 33.0], [20.0, 453.0]] {
+        assert!(points.contains(&p), "{p:?} missing");
+    }
+    for p in [[20.0, 34.0], [20.0, 456.0], [30.0, 456.0]] {
+        assert!(!points.contains(&p), "{p:?} is not the authors'");
+    }
+}
+
+#[test]
+fn a_chain_that_misses_repeats_or_invents_a_wall_is_refused() {
+    let chained = |edit: &dyn Fn(&mut AuthorsParams)| {
+        let mut p = chained();
+        edit(&mut p);
+        AuthorsWorld::new(p, 1).map(drop)
+    };
+    assert_eq!(chained(&|_| ()), Ok(()));
+    let refused = |e: Result<(), WorldError>, words: &str| match e {
+        Err(WorldError::WallChain(why)) => assert!(why.contains(words), "{why}"),
+        other => panic!("expected a WallChain error, got {other:?}"),
+    };
+    refused(
+        chained(&|p| drop(p.wall_chain.pop())),
+        "`corridor_bottom` of authors.walls_px is missing",
+    );
+    refused(
+        chained(&|p| p.wall_chain.push("room_top".into())),
+        "`room_top` is listed twice",
+    );
+    refused(
+        chained(&|p| p.wall_chain[0] = "roof".into()),
+        "`roof` is not a wall",
+    );
+    refused(chained(&|p| p.wall_point_spacing_px = 2.5), "whole number");
+    // The per-wall rule never reads the chain.
+    let mut p = AuthorsParams::default();
+    p.wall_chain.clear();
+    assert!(AuthorsWorld::new(p, 1).is_ok());
 }
 
 #[test]
@@ -422,4 +504,75 @@ fn under_the_exact_rule_the_box_still_ends_its_episode_on_the_obstacle() {
         assert_eq!(s.terminal, step == 11);
     }
     assert!(w.is_done());
+}
+
+/// `tests/data/authors_trace.csv` is the authors' own environment code
+/// (`old_code/`: `Box.py`, `Box_checker.py`, `pygame_env.py`,
+/// `setup_background.py`) run under pygame 2.6.1 on random and scripted
+/// teams of 1, 2, 3, 5 and 10, every step written down (see
+/// `tests/data/README.md`). Replaying its actions here must give the same
+/// poses, states, rewards and endings.
+#[test]
+fn the_authors_own_code_and_this_world_agree_step_for_step() {
+    let trace = include_str!("../../tests/data/authors_trace.csv");
+    let mut world: Option<AuthorsWorld> = None;
+    let (mut steps, mut goals, mut collisions) = (0, 0, 0);
+    for (line_no, line) in trace.lines().enumerate().skip(1) {
+        let at = format!("authors_trace.csv line {}", line_no + 1);
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 20, "{at}");
+        let num = |i: usize| f[i].parse::<f64>().unwrap();
+        let state: Vec<f64> = (7..16).map(num).collect();
+        let same_state = |ours: &[f64; STATE_LEN]| {
+            assert_eq!(ours[..8], state[..8], "{at}: sectors");
+            assert!(
+                close(ours[8], state[8]),
+                "{at}: bearing {} vs {}",
+                ours[8],
+                state[8]
+            );
+        };
+        if f[2] == "0" {
+            let p = AuthorsParams {
+                max_steps: 10_000,
+                ..chained()
+            };
+            let w = world.insert(AuthorsWorld::new(p, f[0].parse().unwrap()).unwrap());
+            same_state(&w.reset());
+            continue;
+        }
+        let actions: Vec<u8> = f[3].split(' ').map(|a| a.parse().unwrap()).collect();
+        let s = world.as_mut().unwrap().step(&actions).unwrap();
+        assert!(
+            close(s.pose.x_px, num(4)) && close(s.pose.y_px, num(5)),
+            "{at}: pose"
+        );
+        let heading = world.as_ref().unwrap().heading_deg();
+        let turn = (heading - num(6)).rem_euclid(360.0);
+        assert!(
+            turn < 1e-9 || 360.0 - turn < 1e-9,
+            "{at}: heading {heading} vs {}",
+            num(6)
+        );
+        same_state(&s.state);
+        assert!(
+            close(s.reward.total, num(16)),
+            "{at}: reward {} vs {}",
+            s.reward.total,
+            num(16)
+        );
+        assert_eq!(
+            (s.done, s.success, s.collided),
+            (f[17] == "1", f[18] == "1", f[19] == "1"),
+            "{at}"
+        );
+        steps += 1;
+        goals += usize::from(s.success);
+        collisions += usize::from(s.collided);
+    }
+    // The trace covers both endings, not only wandering.
+    assert!(
+        steps > 1000 && goals >= 10 && collisions >= 10,
+        "{steps} {goals} {collisions}"
+    );
 }
