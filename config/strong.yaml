@@ -42,7 +42,8 @@ box_world:
         funnel_bottom: [300.0, 456.0, 450.0, 360.0]
         corridor_top: [450.0, 120.0, 600.0, 120.0]
         corridor_bottom: [450.0, 360.0, 600.0, 360.0]
-      wall_point_spacing_px: 10.0  # [authors] one point every 10 px along the wall's longer axis
+      wall_point_spacing_px: 10.0  # [authors] every 10th pixel of the walls' chained list
+      wall_points: chained       # [authors] setup_background.py's list: the walls rasterised to whole pixels, chained in wall_chain order (room_top, room_bottom, room_left, funnel_top, funnel_bottom, corridor_top, corridor_bottom), every 10th kept; `per_wall` (ours, the default before): every 10 px along each wall on its own
       push:
         translation_px: 5.0      # [authors] per push along or across the heading
         unit_rotation_deg: 5.0   # [authors][paper] 5 deg per push for strong agents

@@ -1,6 +1,5 @@
-# EXPERIMENT: config/strong.yaml with the authors' own wall points (authors.wall_points: chained): the walls rasterised to whole pixels and chained in setup_background.py's order, every 10th point kept, so the phase carries from wall to wall.
-# Made docs/results/sweep_strong_chained_walls_*.csv (see MADE_BY).
-# boxpush task: STRONG agents (the paper's main case, Sec. 4.2) in the authors'
+# The default before the authors' own wall points (wall_points: chained) became the default: this file is config/weak.yaml as of commit d5d611a, whose collision points lie every 10 px along each wall on its own (wall_points: per_wall, the key's default). It makes the files in this folder (MADE_BY).
+# boxpush task: WEAK agents (the paper's verification case, Sec. 4.3) in the authors'
 # own environment (`box_world.model: authors`).
 #
 # A ROS 2 parameter file: each top-level key is a node name, and its
@@ -45,10 +44,9 @@ box_world:
         corridor_top: [450.0, 120.0, 600.0, 120.0]
         corridor_bottom: [450.0, 360.0, 600.0, 360.0]
       wall_point_spacing_px: 10.0  # [authors] one point every 10 px along the wall's longer axis
-      wall_points: chained       # the authors' chained list (setup_background.py): every 10th pixel of the walls chained in wall_chain order
       push:
         translation_px: 5.0      # [authors] per push along or across the heading
-        unit_rotation_deg: 5.0   # [authors][paper] 5 deg per push for strong agents
+        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept at 5 px: README, "Weak agents")
       collision:
         rule: checkpoints        # [authors] `exact` (ours): the box's rectangle against the disc and the wall segments
         points_per_long_face: 9  # [authors] checkpoints on each 150 px face
@@ -94,7 +92,7 @@ agent:
 
 trainer:
   ros__parameters:
-    team_size: 10                  # [paper] the large team trained once (Sec. 4.2)
+    team_size: 20                  # [paper] the large team for weak agents (Sec. 4.3)
     episodes: 8000                 # [authors] training episodes per seed
     seeds: 10                      # [ours] seeds trained by default (authors and paper: 100, --paper-scale)
     checkpoint_every_episodes: 500 # [ours] atomic checkpoint interval
@@ -107,7 +105,7 @@ analyst:
       max_team_size: 20         # [ours] team sizes 1..max_team_size in the entropy table
       monte_carlo_samples: 200000  # [ours] team draws per team size for the Monte Carlo estimate
       seed: 0                   # [ours] root seed of the Monte Carlo estimate
-      paper_threshold_deg: 15.0 # [paper] Fig. 5 threshold; `boxpush entropy` uses it unless
+      paper_threshold_deg: 10.0 # [paper] Fig. 9 threshold; `boxpush entropy` uses it unless
                                 #         --threshold-deg is given. `predict` measures its own.
     action_map:                 # the rotation maps and the threshold rule (nodes/analyst/src/analysis.rs)
       learning_region:          # [ours] the effective learning region (paper Fig. 4): where the box
