@@ -315,6 +315,41 @@ mod tests {
         assert!(!shipped("strong.yaml").to_yaml().contains("adam:"));
     }
 
+    #[test]
+    fn the_shipped_configs_use_the_authors_wall_points_and_the_older_ones_keep_theirs() {
+        use boxpush_params::authors::WallPointRule;
+        for name in ["strong.yaml", "weak.yaml"] {
+            let config = shipped(name);
+            assert_eq!(
+                config.world().authors.wall_points,
+                WallPointRule::Chained,
+                "{name}"
+            );
+            assert!(config.to_yaml().contains("wall_points: chained"), "{name}");
+        }
+        // The per-wall era's copies and the experiments swept on that world
+        // have no key, so they read (and write) the per-wall default.
+        let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results");
+        for path in [
+            results.join("per_wall/strong.yaml"),
+            results.join("per_wall/weak.yaml"),
+            results.join("strong_keras_adam_501.yaml"),
+        ] {
+            let config = TaskConfig::load(&path).unwrap_or_else(|error| panic!("{error}"));
+            assert_eq!(
+                config.world().authors.wall_points,
+                WallPointRule::PerWall,
+                "{}",
+                path.display()
+            );
+            assert!(
+                !config.to_yaml().contains("wall_points"),
+                "{}",
+                path.display()
+            );
+        }
+    }
+
     fn shipped_text(name: &str) -> String {
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(name))
             .unwrap_or_else(|error| panic!("{name}: {error}"))
@@ -392,7 +427,7 @@ mod tests {
     fn a_wall_chain_without_a_wall_names_its_key() {
         let text = shipped_text("strong.yaml").replacen(
             "      wall_point_spacing_px: 10.0",
-            "      wall_points: chained\n      wall_chain: [room_top, room_bottom]\n      wall_point_spacing_px: 10.0",
+            "      wall_chain: [room_top, room_bottom]\n      wall_point_spacing_px: 10.0",
             1,
         );
         let error = TaskConfig::from_yaml(&text, Path::new("x.yaml")).expect_err("refused");

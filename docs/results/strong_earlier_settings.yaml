@@ -1,4 +1,5 @@
 # EXPERIMENT: config/strong.yaml with the authors' earlier learner settings, from the comments in old_code/Boxer.py ("#previous is 2000", "# previous is 0.01"): replay 2,000 and final epsilon 0.01.
+# Made before the authors' own wall points became the default: it has no wall_points key, so it runs on the per-wall points (docs/results/per_wall/strong.yaml) it was swept on.
 # Made docs/results/sweep_strong_earlier_settings_*.csv (see MADE_BY). Not a default.
 # boxpush task: STRONG agents (the paper's main case, Sec. 4.2) in the authors'
 # own environment (`box_world.model: authors`).

@@ -1,4 +1,5 @@
 # EXPERIMENT: config/strong.yaml with the authors' Adam (dqn.adam: keras: epsilon 1e-7 on the uncorrected root) and their loop's 501 steps (episode_steps > 500), the two learner differences left unmeasured.
+# Made before the authors' own wall points became the default: it has no wall_points key, so it runs on the per-wall points (docs/results/per_wall/strong.yaml) it was swept on.
 # Made docs/results/sweep_strong_keras_adam_501_*.csv (see MADE_BY). Not a default.
 # boxpush task: STRONG agents (the paper's main case, Sec. 4.2) in the authors'
 # own environment (`box_world.model: authors`).

@@ -28,10 +28,15 @@ pub struct AuthorsParams {
     pub walls_px: BTreeMap<String, [f64; 4]>,
     /// Spacing of the collision points along each wall's longer axis, pixels.
     pub wall_point_spacing_px: f64,
-    /// How the walls become collision points: `per_wall` (each wall on its
-    /// own) or `chained` (the authors' list). Left out of written configs
-    /// at its default.
-    #[serde(default, skip_serializing_if = "WallPointRule::is_per_wall")]
+    /// How the walls become collision points: `chained` (the authors' list,
+    /// the default) or `per_wall` (each wall on its own). A config without
+    /// the key reads `per_wall`, the rule of every config written before
+    /// the key existed, and a `per_wall` config is written without it, so
+    /// old configs and run folders keep their meaning.
+    #[serde(
+        default = "WallPointRule::when_absent",
+        skip_serializing_if = "WallPointRule::is_per_wall"
+    )]
     pub wall_points: WallPointRule,
     /// The walls in the order of the authors' chained list (`room_top`
     /// first); only `wall_points: chained` reads it. Left out of written
@@ -82,12 +87,12 @@ fn is_default_wall_chain(chain: &[String]) -> bool {
 }
 
 /// Where a wall's collision points lie.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WallPointRule {
-    /// Each wall on its own: a point every `wall_point_spacing_px` along
-    /// its longer axis from its first end, on the exact line.
-    #[default]
+    /// Ours (the default until commit d5d611a): each wall on its own, a
+    /// point every `wall_point_spacing_px` along its longer axis from its
+    /// first end, on the exact line.
     PerWall,
     /// The authors' (`setup_background.py`): each wall rasterised to one
     /// whole-pixel point per pixel of its longer axis (the other coordinate
@@ -99,7 +104,12 @@ pub enum WallPointRule {
 }
 
 impl WallPointRule {
-    /// Whether this is the default, which written configs leave out.
+    /// The rule of a config that has no `wall_points` key: `per_wall`.
+    pub fn when_absent() -> WallPointRule {
+        WallPointRule::PerWall
+    }
+
+    /// Whether this is `per_wall`, which written configs leave out.
     pub fn is_per_wall(&self) -> bool {
         *self == WallPointRule::PerWall
     }
@@ -250,7 +260,7 @@ impl Default for AuthorsParams {
             .map(|(name, wall)| (name.to_owned(), wall))
             .collect(),
             wall_point_spacing_px: 10.0,
-            wall_points: WallPointRule::PerWall,
+            wall_points: WallPointRule::Chained,
             wall_chain: default_wall_chain(),
             push: AuthorsPush {
                 translation_px: 5.0,

@@ -13,8 +13,12 @@
 //!   slanted walls and a corridor 240 px wide; the 60 x 150 box (60 along its
 //!   heading) starts at (120, 240) heading +x; a disc obstacle of radius 15 at
 //!   (270, 240), right on the box's straight path; the target at (450, 240).
-//!   Each wall is a row of points (every 10 px along its longer axis), and
-//!   only those points collide.
+//!   Each wall is a row of points, and only those points collide: with
+//!   `wall_points: chained` (the shipped configs) the authors' own list,
+//!   the walls rasterised to whole pixels, chained in `wall_chain` order and
+//!   every 10th pixel kept; with `per_wall` a point every 10 px along each
+//!   wall on its own. `tests/data/authors_trace.csv`, recorded from the
+//!   authors' own code, is replayed step for step in the unit tests.
 //! - **Motion**: every agent pushes from the region it chose this step (no
 //!   walk around the box: the authors' code places it there). The team's
 //!   pushes are counted per region and summed in the box frame: along the

@@ -96,12 +96,18 @@ fn walls_are_points_every_10_px_along_their_longer_axis() {
     assert_eq!(p.len(), 16);
     assert_eq!(p[15], [450.0, 120.0]);
     assert!(close(p[1][1], 24.0 + 6.4));
-    let total: usize = AuthorsParams::default()
+    let per_wall = AuthorsParams {
+        wall_points: WallPointRule::PerWall,
+        ..AuthorsParams::default()
+    };
+    let total: usize = per_wall
         .walls_px
         .values()
         .map(|&w| wall_points(w, 10.0).len())
         .sum();
-    assert_eq!(world(1).wall_points().len(), total);
+    let mut w = AuthorsWorld::new(per_wall, 1).unwrap();
+    w.reset();
+    assert_eq!(w.wall_points().len(), total);
 }
 
 #[test]
@@ -173,8 +179,11 @@ fn a_chain_that_misses_repeats_or_invents_a_wall_is_refused() {
     );
     refused(chained(&|p| p.wall_point_spacing_px = 2.5), "whole number");
     // The per-wall rule never reads the chain.
-    let mut p = AuthorsParams::default();
-    p.wall_chain.clear();
+    let p = AuthorsParams {
+        wall_points: WallPointRule::PerWall,
+        wall_chain: Vec::new(),
+        ..AuthorsParams::default()
+    };
     assert!(AuthorsWorld::new(p, 1).is_ok());
 }
 
