@@ -8,7 +8,7 @@
 //! (hostile choices), 84 (an agent started by hand), 85 (parameters), 86 (live and offline
 //! analysis), 87 (an agent's decisions), 88 (absent, dead, stalled and restarted agents),
 //! 89 (train mode), 79 (the reset service), 98 (a world that never comes up), 77 (launch
-//! killed).
+//! killed), 69 (a team that must be whole and is not).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -251,6 +251,51 @@ fn a_world_that_never_comes_up_is_killed_and_launch_exits_3() {
         return;
     }
     panic!("the world printed its up line before it could be stopped, three times");
+}
+
+#[test]
+fn a_world_whose_team_must_be_whole_steps_nothing_without_it_and_launch_exits_3() {
+    // Agent 1 is left to be started by hand and never is: it stands for an agent stuck in
+    // RustDDS's start-up. Without --whole-team the world would start without it and wait
+    // for its choice at every step; with it the world steps nothing.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let config_path = strong_config_edited(
+        d,
+        "quick.yaml",
+        &[("startup_timeout_s: 30.0", "startup_timeout_s: 2.0")],
+    );
+    let weights = greedy_weights(d, 2);
+    let config_arg = config_path.to_str().expect("utf-8");
+    let mut run = launch(
+        d,
+        &weights,
+        1,
+        0,
+        69,
+        &[
+            "--config",
+            config_arg,
+            "--manual-agent",
+            "1",
+            "--whole-team",
+        ],
+    );
+    let status = run.wait(WAIT);
+    let stderr = run.stderr();
+    assert_eq!(status.code(), Some(3), "{}", run.logs());
+    assert!(
+        stderr.contains("team was not whole") && stderr.contains("run the same command again"),
+        "{stderr}"
+    );
+    let world = node_log(d, "world");
+    assert!(world.contains("only 1 of 2 agents discovered"), "{world}");
+    assert!(world.contains("stepping nothing"), "{world}");
+    assert!(
+        world.contains("box_world: 0 episodes (0 at the goal), 0 steps"),
+        "{world}"
+    );
+    assert!(agent_pid(0, 69).is_none(), "agent 0 was stopped");
 }
 
 fn choice(agent_id: u64, episode: u64, step: u64, region: u64) -> Value {

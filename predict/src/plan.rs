@@ -141,6 +141,9 @@ pub fn launch_args(request: &Request, seed: u64, weights: &Path) -> Vec<String> 
         run_dir(&request.out, seed).display().to_string(),
         "--world-up-timeout-s".into(),
         request.world_up_timeout_s.to_string(),
+        // A member stuck in its DDS start-up would hold every step for the choice
+        // timeout, for a run that is thrown away: end it at once and run it again.
+        "--whole-team".into(),
     ]
 }
 
@@ -214,7 +217,8 @@ mod tests {
         assert_eq!(
             args.join(" "),
             "launch --weights out/train/strong__team10__seed4 --episodes 5 --seed 4 --record \
-             --no-analyst --domain-id 7 --out out/runs/seed4 --world-up-timeout-s 2.5"
+             --no-analyst --domain-id 7 --out out/runs/seed4 --world-up-timeout-s 2.5 \
+             --whole-team"
         );
         let bags = [
             "out/runs/seed0/bag".to_owned(),

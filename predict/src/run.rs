@@ -211,8 +211,8 @@ pub fn launch_until_whole(
             // The next try replaces the run folder and its launch.log, so say here what
             // it said.
             ErrorKind::NeverCameUp => eprintln!(
-                "predict:   seed {seed}: the world never came up, so nothing ran; trying \
-                 again ({}/{LAUNCH_ATTEMPTS}). {:#}",
+                "predict:   seed {seed}: nothing ran (the world never came up, or its team \
+                 was not whole); trying again ({}/{LAUNCH_ATTEMPTS}). {:#}",
                 attempt + 1,
                 failure.error
             ),

@@ -92,6 +92,11 @@ pub struct LaunchArgs {
     /// Seconds the world gets to create its topics before launch gives up (exit 3).
     #[arg(long, default_value_t = 30.0, hide = true)]
     world_up_timeout_s: f64,
+    /// Have the world step nothing when the team is not whole at the end of the config's
+    /// lockstep.startup_timeout_s, and exit 3 as for a world that never came up (`predict`
+    /// sets it: its runs must be the whole team's).
+    #[arg(long, hide = true)]
+    whole_team: bool,
 }
 
 /// Why the node set stopped before the world finished.
@@ -100,6 +105,8 @@ enum Stopped {
     Unexpectedly(String),
     /// The world never printed [`WORLD_UP_LINE`]; it was killed.
     WorldNeverCameUp,
+    /// The world (`--whole-team`) stepped nothing: its team was not whole.
+    TeamNotWhole,
 }
 
 /// A launch, its arguments resolved and checked.
@@ -185,6 +192,9 @@ async fn watch(
         let status = nodes[i].status().unwrap_or_default();
         if i == world && status.success() {
             return Ok(());
+        }
+        if i == world && status.code() == Some(i32::from(super::NEVER_CAME_UP_EXIT_CODE)) {
+            return Err(Stopped::TeamNotWhole);
         }
         return Err(Stopped::Unexpectedly(format!(
             "{} stopped unexpectedly ({}); see {}",
@@ -328,6 +338,9 @@ impl Plan {
         if args.no_markers {
             v.push("--no-markers".to_owned());
         }
+        if args.whole_team {
+            v.push("--whole-team".to_owned());
+        }
         v
     }
 
@@ -385,6 +398,12 @@ impl Plan {
                  in {}), so nothing ran: RustDDS 0.15.1 can deadlock while a node creates its \
                  endpoints during heavy discovery (Atostek/RustDDS#440); run the same command again",
                 self.world_up_timeout,
+                nodes.last().map_or_else(String::new, log_name)
+            ))),
+            Err(Stopped::TeamNotWhole) => Err(Failure::node_never_came_up(anyhow!(
+                "the world's team was not whole when its start-up wait ended, so nothing ran \
+                 (see {}): an agent can stay stuck in its DDS start-up \
+                 (Atostek/RustDDS#440); run the same command again",
                 nodes.last().map_or_else(String::new, log_name)
             ))),
             Err(Stopped::Unexpectedly(first)) => Err(Failure::from(anyhow!(

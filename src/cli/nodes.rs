@@ -79,6 +79,11 @@ pub struct WorldArgs {
     /// `publish_markers` parameter turns them on and off while the node runs).
     #[arg(long)]
     no_markers: bool,
+    /// Step nothing and exit 3 when the team is not whole at the end of the config's
+    /// lockstep.startup_timeout_s, instead of starting without the rest (set by `boxpush
+    /// launch --whole-team`, which `predict` uses).
+    #[arg(long, hide = true)]
+    whole_team: bool,
 }
 
 /// The analyst's learning region as outlines for the world's markers: one polygon per
@@ -109,6 +114,7 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         observers: args.observers,
         publish_markers: !args.no_markers,
         learning_region_m: learning_region_outlines(&config),
+        whole_team: args.whole_team,
     };
     let mut steps = Vec::new();
     let mut on_step = |event: &RotationEvent| {
@@ -150,8 +156,17 @@ pub fn run_world(args: WorldArgs) -> Result<(), Failure> {
         match summary.stop {
             WorldStop::EpisodesDone => "episodes done",
             WorldStop::Stopped => "stopped by signal",
+            WorldStop::TeamNotWhole => "the team was not whole",
         }
     );
+    if summary.stop == WorldStop::TeamNotWhole {
+        return Err(Failure::node_never_came_up(anyhow!(
+            "the team of {team_size} was not whole after lockstep.startup_timeout_s = {} s \
+             (an agent stuck in its DDS start-up, Atostek/RustDDS#440), so nothing was \
+             stepped; run the same command again",
+            config.world().lockstep.startup_timeout_s
+        )));
+    }
     if let Some(path) = &args.step_log {
         boxpush_files::csv::write_csv(path, &steps)
             .with_context(|| format!("writing the step log {}", path.display()))?;

@@ -89,6 +89,11 @@ pub struct WorldNodeOptions {
     /// The analyst's learning region, drawn with the scenery: one outline per shape,
     /// metres (empty: none drawn).
     pub learning_region_m: Vec<Vec<(f64, f64)>>,
+    /// Step nothing and stop ([`WorldStop::TeamNotWhole`]) when the team is not whole at
+    /// the end of `lockstep.startup_timeout_s`, instead of starting without the rest: for
+    /// runs that must be the whole team's (`predict`'s), where a member stuck in its DDS
+    /// start-up would otherwise hold every step for the choice timeout.
+    pub whole_team: bool,
 }
 
 /// Why the node stopped.
@@ -98,6 +103,9 @@ pub enum WorldStop {
     EpisodesDone,
     /// The caller's stop future completed (a signal).
     Stopped,
+    /// The team was not whole at the end of the start-up wait and
+    /// [`WorldNodeOptions::whole_team`] asked for it: nothing was stepped.
+    TeamNotWhole,
 }
 
 /// What a run of the node did.
@@ -479,6 +487,25 @@ pub async fn run<F: Future<Output = ()>>(
             undecodable_choices: 0,
         });
     };
+    if !team_seen_at_start && options.whole_team {
+        ros_log!(
+            log,
+            Error,
+            "the team is not whole and it must be (whole_team): stepping nothing"
+        );
+        drop((choice_stream, reset_stream));
+        drop((endpoints, log, visuals));
+        ros.shutdown().await;
+        return Ok(WorldRunSummary {
+            episodes: 0,
+            successes: 0,
+            status: stepper.status(),
+            stop: WorldStop::TeamNotWhole,
+            team_seen_at_start,
+            stepping_secs: 0.0,
+            undecodable_choices: 0,
+        });
+    }
     let mut stepping = Stepping {
         ros: &ros,
         log: &log,
