@@ -276,6 +276,8 @@ fn a_world_whose_team_must_be_whole_steps_nothing_without_it_and_launch_exits_3(
         &[
             "--config",
             config_arg,
+            "--team",
+            "2",
             "--manual-agent",
             "1",
             "--whole-team",
