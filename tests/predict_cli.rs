@@ -258,7 +258,8 @@ fn a_seed_whose_world_never_comes_up_is_launched_again() {
         }
         let stderr = run.stderr();
         assert!(
-            stderr.contains("seed 0: nothing ran (the world never came up") && stderr.contains("(2/3)"),
+            stderr.contains("seed 0: nothing ran (the world never came up")
+                && stderr.contains("(2/3)"),
             "{stderr}"
         );
         assert!(stderr.contains("seed 0 (1/1): 1 episodes"), "{stderr}");
