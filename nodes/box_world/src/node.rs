@@ -473,7 +473,20 @@ pub async fn run<F: Future<Output = ()>>(
     let mut stop = std::pin::pin!(stop);
     let mut choice_stream = Box::pin(endpoints.choices.async_stream());
     let mut reset_stream = Box::pin(endpoints.reset_server.receive_request_stream());
-    let Some(team_seen_at_start) = wait_for_team(&ros, &log, &options, stop.as_mut()).await else {
+    let seen = wait_for_team(&ros, &log, &options, stop.as_mut()).await;
+    let stopped_before_stepping = match seen {
+        None => Some(WorldStop::Stopped),
+        Some(false) if options.whole_team => {
+            ros_log!(
+                log,
+                Error,
+                "the team is not whole and it must be (whole_team): stepping nothing"
+            );
+            Some(WorldStop::TeamNotWhole)
+        }
+        Some(_) => None,
+    };
+    if let Some(stop) = stopped_before_stepping {
         drop((choice_stream, reset_stream));
         drop((endpoints, log, visuals));
         ros.shutdown().await;
@@ -481,31 +494,13 @@ pub async fn run<F: Future<Output = ()>>(
             episodes: 0,
             successes: 0,
             status: stepper.status(),
-            stop: WorldStop::Stopped,
+            stop,
             team_seen_at_start: false,
             stepping_secs: 0.0,
             undecodable_choices: 0,
         });
-    };
-    if !team_seen_at_start && options.whole_team {
-        ros_log!(
-            log,
-            Error,
-            "the team is not whole and it must be (whole_team): stepping nothing"
-        );
-        drop((choice_stream, reset_stream));
-        drop((endpoints, log, visuals));
-        ros.shutdown().await;
-        return Ok(WorldRunSummary {
-            episodes: 0,
-            successes: 0,
-            status: stepper.status(),
-            stop: WorldStop::TeamNotWhole,
-            team_seen_at_start,
-            stepping_secs: 0.0,
-            undecodable_choices: 0,
-        });
     }
+    let team_seen_at_start = seen == Some(true);
     let mut stepping = Stepping {
         ros: &ros,
         log: &log,
