@@ -1,5 +1,5 @@
 # EXPERIMENT: config/strong.yaml with the authors' other box, 90 x 225 px (old_code/constant.py's commented-out box_width = 90, box_height = 225), to see which of their two series it gives.
-# Made docs/results/sweep_strong_large_box_*.csv (see MADE_BY). Not a default.
+# Made docs/results/sweep_strong_large_box_*.csv (see MADE_BY). Not a default. docs/results/distance_1/strong_large_box.yaml is the same with distance coefficient 1.
 # boxpush task: STRONG agents (the paper's main case, Sec. 4.2) in the authors'
 # own environment (`box_world.model: authors`).
 #
@@ -64,7 +64,7 @@ box_world:
         goal: 900.0              # [authors] on reaching the goal
         collision: -900.0        # [authors] on a collision (ends the episode)
         rotation_offset: 0.98    # [authors] rotation term cos(team turn) - 0.98, every step
-        distance_coefficient: 1.0  # [authors] old_code/constant.py (later versions: 2.5)
+        distance_coefficient: 2.5  # [authors] env/constant.py; old_code/constant.py has 1 (docs/results/distance_1/): 2.5 is the one that gives their brute-force series 1 (docs/task-model.md)
       max_steps: 500             # [authors] step cap, not a terminal transition
       metres_per_px: 0.01        # [ours] report scale: the field is 6 x 4.8 m
     lockstep:                    # how the box_world node waits for the team over DDS (docs/lockstep.md)

@@ -61,7 +61,7 @@ box_world:
         goal: 900.0              # [authors] on reaching the goal
         collision: -900.0        # [authors] on a collision (ends the episode)
         rotation_offset: 0.98    # [authors] rotation term cos(team turn) - 0.98, every step
-        distance_coefficient: 1.0  # [authors] old_code/constant.py (later versions: 2.5)
+        distance_coefficient: 2.5  # [authors] env/constant.py; old_code/constant.py has 1 (docs/results/distance_1/): 2.5 is the one that gives their brute-force series 1 (docs/task-model.md)
       max_steps: 500             # [authors] step cap, not a terminal transition
       metres_per_px: 0.01        # [ours] report scale: the field is 6 x 4.8 m
     lockstep:                    # how the box_world node waits for the team over DDS (docs/lockstep.md)

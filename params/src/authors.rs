@@ -220,13 +220,15 @@ pub struct AuthorsReward {
     /// The rotation term is `cos(step rotation) - rotation_offset` (authors: 0.98).
     pub rotation_offset: f64,
     /// The distance term is the decrease of the distance to the target x
-    /// this (authors' `old_code`: 1; later versions 2.5).
+    /// this (authors: 2.5 in `env/constant.py`, 1 in `old_code/constant.py`;
+    /// 2.5 is the one that gives their brute-force series, docs/task-model.md).
     pub distance_coefficient: f64,
 }
 
 impl Default for AuthorsParams {
     /// The authors' numbers (`old_code/constant.py`, `pygame_env.py`,
-    /// `Box.py`, `setup_background.py`): the strong agents' task.
+    /// `Box.py`, `setup_background.py`; the distance coefficient from
+    /// `env/constant.py`): the strong agents' task.
     fn default() -> AuthorsParams {
         AuthorsParams {
             box_: AuthorsBox {
@@ -282,7 +284,7 @@ impl Default for AuthorsParams {
                 goal: 900.0,
                 collision: -900.0,
                 rotation_offset: 0.98,
-                distance_coefficient: 1.0,
+                distance_coefficient: 2.5,
             },
             max_steps: 500,
             metres_per_px: default_metres_per_px(),

@@ -43,7 +43,8 @@
 //!   distance`, with goal = +900 on reaching it, collision = -900 on one,
 //!   rotation = `cos(step rotation) - 0.98` every step (negative for turns
 //!   beyond about 11.5 deg) and distance = the step's decrease of the centre's
-//!   distance to the target, x `distance_coefficient` (1).
+//!   distance to the target, x `distance_coefficient` (2.5 in the authors'
+//!   `env/constant.py`, 1 in `old_code/constant.py`).
 //!
 //! Two choices of ours, both documented in `docs/task-model.md`: headings
 //! are whole numbers of unit rotations with tabled cosines (the authors

@@ -17,6 +17,9 @@ fn chained() -> AuthorsParams {
     }
 }
 
+/// The default distance coefficient (2.5, the authors' `env/constant.py`).
+const C: f64 = 2.5;
+
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * b.abs().max(1.0)
 }
@@ -197,7 +200,7 @@ fn the_box_hits_the_obstacle_on_its_straight_path_and_the_episode_ends() {
         let s = w.step(&[2, 3]).unwrap();
         assert!(!s.done && !s.collided, "step {step}");
         // Rotation term cos 0 - 0.98, distance term 10 px closer.
-        assert!(close(s.reward.total, 0.1 * 0.02 + 0.2 * 10.0));
+        assert!(close(s.reward.total, 0.1 * 0.02 + 0.2 * C * 10.0));
     }
     let s = w.step(&[2, 3]).unwrap();
     assert!(s.collided && s.done && s.terminal && !s.success);
@@ -205,7 +208,7 @@ fn the_box_hits_the_obstacle_on_its_straight_path_and_the_episode_ends() {
     assert_eq!(s.reward.collision, -900.0);
     assert!(close(
         s.reward.total,
-        0.1 * -900.0 + 0.1 * 0.02 + 0.2 * 10.0
+        0.1 * -900.0 + 0.1 * 0.02 + 0.2 * C * 10.0
     ));
     assert_eq!(w.step(&[2, 3]), Err(StepError::EpisodeDone));
 }
@@ -225,10 +228,10 @@ fn the_box_hits_a_wall_point_closer_than_5_px() {
     assert_eq!(s.pose.y_px, 100.0);
     let before = (330f64.powi(2) + 135f64.powi(2)).sqrt();
     let after = (330f64.powi(2) + 140f64.powi(2)).sqrt();
-    assert!(close(s.reward.distance, before - after));
+    assert!(close(s.reward.distance, C * (before - after)));
     assert!(close(
         s.reward.total,
-        -90.0 + 0.1 * 0.02 + 0.2 * (before - after)
+        -90.0 + 0.1 * 0.02 + 0.2 * C * (before - after)
     ));
 }
 
@@ -248,7 +251,10 @@ fn a_checkpoint_beyond_465_px_is_the_goal() {
     assert!(s.success && s.done && s.terminal && !s.collided);
     assert_eq!(s.pose.x_px, 440.0);
     assert_eq!(s.reward.goal, 900.0);
-    assert!(close(s.reward.total, 0.6 * 900.0 + 0.1 * 0.02 + 0.2 * 10.0));
+    assert!(close(
+        s.reward.total,
+        0.6 * 900.0 + 0.1 * 0.02 + 0.2 * C * 10.0
+    ));
 }
 
 #[test]
@@ -542,10 +548,12 @@ fn the_authors_own_code_and_this_world_agree_step_for_step() {
             );
         };
         if f[2] == "0" {
-            let p = AuthorsParams {
+            // The trace ran `old_code/constant.py`, whose coefficient is 1.
+            let mut p = AuthorsParams {
                 max_steps: 10_000,
                 ..chained()
             };
+            p.reward.distance_coefficient = 1.0;
             let w = world.insert(AuthorsWorld::new(p, f[0].parse().unwrap()).unwrap());
             same_state(&w.reset());
             continue;
