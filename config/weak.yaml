@@ -45,8 +45,8 @@ box_world:
       wall_point_spacing_px: 10.0  # [authors] every 10th pixel of the walls' chained list
       wall_points: chained       # [authors] setup_background.py's list: the walls rasterised to whole pixels, chained in wall_chain order (room_top, room_bottom, room_left, funnel_top, funnel_bottom, corridor_top, corridor_bottom), every 10th kept; `per_wall` (ours, the default before): every 10 px along each wall on its own
       push:
-        translation_px: 5.0      # [authors] per push along or across the heading
-        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept at 5 px: README, "Weak agents")
+        translation_px: 2.5      # [paper] "each agent's pushing capability is only half": halved with the rotation; the authors' code that was read has no weak run. Its curve is the closer to Fig. 11 (docs/results.md, "Weak agents"); docs/results/weak_full_translation.yaml keeps 5 px
+        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents
       collision:
         rule: checkpoints        # [authors] `exact` (ours): the box's rectangle against the disc and the wall segments
         points_per_long_face: 9  # [authors] checkpoints on each 150 px face

@@ -261,6 +261,25 @@ mod tests {
         assert_eq!(weak.entropy().paper_threshold_deg, 10.0);
         // The authors' numbers, not only the file's: the defaults are theirs.
         assert_eq!(strong.world().authors, Default::default());
+        // Both tasks take env/constant.py's distance coefficient; the weak
+        // agents push half as far as well as turning half as much.
+        for task in [&strong, &weak] {
+            assert_eq!(task.world().authors.reward.distance_coefficient, 2.5);
+        }
+        assert_eq!(weak.world().authors.push.translation_px, 2.5);
+        assert_eq!(strong.world().authors.push.translation_px, 5.0);
+        // The copies kept from before still read old_code/constant.py's 1.
+        let before = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results/distance_1");
+        for name in ["strong.yaml", "weak.yaml"] {
+            let old =
+                TaskConfig::load(&before.join(name)).unwrap_or_else(|error| panic!("{error}"));
+            assert_eq!(
+                old.world().authors.reward.distance_coefficient,
+                1.0,
+                "{name}"
+            );
+            assert_eq!(old.world().authors.push.translation_px, 5.0, "{name}");
+        }
         assert_eq!(strong.dqn().hidden_sizes, vec![16]);
         assert_eq!(strong.trainer().episodes, 8000);
         for name in ["reconstruction.yaml", "reconstruction_weak.yaml"] {

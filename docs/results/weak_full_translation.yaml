@@ -1,3 +1,5 @@
+# EXPERIMENT: config/weak.yaml with the translation kept at 5 px (only the rotation halved), the default until the weak sweeps with distance coefficient 2.5 chose the halved translation (docs/results.md, Weak agents).
+# Made docs/results/sweep_weak_full_translation_*.csv (see MADE_BY). Not a default.
 # boxpush task: WEAK agents (the paper's verification case, Sec. 4.3) in the authors'
 # own environment (`box_world.model: authors`).
 #
@@ -45,9 +47,10 @@ box_world:
       wall_point_spacing_px: 10.0  # [authors] every 10th pixel of the walls' chained list
       wall_points: chained       # [authors] setup_background.py's list: the walls rasterised to whole pixels, chained in wall_chain order (room_top, room_bottom, room_left, funnel_top, funnel_bottom, corridor_top, corridor_bottom), every 10th kept; `per_wall` (ours, the default before): every 10 px along each wall on its own
       push:
-        translation_px: 2.5      # [ours] weak variant: translation halved too
-        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept: docs/task-model.md)
+        translation_px: 5.0      # [authors] per push along or across the heading
+        unit_rotation_deg: 2.5   # [paper] 2.5 deg per push for weak agents (translation kept at 5 px: README, "Weak agents")
       collision:
+        rule: checkpoints        # [authors] `exact` (ours): the box's rectangle against the disc and the wall segments
         points_per_long_face: 9  # [authors] checkpoints on each 150 px face
         points_per_short_face: 3 # [authors] checkpoints on each 60 px face
         obstacle_distance_px: 15.0  # [authors] a checkpoint nearer the obstacle centre collides
