@@ -420,7 +420,20 @@ fn assert_the_stand_ins_choices_were_seen_and_recorded(found: &Value, d: &Path) 
 fn assert_the_stand_in_counted_present_and_its_pushes_applied(found: &Value, sent: &[Value]) {
     let choices = found["choices"].as_array().expect("choices");
     let rotations = found["rotations"].as_array().expect("rotations");
-    assert_eq!(rotations.len(), sent.len(), "one rotation event per step");
+    let heard: std::collections::BTreeSet<(u64, u64)> = rotations
+        .iter()
+        .map(|r| (int(r, "episode"), int(r, "step")))
+        .collect();
+    let missing: Vec<(u64, u64)> = sent
+        .iter()
+        .map(|c| (int(c, "episode"), int(c, "step")))
+        .filter(|key| !heard.contains(key))
+        .collect();
+    assert_eq!(
+        rotations.len(),
+        sent.len(),
+        "one rotation event per step; (episode, step) not heard: {missing:?}"
+    );
     for r in rotations {
         assert_eq!(int(r, "pushing_agents"), 3, "{r}");
     }
