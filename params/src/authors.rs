@@ -221,7 +221,7 @@ pub struct AuthorsReward {
     pub rotation_offset: f64,
     /// The distance term is the decrease of the distance to the target x
     /// this (authors: 2.5 in `env/constant.py`, 1 in `old_code/constant.py`;
-    /// 2.5 is the one that gives their brute-force series, docs/task-model.md).
+    /// 2.5 is the one that gives their brute-force series 1, docs/task-model.md).
     pub distance_coefficient: f64,
 }
 
